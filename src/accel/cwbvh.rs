@@ -1,0 +1,1 @@
+//! The obvhs CWBVH backend. Filled in by the accel work.

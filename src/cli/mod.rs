@@ -1,0 +1,57 @@
+//! Command line: one file a subcommand. `bicluster SCENE.pbrt` is `bicluster render SCENE.pbrt`.
+
+use clap::{Parser, Subcommand};
+
+pub mod info;
+pub mod render;
+pub mod integrators;
+
+#[derive(Parser, Debug)]
+#[command(name = "bicluster", version, about = "Diffuse global illumination with VPLs and bidirectional clustering, for pbrt-v3 scenes")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a scene (pbrt-v3 style options).
+    Render(render::RenderArgs),
+    /// Load a scene and print its counts, warnings and loading times.
+    Info(info::InfoArgs),
+    /// List the integrators with their parameters and defaults.
+    Integrators(integrators::IntegratorsArgs),
+}
+
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "help"];
+
+/// Runs the command line; returns the process exit code. Errors print to stderr.
+pub fn main() -> i32 {
+    let mut args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    // pbrt-v3 habit: `bicluster scene.pbrt [flags]` renders.
+    if let Some(first) = args.get(1).and_then(|a| a.to_str()) {
+        if !first.starts_with('-') && !SUBCOMMANDS.contains(&first) {
+            args.insert(1, "render".into());
+        }
+    }
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    let result = match cli.command {
+        Command::Render(a) => render::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Integrators(a) => integrators::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("{}", e);
+            1
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! Diagnostics shared by every stage: source locations, errors and warnings.
+//!
+//! Every message that comes from a scene file carries a [`FileLoc`] and prints as
+//! `file:line:col: error: message`, followed by an excerpt of the offending line.
+
+use std::fmt;
+use std::sync::Arc;
+
+/// A position in a scene file. Lines and columns count from 1, as editors do.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct FileLoc {
+    pub file: Arc<str>,
+    pub line: u32,
+    pub col: u32,
+}
+
+impl FileLoc {
+    pub fn new(file: Arc<str>, line: u32, col: u32) -> Self {
+        FileLoc { file, line, col }
+    }
+
+    /// The source line with a caret under the column, read back from the file.
+    /// Returns `None` when the file can no longer be read (it is only an aid).
+    pub fn excerpt(&self) -> Option<String> {
+        let text = crate::parse::read_source(std::path::Path::new(&*self.file)).ok()?;
+        excerpt_of(&text, self.line, self.col)
+    }
+}
+
+/// The excerpt of `text` at `line:col`: the line itself (cut to 160 characters around
+/// the column) and a caret line.
+pub fn excerpt_of(text: &str, line: u32, col: u32) -> Option<String> {
+    let l = text.lines().nth(line.checked_sub(1)? as usize)?;
+    let chars: Vec<char> = l.chars().collect();
+    let c = (col.max(1) as usize - 1).min(chars.len());
+    let start = c.saturating_sub(80);
+    let end = (c + 80).min(chars.len());
+    let shown: String = chars[start..end].iter().map(|&ch| if ch == '\t' { ' ' } else { ch }).collect();
+    let caret = " ".repeat(c - start) + "^";
+    Some(format!("  {}\n  {}", shown, caret))
+}
+
+impl fmt::Display for FileLoc {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}", self.file, self.line, self.col)
+    }
+}
+
+/// An error that ends the current command. Printed as `loc: error: message` + excerpt.
+#[derive(Clone, Debug)]
+pub struct Error {
+    pub loc: Option<FileLoc>,
+    pub message: String,
+    /// Pre-rendered excerpt; when `None` and `loc` is set, it is read from the file on display.
+    pub excerpt: Option<String>,
+}
+
+impl Error {
+    pub fn new(message: impl Into<String>) -> Self {
+        Error { loc: None, message: message.into(), excerpt: None }
+    }
+    pub fn at(loc: &FileLoc, message: impl Into<String>) -> Self {
+        Error { loc: Some(loc.clone()), message: message.into(), excerpt: None }
+    }
+    pub fn with_excerpt(mut self, excerpt: String) -> Self {
+        self.excerpt = Some(excerpt);
+        self
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.loc {
+            Some(loc) => {
+                write!(f, "{}: error: {}", loc, self.message)?;
+                let ex = self.excerpt.clone().or_else(|| loc.excerpt());
+                if let Some(ex) = ex {
+                    write!(f, "\n{}", ex)?;
+                }
+                Ok(())
+            }
+            None => write!(f, "error: {}", self.message),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+impl From<std::io::Error> for Error {
+    fn from(e: std::io::Error) -> Self {
+        Error::new(e.to_string())
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A problem that pbrt-v3 reports and then carries on from. Under `--strict` it becomes an [`Error`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Warning {
+    pub loc: Option<FileLoc>,
+    pub message: String,
+}
+
+impl Warning {
+    pub fn new(loc: Option<FileLoc>, message: impl Into<String>) -> Self {
+        Warning { loc, message: message.into() }
+    }
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.loc {
+            Some(loc) => write!(f, "{}: warning: {}", loc, self.message),
+            None => write!(f, "warning: {}", self.message),
+        }
+    }
+}
+
+/// Collects warnings; in strict mode the first warning becomes an error instead.
+#[derive(Debug, Default)]
+pub struct Diagnostics {
+    pub strict: bool,
+    pub warnings: Vec<Warning>,
+}
+
+impl Diagnostics {
+    pub fn new(strict: bool) -> Self {
+        Diagnostics { strict, warnings: Vec::new() }
+    }
+    /// Records a warning, or fails with it under `--strict`.
+    pub fn warn(&mut self, loc: Option<&FileLoc>, message: impl Into<String>) -> Result<()> {
+        let message = message.into();
+        if self.strict {
+            return Err(Error { loc: loc.cloned(), message, excerpt: None });
+        }
+        self.warnings.push(Warning::new(loc.cloned(), message));
+        Ok(())
+    }
+}

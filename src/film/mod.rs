@@ -1,0 +1,1 @@
+//! film: filled in by its work.

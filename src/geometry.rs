@@ -1,0 +1,88 @@
+//! Small geometric types shared everywhere. Vectors are glam's; colour is linear RGB.
+
+pub use glam::{Mat3, Mat4, Vec2, Vec3, Vec3A, Vec4};
+
+/// Linear RGB (pbrt-v3's RGBSpectrum). A plain Vec3 keeps the arithmetic free.
+pub type Rgb = Vec3;
+
+/// A ray segment `o + t d`, `t` in `(0, tmax)`. `d` need not be normalised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub o: Vec3,
+    pub d: Vec3,
+    pub tmax: f32,
+}
+
+impl Ray {
+    pub fn new(o: Vec3, d: Vec3) -> Self {
+        Ray { o, d, tmax: f32::INFINITY }
+    }
+    pub fn segment(o: Vec3, d: Vec3, tmax: f32) -> Self {
+        Ray { o, d, tmax }
+    }
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.o + self.d * t
+    }
+}
+
+/// Axis-aligned bounds. `Bounds3::EMPTY` unions into anything.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds3 {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Bounds3 {
+    pub const EMPTY: Bounds3 = Bounds3 { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+    pub fn union_point(self, p: Vec3) -> Self {
+        Bounds3 { min: self.min.min(p), max: self.max.max(p) }
+    }
+    pub fn union(self, b: Bounds3) -> Self {
+        Bounds3 { min: self.min.min(b.min), max: self.max.max(b.max) }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x
+    }
+    pub fn diagonal(&self) -> Vec3 {
+        if self.is_empty() { Vec3::ZERO } else { self.max - self.min }
+    }
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+}
+
+/// An orthonormal basis with `n` as the local z axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub s: Vec3,
+    pub t: Vec3,
+    pub n: Vec3,
+}
+
+impl Frame {
+    /// Builds a frame around a unit normal (Duff et al. 2017, branchless and continuous).
+    pub fn from_normal(n: Vec3) -> Self {
+        let sign = 1.0f32.copysign(n.z);
+        let a = -1.0 / (sign + n.z);
+        let b = n.x * n.y * a;
+        let s = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+        let t = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+        Frame { s, t, n }
+    }
+    pub fn to_local(&self, v: Vec3) -> Vec3 {
+        Vec3::new(v.dot(self.s), v.dot(self.t), v.dot(self.n))
+    }
+    pub fn to_world(&self, v: Vec3) -> Vec3 {
+        self.s * v.x + self.t * v.y + self.n * v.z
+    }
+}
+
+/// Offsets a ray origin along the geometric normal so that it does not re-hit its own
+/// surface. The offset scales with the magnitude of the point (float spacing), which keeps
+/// scenes at 1e-6 and 1e6 scale working.
+pub fn offset_ray_origin(p: Vec3, ng: Vec3, w: Vec3) -> Vec3 {
+    // Relative to the point's magnitude: a few hundred ulps of its largest coordinate.
+    let scale = (p.abs().max_element() * 3e-5).max(1e-30);
+    let off = ng * scale;
+    if w.dot(ng) < 0.0 { p - off } else { p + off }
+}

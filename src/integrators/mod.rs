@@ -1,0 +1,1 @@
+//! integrators: filled in by its work.

@@ -1,0 +1,17 @@
+//! bicluster: diffuse global illumination with virtual point lights and bidirectional
+//! clustering (Jarabo et al. 2015) for pbrt-v3 scenes. See ARCHITECTURE.md for the map.
+
+pub mod diag;
+pub mod parse;
+pub mod scene;
+pub mod geometry;
+pub mod accel;
+pub mod sampling;
+pub mod film;
+pub mod camera;
+pub mod lights;
+pub mod integrators;
+pub mod vpl;
+pub mod shading_points;
+pub mod stats;
+pub mod cli;

@@ -1,0 +1,1 @@
+//! lights: filled in by its work.

@@ -1,0 +1,1 @@
+//! Tokenizer for pbrt-v3 files (nom). Filled in by the parser work.

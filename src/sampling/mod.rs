@@ -1,0 +1,1 @@
+//! sampling: filled in by its work.

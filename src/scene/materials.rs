@@ -1,0 +1,1 @@
+//! materials: filled in by the scene work.

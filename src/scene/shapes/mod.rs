@@ -1,0 +1,2 @@
+//! Shapes, all ending as triangle meshes: trianglemesh, plymesh, sphere, cylinder, disk,
+//! loopsubdiv. Filled in by the shapes work.

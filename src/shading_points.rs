@@ -1,0 +1,1 @@
+//! shading_points: filled in by its work.

@@ -1,0 +1,1 @@
+//! vpl: filled in by its work.
