@@ -1,37 +1,603 @@
-//! Directive parser for pbrt-v3 files (nom), with Include and gzip. Filled in by the parser work.
+//! Directive parser for pbrt-v3 files, with Include and gzip.
+//!
+//! A recursive-descent reader over the token stream of [`super::tokenizer`], one token of
+//! look-ahead. Syntax follows pbrt-v3's `parse()` (core/parser.cpp) with these deliberate
+//! differences: unknown directives are warned about and skipped (pbrt-v3 exits),
+//! `Transform`/`ConcatTransform` also take 16 unbracketed numbers, bare `true`/`false` are
+//! accepted as bool values, and numbers must be whole finite tokens (pbrt-v3's strtod takes
+//! prefixes and lets `inf`/`nan` through).
 
-use super::Directive;
-use crate::diag::{Diagnostics, Result};
-use std::path::Path;
+use super::tokenizer::{classify_bare, Bare, Pos, Token, TokenKind, Tokenizer};
+use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam};
+use crate::diag::{excerpt_of, Diagnostics, Error, FileLoc, Result};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Options of the reader.
 #[derive(Clone, Debug)]
 pub struct ParseOptions {
     /// Deepest Include nesting accepted (cycles are detected separately).
     pub max_include_depth: usize,
+    /// Most bytes of scene text read over all files, Includes counted every time they are
+    /// followed: a file that includes another many times over, nested, would otherwise
+    /// expand without bound.
+    pub max_total_bytes: u64,
 }
 
 impl Default for ParseOptions {
     fn default() -> Self {
-        ParseOptions { max_include_depth: 64 }
+        ParseOptions { max_include_depth: 64, max_total_bytes: 16 << 30 }
     }
 }
+
+/// Largest single (decompressed) source file accepted by [`read_source`].
+pub const MAX_SOURCE_BYTES: u64 = 4 << 30;
 
 /// Parses a scene file and everything it includes, in order. Relative Include paths resolve
 /// like pbrt-v3 (against the main file's directory), falling back to the including file's.
 pub fn parse_file(path: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
-    let _ = (path, opts, diags);
-    todo!("parser")
+    let text = read_source(path)?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let name: Arc<str> = Arc::from(path.to_string_lossy().as_ref());
+    let mut ctx = Ctx::new(opts, diags, dir.clone());
+    ctx.total_bytes = text.len() as u64;
+    ctx.check_total(None)?;
+    ctx.stack.push((identity(path), name.clone()));
+    ctx.parse_text(&text, name, &dir)?;
+    Ok(ctx.out)
 }
 
 /// Parses text that claims to come from `file_name`; Includes resolve against `base_dir`.
 pub fn parse_str(text: &str, file_name: &str, base_dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
-    let _ = (text, file_name, base_dir, opts, diags);
-    todo!("parser")
+    let name: Arc<str> = Arc::from(file_name);
+    let mut ctx = Ctx::new(opts, diags, base_dir.to_path_buf());
+    ctx.total_bytes = text.len() as u64;
+    ctx.check_total(None)?;
+    ctx.stack.push((identity(&base_dir.join(file_name)), name.clone()));
+    ctx.parse_text(text, name, base_dir)?;
+    Ok(ctx.out)
 }
 
 /// Reads a file as UTF-8 text, decompressing gzip (detected by its magic bytes).
 pub fn read_source(path: &Path) -> Result<String> {
-    let _ = path;
-    todo!("parser")
+    let shown = path.display();
+    let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: cannot open: {}", shown, e)))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_SOURCE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::new(format!("{}: cannot read: {}", shown, e)))?;
+    if bytes.starts_with(&[0x1f, 0x8b]) {
+        let mut out = Vec::new();
+        flate2::read::MultiGzDecoder::new(&bytes[..])
+            .take(MAX_SOURCE_BYTES + 1)
+            .read_to_end(&mut out)
+            .map_err(|e| Error::new(format!("{}: cannot decompress gzip data: {}", shown, e)))?;
+        bytes = out;
+    }
+    if bytes.len() as u64 > MAX_SOURCE_BYTES {
+        return Err(Error::new(format!("{}: larger than {} bytes", shown, MAX_SOURCE_BYTES)));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let good = e.utf8_error().valid_up_to();
+        let bytes = e.as_bytes();
+        let valid = std::str::from_utf8(&bytes[..good]).unwrap_or("");
+        let line = valid.matches('\n').count() as u32 + 1;
+        let line_start = valid.rfind('\n').map_or(0, |i| i + 1);
+        let col = valid[line_start..].chars().count() as u32 + 1;
+        let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
+        let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
+        match excerpt_of(&String::from_utf8_lossy(bytes), line, col) {
+            Some(ex) => err.with_excerpt(ex),
+            None => err,
+        }
+    })
+}
+
+/// The key under which a file sits on the Include stack: its canonical path when it exists.
+fn identity(p: &Path) -> PathBuf {
+    std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+struct Ctx<'o> {
+    opts: &'o ParseOptions,
+    diags: &'o mut Diagnostics,
+    /// Directory of the main file: where pbrt-v3 resolves every relative path.
+    main_dir: PathBuf,
+    /// Files being parsed, outermost first (identity, name as shown).
+    stack: Vec<(PathBuf, Arc<str>)>,
+    total_bytes: u64,
+    out: Vec<Directive>,
+}
+
+/// The directive names of `Name "type" params...`.
+fn entity(name: &str) -> Option<EntityDirective> {
+    use EntityDirective::*;
+    Some(match name {
+        "Camera" => Camera,
+        "Film" => Film,
+        "Sampler" => Sampler,
+        "PixelFilter" => PixelFilter,
+        "Integrator" => Integrator,
+        "Accelerator" => Accelerator,
+        "Shape" => Shape,
+        "Material" => Material,
+        "LightSource" => LightSource,
+        "AreaLightSource" => AreaLightSource,
+        "MakeNamedMedium" => MakeNamedMedium,
+        _ => return None,
+    })
+}
+
+/// One file's tokens with one token of look-ahead.
+struct Src<'a> {
+    tk: Tokenizer<'a>,
+    peeked: Option<Token<'a>>,
+}
+
+impl<'a> Src<'a> {
+    fn next(&mut self) -> Result<Option<Token<'a>>> {
+        match self.peeked.take() {
+            Some(t) => Ok(Some(t)),
+            None => self.tk.next_token(),
+        }
+    }
+    fn peek(&mut self) -> Result<Option<&Token<'a>>> {
+        if self.peeked.is_none() {
+            self.peeked = self.tk.next_token()?;
+        }
+        Ok(self.peeked.as_ref())
+    }
+    fn err(&self, p: Pos, msg: impl Into<String>) -> Error {
+        self.tk.error(p, msg)
+    }
+    fn loc(&self, p: Pos) -> FileLoc {
+        self.tk.loc(p)
+    }
+    /// The next token if it is a bare number, with a located error for a bad number.
+    fn number(&mut self) -> Result<Option<f64>> {
+        let Some(t) = self.peek()? else { return Ok(None) };
+        if t.kind != TokenKind::Bare {
+            return Ok(None);
+        }
+        match classify_bare(&t.text) {
+            Bare::Number(v) => {
+                self.peeked = None;
+                Ok(Some(v))
+            }
+            Bare::BadNumber(m) => {
+                let pos = t.pos;
+                Err(self.err(pos, m))
+            }
+            _ => Ok(None),
+        }
+    }
+}
+
+/// Accumulated values of one parameter.
+enum Acc {
+    Empty,
+    Num(Vec<f64>),
+    Str(Vec<String>),
+    Bool(Vec<bool>),
+}
+
+impl<'o> Ctx<'o> {
+    fn new(opts: &'o ParseOptions, diags: &'o mut Diagnostics, main_dir: PathBuf) -> Self {
+        Ctx { opts, diags, main_dir, stack: Vec::new(), total_bytes: 0, out: Vec::new() }
+    }
+
+    fn check_total(&self, at: Option<&FileLoc>) -> Result<()> {
+        if self.total_bytes > self.opts.max_total_bytes {
+            let msg = format!("scene text exceeds {} bytes over all Included files", self.opts.max_total_bytes);
+            return Err(match at {
+                Some(l) => Error::at(l, msg),
+                None => Error::new(msg),
+            });
+        }
+        Ok(())
+    }
+
+    fn parse_text(&mut self, text: &str, file: Arc<str>, file_dir: &Path) -> Result<()> {
+        let mut s = Src { tk: Tokenizer::new(text, file), peeked: None };
+        // The last fixed-arity numeric directive, to explain a stray number after it.
+        let mut last_fixed: Option<(&'static str, usize)> = None;
+        while let Some(tok) = s.next()? {
+            let pos = tok.pos;
+            match tok.kind {
+                TokenKind::Bare => {}
+                TokenKind::Str => {
+                    return Err(s.err(pos, format!("unexpected string \"{}\": expected a directive", tok.text)));
+                }
+                TokenKind::Open | TokenKind::Close => {
+                    return Err(s.err(pos, format!("unexpected '{}': expected a directive", tok.text)));
+                }
+            }
+            match classify_bare(&tok.text) {
+                Bare::Ident => {}
+                Bare::BadNumber(m) => return Err(s.err(pos, m)),
+                Bare::Number(_) => {
+                    let msg = match last_fixed {
+                        Some((name, n)) => format!("unexpected number `{}`: {} takes exactly {} numbers", tok.text, name, n),
+                        None => format!("unexpected number `{}`: expected a directive", tok.text),
+                    };
+                    return Err(s.err(pos, msg));
+                }
+                Bare::Bool(_) => return Err(s.err(pos, format!("unexpected `{}`: expected a directive", tok.text))),
+            }
+            let name: &str = &tok.text;
+            let loc = s.loc(pos);
+            last_fixed = None;
+            let kind = match name {
+                "AttributeBegin" => DirectiveKind::AttributeBegin,
+                "AttributeEnd" => DirectiveKind::AttributeEnd,
+                "TransformBegin" => DirectiveKind::TransformBegin,
+                "TransformEnd" => DirectiveKind::TransformEnd,
+                "Identity" => DirectiveKind::Identity,
+                "ReverseOrientation" => DirectiveKind::ReverseOrientation,
+                "WorldBegin" => DirectiveKind::WorldBegin,
+                "WorldEnd" => DirectiveKind::WorldEnd,
+                "ObjectEnd" => DirectiveKind::ObjectEnd,
+                "Translate" => {
+                    last_fixed = Some(("Translate", 3));
+                    DirectiveKind::Translate(fixed(&mut s, pos, "Translate")?)
+                }
+                "Scale" => {
+                    last_fixed = Some(("Scale", 3));
+                    DirectiveKind::Scale(fixed(&mut s, pos, "Scale")?)
+                }
+                "Rotate" => {
+                    last_fixed = Some(("Rotate", 4));
+                    DirectiveKind::Rotate(fixed(&mut s, pos, "Rotate")?)
+                }
+                "LookAt" => {
+                    last_fixed = Some(("LookAt", 9));
+                    DirectiveKind::LookAt(fixed(&mut s, pos, "LookAt")?)
+                }
+                "TransformTimes" => {
+                    last_fixed = Some(("TransformTimes", 2));
+                    let [a, b] = fixed(&mut s, pos, "TransformTimes")?;
+                    DirectiveKind::TransformTimes(a, b)
+                }
+                "Transform" => {
+                    last_fixed = Some(("Transform", 16));
+                    DirectiveKind::Transform(matrix(&mut s, pos, "Transform")?)
+                }
+                "ConcatTransform" => {
+                    last_fixed = Some(("ConcatTransform", 16));
+                    DirectiveKind::ConcatTransform(matrix(&mut s, pos, "ConcatTransform")?)
+                }
+                "CoordinateSystem" => DirectiveKind::CoordinateSystem(string_arg(&mut s, pos, name, "name")?),
+                "CoordSysTransform" => DirectiveKind::CoordSysTransform(string_arg(&mut s, pos, name, "name")?),
+                "NamedMaterial" => DirectiveKind::NamedMaterial(string_arg(&mut s, pos, name, "material name")?),
+                "ObjectBegin" => DirectiveKind::ObjectBegin(string_arg(&mut s, pos, name, "object name")?),
+                "ObjectInstance" => DirectiveKind::ObjectInstance(string_arg(&mut s, pos, name, "object name")?),
+                "ActiveTransform" => {
+                    let which = match s.next()? {
+                        Some(t) if matches!(t.kind, TokenKind::Bare | TokenKind::Str) && matches!(&*t.text, "StartTime" | "EndTime" | "All") => {
+                            t.text.into_owned()
+                        }
+                        Some(t) => {
+                            return Err(s.err(t.pos, format!("ActiveTransform takes StartTime, EndTime or All, not `{}`", t.text)))
+                        }
+                        None => return Err(s.err(pos, "ActiveTransform needs StartTime, EndTime or All")),
+                    };
+                    DirectiveKind::ActiveTransform(which)
+                }
+                "MediumInterface" => {
+                    let inside = string_arg(&mut s, pos, name, "medium name")?;
+                    let outside = match s.peek()? {
+                        Some(t) if t.kind == TokenKind::Str => {
+                            let t = s.next()?.expect("peeked");
+                            t.text.into_owned()
+                        }
+                        _ => inside.clone(),
+                    };
+                    DirectiveKind::MediumInterface { inside, outside }
+                }
+                "MakeNamedMaterial" => {
+                    let name = string_arg(&mut s, pos, name, "material name")?;
+                    DirectiveKind::MakeNamedMaterial { name, params: params(&mut s)? }
+                }
+                "Texture" => {
+                    let tname = string_arg(&mut s, pos, name, "texture name")?;
+                    let value_type = string_arg(&mut s, pos, name, "texture type (\"float\" or \"spectrum\")")?;
+                    let class = string_arg(&mut s, pos, name, "texture class")?;
+                    DirectiveKind::Texture { name: tname, value_type, class, params: params(&mut s)? }
+                }
+                "Include" => {
+                    let file = string_arg(&mut s, pos, name, "file name")?;
+                    self.include(&file, &loc, file_dir, &s)?;
+                    continue;
+                }
+                _ => match entity(name) {
+                    Some(directive) => {
+                        let type_name = string_arg(&mut s, pos, name, "type name")?;
+                        DirectiveKind::Entity { directive, type_name, params: params(&mut s)? }
+                    }
+                    None => {
+                        self.diags.warn(Some(&loc), format!("unknown directive `{}`: skipped with its arguments", name))?;
+                        skip_arguments(&mut s)?;
+                        continue;
+                    }
+                },
+            };
+            self.out.push(Directive { kind, loc });
+        }
+        Ok(())
+    }
+
+    /// Follows an Include: pbrt-v3 resolves against the main file's directory; where no such
+    /// file exists, the including file's directory is tried (pbrt-v4's rule).
+    fn include(&mut self, file: &str, loc: &FileLoc, file_dir: &Path, s: &Src) -> Result<()> {
+        let at = |msg: String| {
+            let e = Error::at(loc, msg);
+            match excerpt_of(s.tk.text(), loc.line, loc.col) {
+                Some(ex) => e.with_excerpt(ex),
+                None => e,
+            }
+        };
+        let p = Path::new(file);
+        let path = if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            let main = self.main_dir.join(p);
+            let local = file_dir.join(p);
+            if main.is_file() {
+                main
+            } else if local.is_file() {
+                local
+            } else if main == local {
+                return Err(at(format!("cannot find Include file \"{}\" (looked for {})", file, main.display())));
+            } else {
+                return Err(at(format!(
+                    "cannot find Include file \"{}\" (looked for {} and {})",
+                    file,
+                    main.display(),
+                    local.display()
+                )));
+            }
+        };
+        let id = identity(&path);
+        let name: Arc<str> = Arc::from(path.to_string_lossy().as_ref());
+        if self.stack.iter().any(|(i, _)| *i == id) {
+            let chain: Vec<&str> = self.stack.iter().map(|(_, n)| &**n).chain(std::iter::once(&*name)).collect();
+            return Err(at(format!("Include cycle: {}", chain.join(" -> "))));
+        }
+        if self.stack.len() > self.opts.max_include_depth {
+            return Err(at(format!("Includes nested deeper than {} files", self.opts.max_include_depth)));
+        }
+        let text = read_source(&path).map_err(|e| at(format!("cannot read Include file: {}", e.message)))?;
+        self.total_bytes += text.len() as u64;
+        self.check_total(Some(loc))?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        self.stack.push((id, name.clone()));
+        let r = self.parse_text(&text, name, &dir);
+        self.stack.pop();
+        r
+    }
+}
+
+/// Exactly `N` bare numbers after the directive at `at`.
+fn fixed<const N: usize>(s: &mut Src, at: Pos, name: &str) -> Result<[f64; N]> {
+    let mut v = [0.0; N];
+    for (i, slot) in v.iter_mut().enumerate() {
+        match s.number()? {
+            Some(x) => *slot = x,
+            None => {
+                let found = match s.peek()? {
+                    Some(t) => format!("`{}`", t.text),
+                    None => "the end of the file".to_string(),
+                };
+                return Err(s.err(at, format!("{} takes {} numbers, found {} before {}", name, N, i, found)));
+            }
+        }
+    }
+    Ok(v)
+}
+
+/// 16 numbers, in brackets or not.
+fn matrix(s: &mut Src, at: Pos, name: &str) -> Result<[f64; 16]> {
+    let open = match s.peek()? {
+        Some(t) if t.kind == TokenKind::Open => t.pos,
+        _ => return fixed::<16>(s, at, name),
+    };
+    s.next()?;
+    let mut m = [0.0; 16];
+    let mut n = 0usize;
+    loop {
+        if let Some(x) = s.number()? {
+            if n < 16 {
+                m[n] = x;
+            }
+            n += 1;
+            continue;
+        }
+        match s.next()? {
+            Some(t) if t.kind == TokenKind::Close => break,
+            Some(t) => return Err(s.err(t.pos, format!("expected a number or ']' in {} matrix, found `{}`", name, t.text))),
+            None => return Err(s.err(open, format!("unterminated '[' in {}", name))),
+        }
+    }
+    if n != 16 {
+        return Err(s.err(at, format!("{} takes 16 numbers, found {}", name, n)));
+    }
+    Ok(m)
+}
+
+/// One quoted string argument of the directive at `at`.
+fn string_arg(s: &mut Src, at: Pos, name: &str, what: &str) -> Result<String> {
+    match s.peek()? {
+        Some(t) if t.kind == TokenKind::Str => Ok(s.next()?.expect("peeked").text.into_owned()),
+        Some(t) => {
+            let msg = format!("{} needs a quoted {}, found `{}`", name, what, t.text);
+            Err(s.err(at, msg))
+        }
+        None => Err(s.err(at, format!("{} needs a quoted {}, found the end of the file", name, what))),
+    }
+}
+
+/// Tokens up to the next directive-like bare word, for an unknown directive.
+fn skip_arguments(s: &mut Src) -> Result<()> {
+    loop {
+        match s.peek()? {
+            None => return Ok(()),
+            Some(t) if t.kind == TokenKind::Bare && classify_bare(&t.text) == Bare::Ident => return Ok(()),
+            Some(_) => {
+                s.next()?;
+            }
+        }
+    }
+}
+
+/// `"type name" value` or `"type name" [ values ]`, repeated while a quoted string follows.
+fn params(s: &mut Src) -> Result<Vec<RawParam>> {
+    let mut out = Vec::new();
+    while let Some(t) = s.peek()? {
+        if t.kind != TokenKind::Str {
+            break;
+        }
+        let decl = s.next()?.expect("peeked");
+        let mut words = decl.text.split([' ', '\t']).filter(|w| !w.is_empty());
+        let (ty, name) = match (words.next(), words.next(), words.next()) {
+            (Some(ty), Some(name), None) => (ty.to_string(), name.to_string()),
+            _ => {
+                return Err(s.err(decl.pos, format!("parameter declaration \"{}\" is not of the form \"type name\"", decl.text)));
+            }
+        };
+        let loc = s.loc(decl.pos);
+        let is_bool = ty == "bool";
+        let mut acc = Acc::Empty;
+        match s.next()? {
+            None => return Err(s.err(decl.pos, format!("parameter \"{}\" has no value", decl.text))),
+            Some(v) if v.kind == TokenKind::Open => {
+                let open = v.pos;
+                loop {
+                    match s.next()? {
+                        None => return Err(s.err(open, format!("unterminated '[' in the values of \"{}\"", decl.text))),
+                        Some(v) if v.kind == TokenKind::Close => break,
+                        Some(v) if v.kind == TokenKind::Open => {
+                            return Err(s.err(v.pos, format!("unexpected '[' in the values of \"{}\"", decl.text)))
+                        }
+                        Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool)?,
+                    }
+                }
+            }
+            Some(v) if v.kind == TokenKind::Close => {
+                return Err(s.err(v.pos, format!("unexpected ']' after parameter \"{}\"", decl.text)))
+            }
+            Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool)?,
+        }
+        let values = match acc {
+            Acc::Num(v) => ParamValues::Numbers(v),
+            Acc::Bool(v) => ParamValues::Bools(v),
+            Acc::Str(v) if is_bool && v.iter().all(|x| x == "true" || x == "false") => {
+                ParamValues::Bools(v.iter().map(|x| x == "true").collect())
+            }
+            Acc::Str(v) => ParamValues::Strings(v),
+            Acc::Empty => match ty.as_str() {
+                "bool" => ParamValues::Bools(Vec::new()),
+                "string" | "texture" => ParamValues::Strings(Vec::new()),
+                _ => ParamValues::Numbers(Vec::new()),
+            },
+        };
+        out.push(RawParam { ty, name, values, loc });
+    }
+    Ok(out)
+}
+
+fn add_value(s: &Src, acc: &mut Acc, v: Token, decl: &str, is_bool: bool) -> Result<()> {
+    let mixed = |s: &Src, pos| Err(s.err(pos, format!("mixed value kinds (numbers, strings, bools) in the values of \"{}\"", decl)));
+    match v.kind {
+        TokenKind::Str => match acc {
+            Acc::Empty => *acc = Acc::Str(vec![v.text.into_owned()]),
+            Acc::Str(x) => x.push(v.text.into_owned()),
+            // A bool parameter may mix "true" and true.
+            Acc::Bool(x) if is_bool && (v.text == "true" || v.text == "false") => x.push(v.text == "true"),
+            _ => return mixed(s, v.pos),
+        },
+        _ => match classify_bare(&v.text) {
+            Bare::Number(n) => match acc {
+                Acc::Empty => *acc = Acc::Num(vec![n]),
+                Acc::Num(x) => x.push(n),
+                _ => return mixed(s, v.pos),
+            },
+            Bare::Bool(b) => match acc {
+                Acc::Empty => *acc = Acc::Bool(vec![b]),
+                Acc::Bool(x) => x.push(b),
+                Acc::Str(x) if is_bool => x.push(v.text.into_owned()),
+                _ => return mixed(s, v.pos),
+            },
+            Bare::BadNumber(m) => return Err(s.err(v.pos, m)),
+            Bare::Ident => {
+                return Err(s.err(v.pos, format!("expected a value for \"{}\" (number, quoted string or bool), found `{}`", decl, v.text)))
+            }
+        },
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Vec<Directive>> {
+        let mut d = Diagnostics::new(false);
+        parse_str(text, "t.pbrt", Path::new("/nonexistent-dir"), &ParseOptions::default(), &mut d)
+    }
+
+    #[test]
+    fn locations_of_directives_and_params() {
+        let ds = parse("WorldBegin\n  Shape \"sphere\"  \"float radius\" 2\n\t\"bool b\" \"true\"").unwrap();
+        assert_eq!((ds[0].loc.line, ds[0].loc.col), (1, 1));
+        assert_eq!((ds[1].loc.line, ds[1].loc.col), (2, 3));
+        let DirectiveKind::Entity { params, .. } = &ds[1].kind else { panic!("not an entity") };
+        assert_eq!((params[0].loc.line, params[0].loc.col), (2, 19));
+        assert_eq!(params[0].values, ParamValues::Numbers(vec![2.0]));
+        assert_eq!((params[1].loc.line, params[1].loc.col), (3, 2));
+        assert_eq!(params[1].values, ParamValues::Bools(vec![true]));
+    }
+
+    #[test]
+    fn value_kinds() {
+        let ds = parse("Shape \"x\" \"bool a\" [true \"false\"] \"string s\" [] \"bool c\" \"maybe\" \"foo bar\" [1]").unwrap();
+        let DirectiveKind::Entity { params, .. } = &ds[0].kind else { panic!() };
+        assert_eq!(params[0].values, ParamValues::Bools(vec![true, false]));
+        assert_eq!(params[1].values, ParamValues::Strings(vec![]));
+        // Not a bool word: kept as written, the builder reports it.
+        assert_eq!(params[2].values, ParamValues::Strings(vec!["maybe".into()]));
+        assert_eq!((params[3].ty.as_str(), params[3].name.as_str()), ("foo", "bar"));
+        assert!(parse("Shape \"x\" \"float a\" [1 \"b\"]").unwrap_err().message.contains("mixed"));
+        assert!(parse("Shape \"x\" \"float a\" [1 true]").unwrap_err().message.contains("mixed"));
+    }
+
+    #[test]
+    fn transforms() {
+        let m: Vec<String> = (0..16).map(|i| i.to_string()).collect();
+        let b = parse(&format!("Transform [{}]", m.join(" "))).unwrap();
+        let u = parse(&format!("ConcatTransform {}", m.join(" "))).unwrap();
+        let want: [f64; 16] = std::array::from_fn(|i| i as f64);
+        assert_eq!(b[0].kind, DirectiveKind::Transform(want));
+        assert_eq!(u[0].kind, DirectiveKind::ConcatTransform(want));
+        assert!(parse(&format!("Transform [{}]", m[..15].join(" "))).is_err());
+        assert!(parse("Translate 1 2 3 4").unwrap_err().message.contains("exactly 3"));
+    }
+
+    #[test]
+    fn medium_interface_and_active_transform() {
+        let ds = parse("MediumInterface \"a\" \"b\" MediumInterface \"c\" ActiveTransform EndTime").unwrap();
+        assert_eq!(ds[0].kind, DirectiveKind::MediumInterface { inside: "a".into(), outside: "b".into() });
+        assert_eq!(ds[1].kind, DirectiveKind::MediumInterface { inside: "c".into(), outside: "c".into() });
+        assert_eq!(ds[2].kind, DirectiveKind::ActiveTransform("EndTime".into()));
+    }
+
+    #[test]
+    fn unknown_directive_warns_and_skips() {
+        let mut d = Diagnostics::new(false);
+        let ds = parse_str("Foo \"a\" [1 2] 3 WorldBegin", "t", Path::new("."), &ParseOptions::default(), &mut d).unwrap();
+        assert_eq!(ds.len(), 1);
+        assert_eq!(d.warnings.len(), 1);
+        let mut d = Diagnostics::new(true);
+        assert!(parse_str("Foo", "t", Path::new("."), &ParseOptions::default(), &mut d).is_err());
+    }
 }

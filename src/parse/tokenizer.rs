@@ -1,1 +1,447 @@
-//! Tokenizer for pbrt-v3 files (nom). Filled in by the parser work.
+//! Tokenizer for pbrt-v3 files.
+//!
+//! Token syntax follows pbrt-v3's `Tokenizer::Next`: whitespace is ` \t\r\n`; `#` starts a
+//! comment to the end of the line; `[` and `]` are tokens of their own; `"..."` is a string
+//! (no newline inside, escapes `\b \f \n \r \t \\ \' \"`); anything else runs up to the next
+//! whitespace, quote or bracket and is a *bare* token (a directive name, a number, or a bare
+//! `true`/`false`). The scanners for bare tokens, comments and string runs are nom parsers
+//! over bytes; the whitespace loop is written by hand because it also counts lines.
+//!
+//! Locations are cheap: each token records its byte offset, its line number and the offset
+//! of its line start (all tracked while skipping whitespace, the only place a newline can
+//! be). The column is only computed when a [`FileLoc`] is asked for.
+
+use crate::diag::{excerpt_of, Error, FileLoc, Result};
+use nom::bytes::complete::{take_till, take_while1};
+use nom::IResult;
+use std::borrow::Cow;
+use std::cell::Cell;
+use std::sync::Arc;
+
+/// What a token is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TokenKind {
+    /// A directive name, number or bare bool, as written.
+    Bare,
+    /// A quoted string; `text` holds its content with escapes decoded.
+    Str,
+    /// `[`
+    Open,
+    /// `]`
+    Close,
+}
+
+/// Where a token starts: byte offset, 1-based line and the byte offset of that line's start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pos {
+    pub offset: usize,
+    pub line: u32,
+    pub line_start: usize,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Token<'a> {
+    pub kind: TokenKind,
+    pub text: Cow<'a, str>,
+    pub pos: Pos,
+}
+
+/// Streams tokens out of one file's text.
+pub struct Tokenizer<'a> {
+    text: &'a str,
+    pos: usize,
+    line: u32,
+    line_start: usize,
+    file: Arc<str>,
+    /// (line_start, offset, col) of the last column computed: columns of tokens on one long
+    /// line are then counted incrementally, so locating every token stays linear.
+    col_cache: Cell<(usize, usize, u32)>,
+}
+
+fn is_bare_byte(b: u8) -> bool {
+    !matches!(b, b' ' | b'\n' | b'\t' | b'\r' | b'"' | b'[' | b']')
+}
+
+fn bare(input: &[u8]) -> IResult<&[u8], &[u8]> {
+    take_while1(is_bare_byte)(input)
+}
+
+fn comment_body(input: &[u8]) -> IResult<&[u8], &[u8]> {
+    take_till(|b| b == b'\n' || b == b'\r')(input)
+}
+
+/// The plain run of a string up to a quote, backslash or newline.
+fn string_run(input: &[u8]) -> IResult<&[u8], &[u8]> {
+    take_till(|b| b == b'"' || b == b'\\' || b == b'\n')(input)
+}
+
+impl<'a> Tokenizer<'a> {
+    pub fn new(text: &'a str, file: Arc<str>) -> Self {
+        Tokenizer { text, pos: 0, line: 1, line_start: 0, file, col_cache: Cell::new((usize::MAX, 0, 1)) }
+    }
+
+    pub fn text(&self) -> &'a str {
+        self.text
+    }
+
+    pub fn file(&self) -> &Arc<str> {
+        &self.file
+    }
+
+    /// The location of a position returned in a token of this tokenizer.
+    pub fn loc(&self, p: Pos) -> FileLoc {
+        FileLoc::new(self.file.clone(), p.line, self.col(p))
+    }
+
+    /// Column in characters (as `diag::excerpt_of` counts them), 1-based.
+    fn col(&self, p: Pos) -> u32 {
+        let (ls, off, col) = self.col_cache.get();
+        let (from, base) = if ls == p.line_start && off <= p.offset { (off, col) } else { (p.line_start, 1) };
+        let bytes = &self.text.as_bytes()[from..p.offset];
+        // Count UTF-8 lead bytes: one per character.
+        let n = bytes.iter().filter(|&&b| (b & 0xC0) != 0x80).count() as u32;
+        let c = base.saturating_add(n);
+        self.col_cache.set((p.line_start, p.offset, c));
+        c
+    }
+
+    /// A located error with the excerpt taken from the text at hand.
+    pub fn error(&self, p: Pos, msg: impl Into<String>) -> Error {
+        let loc = self.loc(p);
+        let ex = excerpt_of(self.text, loc.line, loc.col);
+        let e = Error::at(&loc, msg);
+        match ex {
+            Some(ex) => e.with_excerpt(ex),
+            None => e,
+        }
+    }
+
+    fn here(&self) -> Pos {
+        Pos { offset: self.pos, line: self.line, line_start: self.line_start }
+    }
+
+    /// Skips whitespace and comments, counting lines.
+    #[inline]
+    fn skip_space(&mut self) {
+        let bytes = self.text.as_bytes();
+        loop {
+            match bytes.get(self.pos) {
+                Some(b' ' | b'\t' | b'\r') => self.pos += 1,
+                Some(b'\n') => {
+                    self.pos += 1;
+                    self.line = self.line.saturating_add(1);
+                    self.line_start = self.pos;
+                }
+                Some(b'#') => {
+                    let rest = &bytes[self.pos..];
+                    let (after, _) = comment_body(rest).unwrap_or((&rest[rest.len()..], rest));
+                    self.pos = bytes.len() - after.len();
+                }
+                _ => return,
+            }
+        }
+    }
+
+    /// The next token, `None` at the end of the text.
+    #[inline]
+    pub fn next_token(&mut self) -> Result<Option<Token<'a>>> {
+        self.skip_space();
+        let bytes = self.text.as_bytes();
+        let Some(&b) = bytes.get(self.pos) else { return Ok(None) };
+        let pos = self.here();
+        match b {
+            b'[' => {
+                self.pos += 1;
+                Ok(Some(Token { kind: TokenKind::Open, text: Cow::Borrowed("["), pos }))
+            }
+            b']' => {
+                self.pos += 1;
+                Ok(Some(Token { kind: TokenKind::Close, text: Cow::Borrowed("]"), pos }))
+            }
+            b'"' => self.string(pos).map(Some),
+            _ => {
+                let rest = &bytes[self.pos..];
+                // `b` is a bare byte, so take_while1 cannot fail here.
+                let len = match bare(rest) {
+                    Ok((_, tok)) => tok.len(),
+                    Err(_) => 1,
+                };
+                let start = self.pos;
+                self.pos += len;
+                // Delimiters are ASCII, so both ends fall on character boundaries.
+                Ok(Some(Token { kind: TokenKind::Bare, text: Cow::Borrowed(&self.text[start..self.pos]), pos }))
+            }
+        }
+    }
+
+    fn string(&mut self, open: Pos) -> Result<Token<'a>> {
+        let bytes = self.text.as_bytes();
+        let start = self.pos + 1;
+        let mut i = start;
+        let mut owned: Option<String> = None;
+        loop {
+            let rest = &bytes[i..];
+            let run = match string_run(rest) {
+                Ok((_, run)) => run.len(),
+                Err(_) => rest.len(),
+            };
+            let run_end = i + run;
+            match bytes.get(run_end) {
+                Some(b'"') => {
+                    self.pos = run_end + 1;
+                    let text = match owned {
+                        Some(mut s) => {
+                            s.push_str(&self.text[i..run_end]);
+                            Cow::Owned(s)
+                        }
+                        None => Cow::Borrowed(&self.text[start..run_end]),
+                    };
+                    return Ok(Token { kind: TokenKind::Str, text, pos: open });
+                }
+                Some(b'\\') => {
+                    let s = owned.get_or_insert_with(String::new);
+                    s.push_str(&self.text[i..run_end]);
+                    let c = match bytes.get(run_end + 1) {
+                        Some(b'b') => '\u{8}',
+                        Some(b'f') => '\u{c}',
+                        Some(b'n') => '\n',
+                        Some(b'r') => '\r',
+                        Some(b't') => '\t',
+                        Some(b'\\') => '\\',
+                        Some(b'\'') => '\'',
+                        Some(b'"') => '"',
+                        Some(b'\n') | None => return Err(self.error(open, "unterminated string")),
+                        Some(_) => {
+                            let bs = Pos { offset: run_end, ..open };
+                            let ch = self.text[run_end + 1..].chars().next().unwrap_or('?');
+                            return Err(self.error(bs, format!("unknown escape sequence `\\{}` in string", ch)));
+                        }
+                    };
+                    s.push(c);
+                    i = run_end + 2;
+                }
+                // A newline or the end of the text: pbrt-v3 does not allow multi-line strings.
+                _ => return Err(self.error(open, "unterminated string")),
+            }
+        }
+    }
+}
+
+/// Powers of ten exactly representable as f64 (Clinger's fast path).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18,
+    1e19, 1e20, 1e21, 1e22,
+];
+
+/// Parses a number as pbrt-v3 writes them (`12`, `-3.5`, `.5`, `+1e-3`, `2.`), whole token only.
+/// `None` for anything else, including NaN and infinities (also from overflow, `1e999`).
+///
+/// Plain decimals with at most 19 digits and 22 fraction digits take Clinger's fast path (one
+/// exact integer conversion and one correctly rounded division, so the result is exactly
+/// what a correct parser gives); the rest goes to std's correctly rounded parser.
+#[inline]
+pub fn parse_number(s: &str) -> Option<f64> {
+    let b = s.as_bytes();
+    let mut i = 0;
+    let neg = match b.first()? {
+        b'-' => {
+            i = 1;
+            true
+        }
+        b'+' => {
+            i = 1;
+            false
+        }
+        _ => false,
+    };
+    let mut mant: u64 = 0;
+    let mut ndig = 0u32;
+    while let Some(&c) = b.get(i) {
+        if !c.is_ascii_digit() {
+            break;
+        }
+        mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+        ndig += 1;
+        i += 1;
+    }
+    let mut frac = 0u32;
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        while let Some(&c) = b.get(i) {
+            if !c.is_ascii_digit() {
+                break;
+            }
+            mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+            ndig += 1;
+            frac += 1;
+            i += 1;
+        }
+    }
+    if ndig == 0 {
+        return None;
+    }
+    if i == b.len() && ndig <= 19 && mant < (1u64 << 53) && frac <= 22 {
+        let v = mant as f64 / POW10[frac as usize];
+        return Some(if neg { -v } else { v });
+    }
+    // Exponents, long mantissas, or junk: std decides (and rejects junk).
+    if i < b.len() && !matches!(b[i], b'e' | b'E') {
+        return None;
+    }
+    let v: f64 = s.parse().ok()?;
+    v.is_finite().then_some(v)
+}
+
+/// What a bare token is.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Bare {
+    Number(f64),
+    Bool(bool),
+    /// Looks like a number but is not a finite one; the message says why.
+    BadNumber(String),
+    /// A directive name (or anything else).
+    Ident,
+}
+
+/// Classifies a bare token.
+pub fn classify_bare(s: &str) -> Bare {
+    if let Some(v) = parse_number(s) {
+        return Bare::Number(v);
+    }
+    match s {
+        "true" => return Bare::Bool(true),
+        "false" => return Bare::Bool(false),
+        _ => {}
+    }
+    let unsigned = s.trim_start_matches(['+', '-']);
+    let lower = unsigned.to_ascii_lowercase();
+    if matches!(lower.as_str(), "nan" | "inf" | "infinity") {
+        return Bare::BadNumber(format!("`{}`: NaN and infinite values are not allowed", s));
+    }
+    match s.as_bytes()[0] {
+        b'0'..=b'9' | b'+' | b'-' | b'.' => {
+            if s.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+                Bare::BadNumber(format!("`{}`: number out of range (overflows to infinity)", s))
+            } else {
+                Bare::BadNumber(format!("`{}`: invalid number", s))
+            }
+        }
+        _ => Bare::Ident,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn toks(s: &str) -> Vec<(TokenKind, String, u32, u32)> {
+        let mut t = Tokenizer::new(s, Arc::from("t.pbrt"));
+        let mut v = Vec::new();
+        while let Some(tok) = t.next_token().unwrap() {
+            let loc = t.loc(tok.pos);
+            v.push((tok.kind, tok.text.into_owned(), loc.line, loc.col));
+        }
+        v
+    }
+
+    #[test]
+    fn tokens_and_locations() {
+        let v = toks("Shape \"sphere\" # c [ ]\n  \"float r\" [1.5 -2]\r\n#x\nWorldEnd");
+        use TokenKind::*;
+        let want = vec![
+            (Bare, "Shape".to_string(), 1, 1),
+            (Str, "sphere".to_string(), 1, 7),
+            (Str, "float r".to_string(), 2, 3),
+            (Open, "[".to_string(), 2, 13),
+            (Bare, "1.5".to_string(), 2, 14),
+            (Bare, "-2".to_string(), 2, 18),
+            (Close, "]".to_string(), 2, 20),
+            (Bare, "WorldEnd".to_string(), 4, 1),
+        ];
+        assert_eq!(v, want);
+    }
+
+    #[test]
+    fn bare_tokens_stop_at_quotes_and_brackets() {
+        let v = toks("a\"b\"[c]d#e");
+        let texts: Vec<_> = v.iter().map(|t| t.1.as_str()).collect();
+        // pbrt-v3 does not end a bare token at '#'.
+        assert_eq!(texts, ["a", "b", "[", "c", "]", "d#e"]);
+    }
+
+    #[test]
+    fn columns_count_characters() {
+        let v = toks("\"é\" x");
+        assert_eq!(v[1].3, 5);
+    }
+
+    #[test]
+    fn escapes() {
+        let v = toks(r#""a\b\f\n\r\t\\\'\"z""#);
+        assert_eq!(v[0].1, "a\u{8}\u{c}\n\r\t\\'\"z");
+    }
+
+    #[test]
+    fn string_errors() {
+        let mut t = Tokenizer::new("x \"abc\ndef\"", Arc::from("t"));
+        t.next_token().unwrap();
+        let e = t.next_token().unwrap_err();
+        assert_eq!(e.loc.as_ref().map(|l| (l.line, l.col)), Some((1, 3)));
+        assert!(e.message.contains("unterminated"));
+        let mut t = Tokenizer::new("  \"a\\q\"", Arc::from("t"));
+        let e = t.next_token().unwrap_err();
+        assert_eq!(e.loc.as_ref().map(|l| l.col), Some(5));
+        let mut t = Tokenizer::new("\"a\\", Arc::from("t"));
+        assert!(t.next_token().is_err());
+    }
+
+    #[test]
+    fn numbers() {
+        for (s, v) in [
+            ("0", 0.0),
+            ("12", 12.0),
+            ("-3.25", -3.25),
+            (".5", 0.5),
+            ("+7", 7.0),
+            ("2.", 2.0),
+            ("1e3", 1000.0),
+            ("-1.5E-2", -0.015),
+            ("1e+006", 1e6),
+            ("0.1", 0.1),
+            ("13.6846", 13.6846),
+            ("123456789012345678901234", 123456789012345678901234.0),
+            ("1e-999", 0.0),
+        ] {
+            assert_eq!(parse_number(s), Some(v), "{}", s);
+        }
+        for s in ["", "-", ".", "e5", "1.2.3", "1x", "nan", "inf", "-inf", "1e999", "0x10", "1e", "--1"] {
+            assert_eq!(parse_number(s), None, "{}", s);
+        }
+    }
+
+    #[test]
+    fn fast_path_matches_std() {
+        // The fast path must be bit-exact with a correctly rounded parser.
+        let mut x: u64 = 0x9E3779B97F4A7C15;
+        for _ in 0..20000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let ip = x % 100000;
+            let fp = (x >> 20) % 10000000;
+            let s = format!("{}.{:07}", ip, fp);
+            assert_eq!(parse_number(&s), Some(s.parse::<f64>().unwrap()), "{}", s);
+        }
+    }
+
+    #[test]
+    fn classify() {
+        assert_eq!(classify_bare("true"), Bare::Bool(true));
+        assert_eq!(classify_bare("-2"), Bare::Number(-2.0));
+        assert_eq!(classify_bare("Shape"), Bare::Ident);
+        assert!(matches!(classify_bare("NaN"), Bare::BadNumber(_)));
+        assert!(matches!(classify_bare("-inf"), Bare::BadNumber(_)));
+        assert!(matches!(classify_bare("1e999"), Bare::BadNumber(m) if m.contains("overflow")));
+        assert!(matches!(classify_bare("1..2"), Bare::BadNumber(m) if m.contains("invalid")));
+    }
+}
