@@ -316,7 +316,7 @@ impl<'o> Ctx<'o> {
                         DirectiveKind::Entity { directive, type_name, params: params(&mut s)? }
                     }
                     None => {
-                        self.diags.warn(Some(&loc), format!("unknown directive `{}`: skipped with its arguments", name))?;
+                        self.diags.warn(Some(&loc), format!("unknown directive `{}`", name))?;
                         skip_arguments(&mut s)?;
                         continue;
                     }
@@ -479,14 +479,14 @@ fn params(s: &mut Src) -> Result<Vec<RawParam>> {
                         Some(v) if v.kind == TokenKind::Open => {
                             return Err(s.err(v.pos, format!("unexpected '[' in the values of \"{}\"", decl.text)))
                         }
-                        Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool)?,
+                        Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool, true)?,
                     }
                 }
             }
             Some(v) if v.kind == TokenKind::Close => {
                 return Err(s.err(v.pos, format!("unexpected ']' after parameter \"{}\"", decl.text)))
             }
-            Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool)?,
+            Some(v) => add_value(s, &mut acc, v, &decl.text, is_bool, false)?,
         }
         let values = match acc {
             Acc::Num(v) => ParamValues::Numbers(v),
@@ -506,7 +506,7 @@ fn params(s: &mut Src) -> Result<Vec<RawParam>> {
     Ok(out)
 }
 
-fn add_value(s: &Src, acc: &mut Acc, v: Token, decl: &str, is_bool: bool) -> Result<()> {
+fn add_value(s: &Src, acc: &mut Acc, v: Token, decl: &str, is_bool: bool, in_list: bool) -> Result<()> {
     let mixed = |s: &Src, pos| Err(s.err(pos, format!("mixed value kinds (numbers, strings, bools) in the values of \"{}\"", decl)));
     match v.kind {
         TokenKind::Str => match acc {
@@ -530,7 +530,9 @@ fn add_value(s: &Src, acc: &mut Acc, v: Token, decl: &str, is_bool: bool) -> Res
             },
             Bare::BadNumber(m) => return Err(s.err(v.pos, m)),
             Bare::Ident => {
-                return Err(s.err(v.pos, format!("expected a value for \"{}\" (number, quoted string or bool), found `{}`", decl, v.text)))
+                let hint = if in_list { " (missing ']'?)" } else { "" };
+                let msg = format!("expected a value for \"{}\" (number, quoted string or bool), found `{}`{}", decl, v.text, hint);
+                return Err(s.err(v.pos, msg));
             }
         },
     }

@@ -1,0 +1,2 @@
+Shape "ok"
+  Shape "sphere" "float radius" [ 1 2

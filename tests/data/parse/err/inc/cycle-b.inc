@@ -1,0 +1,2 @@
+# back to the main file
+Include "include_cycle.pbrt"

@@ -1,0 +1,1 @@
+Include "inc/depth2.inc"

@@ -1,0 +1,1 @@
+Include "inc/depth3.inc"

@@ -1,0 +1,2 @@
+Shape "ok"
+Include "inc/self.inc"

@@ -1,0 +1,1 @@
+Shape "both-in-main-dir"

@@ -1,0 +1,1 @@
+Shape "both-in-inc-dir (wrong)"
