@@ -1,11 +1,21 @@
 //! Shapes, all ending as world-space triangle meshes: trianglemesh, plymesh, sphere,
-//! cylinder, disk (and loopsubdiv). Filled in by the shapes work; the builder calls
-//! [`create_shape`] and knows nothing of the individual shapes.
+//! cylinder, disk and loopsubdiv. The builder calls [`create_shape`] and knows nothing of
+//! the individual shapes.
+//!
+//! Orientation follows pbrt-v3 exactly (see [`Mesh`]): every shape produces an object-space
+//! [`ObjectMesh`] whose winding gives pbrt-v3's geometric normal *before* its
+//! `reverseOrientation ^ transformSwapsHandedness` flip; [`ObjectMesh::into_world`] transforms
+//! it, sets `flip_normal` and drops degenerate triangles.
 
 use super::{Mesh, ParamSet};
 use crate::diag::{Diagnostics, FileLoc, Result};
-use crate::geometry::Mat4;
+use crate::geometry::{Mat3, Mat4, Vec2, Vec3};
 use std::path::PathBuf;
+
+mod loopsubdiv;
+pub mod ply;
+pub mod quadrics;
+mod trianglemesh;
 
 /// What a shape needs from the graphics state.
 #[derive(Clone, Debug)]
@@ -35,6 +45,128 @@ pub struct ShapeMesh {
 /// Creates shape `name`. Unknown shape names give a located warning and `Ok(None)`.
 /// May be called from several threads at once (the builder loads shapes in parallel).
 pub fn create_shape(name: &str, params: &ParamSet, ctx: &ShapeContext, diags: &mut Diagnostics) -> Result<Option<ShapeMesh>> {
-    let _ = (name, params, ctx, diags);
-    todo!("shapes")
+    let (obj, counted) = match name {
+        "trianglemesh" => (trianglemesh::create(params, ctx, diags)?, true),
+        "plymesh" => (ply::create(params, ctx, diags)?, true),
+        "loopsubdiv" => (loopsubdiv::create(params, ctx, diags)?, true),
+        "sphere" => (quadrics::sphere(params)?, false),
+        "cylinder" => (quadrics::cylinder(params)?, false),
+        "disk" => (quadrics::disk(params)?, false),
+        "heightfield" | "nurbs" | "curve" | "hyperboloid" | "paraboloid" | "cone" => {
+            // Their parameters are not ours to judge: do not report them as unused as well.
+            params.mark_all_used();
+            diags.warn(Some(&ctx.loc), format!("shape \"{}\" not supported, skipped", name))?;
+            return Ok(None);
+        }
+        _ => {
+            params.mark_all_used();
+            diags.warn(Some(&ctx.loc), format!("unknown shape \"{}\", skipped", name))?;
+            return Ok(None);
+        }
+    };
+    let triangles_read = if counted { obj.indices.len() as u64 } else { 0 };
+    let mut sm = obj.into_world(ctx);
+    sm.triangles_read = triangles_read;
+    sm.is_quadric = !counted;
+    Ok(Some(sm))
+}
+
+/// A mesh in object space as a shape produced it.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ObjectMesh {
+    pub p: Vec<Vec3>,
+    /// Shading normals in object space, pointing as pbrt-v3's shading normal does before
+    /// ReverseOrientation (the file's `N`, or the quadric's outward normal).
+    pub n: Option<Vec<Vec3>>,
+    pub uv: Option<Vec<Vec2>>,
+    /// Indices, already checked to be in range.
+    pub indices: Vec<[u32; 3]>,
+    /// Quadrics: pbrt-v3 computes their normal from (dp/du x dp/dv) in object space,
+    /// transforms it as a normal and then flips it by RO ^ handedness; triangles compute it
+    /// from world-space edges. The two differ under a mirroring transform; a quadric
+    /// therefore reverses its winding there so that the shared triangle rule reproduces it.
+    pub quadric: bool,
+}
+
+/// Does the linear part of `m` change handedness (pbrt-v3's `SwapsHandedness`)?
+pub(crate) fn swaps_handedness(m: &Mat4) -> bool {
+    Mat3::from_mat4(*m).determinant() < 0.0
+}
+
+impl ObjectMesh {
+    /// Transforms to world space and drops degenerate triangles (repeated indices,
+    /// non-finite positions, zero world-space area), counting them.
+    pub fn into_world(self, ctx: &ShapeContext) -> ShapeMesh {
+        let m = ctx.object_to_world;
+        let swaps = swaps_handedness(&m);
+        let affine = m.row(3) == glam::Vec4::new(0.0, 0.0, 0.0, 1.0);
+        let p: Vec<Vec3> = if m == Mat4::IDENTITY {
+            self.p
+        } else if affine {
+            self.p.iter().map(|&q| m.transform_point3(q)).collect()
+        } else {
+            self.p.iter().map(|&q| m.project_point3(q)).collect()
+        };
+        // Normals transform with the inverse transpose; pbrt-v3's triangle Intersect then
+        // negates the interpolated shading normal under ReverseOrientation (only), and a
+        // quadric's normal is flipped by RO ^ handedness.
+        let n = self.n.map(|n| {
+            let nm = Mat3::from_mat4(m).inverse().transpose();
+            let flip = if self.quadric { ctx.reverse_orientation ^ swaps } else { ctx.reverse_orientation };
+            let s = if flip { -1.0 } else { 1.0 };
+            n.iter()
+                .map(|&v| {
+                    let w = nm * v;
+                    let l = w.length();
+                    if l > 0.0 && l.is_finite() { w * (s / l) } else { Vec3::ZERO }
+                })
+                .collect::<Vec<_>>()
+        });
+        let reverse_winding = self.quadric && swaps;
+        let mut indices = Vec::with_capacity(self.indices.len());
+        let mut degenerate = 0u64;
+        for &[a, b, c] in &self.indices {
+            let (pa, pb, pc) = (p[a as usize], p[b as usize], p[c as usize]);
+            let area2 = (pb - pa).cross(pc - pa).length_squared();
+            let ok = a != b && b != c && a != c && pa.is_finite() && pb.is_finite() && pc.is_finite() && area2 > 0.0 && area2.is_finite();
+            if !ok {
+                degenerate += 1;
+                continue;
+            }
+            indices.push(if reverse_winding { [a, c, b] } else { [a, b, c] });
+        }
+        let mesh = Mesh {
+            p,
+            n,
+            uv: self.uv,
+            indices,
+            flip_normal: ctx.reverse_orientation ^ swaps,
+            loc: Some(ctx.loc.clone()),
+            ..Default::default()
+        };
+        ShapeMesh { mesh, triangles_read: 0, degenerate, is_quadric: self.quadric }
+    }
+}
+
+/// Converts integer parameter values to indices, each checked against `nverts`.
+pub(crate) fn checked_indices(vals: &[f64], nverts: usize, what: &str, loc: &FileLoc) -> Result<Vec<[u32; 3]>> {
+    if vals.len() % 3 != 0 {
+        return Err(crate::diag::Error::at(loc, format!("{}: {} indices, not a multiple of 3", what, vals.len())));
+    }
+    let mut out = Vec::with_capacity(vals.len() / 3);
+    for (k, c) in vals.chunks_exact(3).enumerate() {
+        let mut t = [0u32; 3];
+        for j in 0..3 {
+            let v = c[j];
+            if v < 0.0 || v >= nverts as f64 {
+                return Err(crate::diag::Error::at(
+                    loc,
+                    format!("{}: index {} (entry {}) out of range: {} vertices were given", what, v, 3 * k + j, nverts),
+                ));
+            }
+            t[j] = v as u32;
+        }
+        out.push(t);
+    }
+    Ok(out)
 }
