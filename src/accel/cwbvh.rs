@@ -1,1 +1,455 @@
-//! The obvhs CWBVH backend. Filled in by the accel work.
+//! The obvhs CWBVH backend: one compressed 8-wide BVH over every triangle of the scene.
+//!
+//! Triangles are stored in BVH leaf order (obvhs' `primitive_indices` applied once), so a
+//! leaf's primitive id indexes them directly. Node tests are our own (see [`node_hits`]):
+//! obvhs' built-in one clamps the entry distance to 1e-4, which would lose hits near the
+//! origin in small scenes; ours honours the ray's `(0, tmax)` interval at any scale.
+//! Triangle tests are watertight (Woop et al. 2013, the test pbrt-v3 uses), so shadow rays
+//! do not leak through shared edges.
+
+use super::{Accel, Hit, TriangleData};
+use crate::geometry::{Ray, Vec2, Vec3};
+use crate::scene::textures::{eval_float, TexCoord};
+use crate::scene::{Scene, TexRef, Texture};
+use glam::{UVec2, Vec3A};
+use obvhs::cwbvh::node::CwBvhNode;
+use obvhs::cwbvh::CwBvh;
+use obvhs::BvhBuildParams;
+use std::time::Duration;
+
+/// Build presets of obvhs, fastest to best.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BuildQuality {
+    Fast,
+    Medium,
+    Slow,
+}
+
+impl BuildQuality {
+    fn params(self) -> BvhBuildParams {
+        match self {
+            BuildQuality::Fast => BvhBuildParams::fast_build(),
+            BuildQuality::Medium => BvhBuildParams::medium_build(),
+            // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
+            // rest of its settings.
+            BuildQuality::Slow => BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() },
+        }
+    }
+}
+
+/// Which mesh triangle a BVH primitive is.
+#[derive(Clone, Copy, Debug)]
+struct PrimRef {
+    mesh: u32,
+    tri: u32,
+}
+
+/// What the accelerator keeps of each mesh for shading.
+#[derive(Clone, Debug)]
+struct MeshData {
+    material: u32,
+    area_light: Option<u32>,
+    flip_normal: bool,
+    alpha: Option<u32>,
+    indices: Vec<[u32; 3]>,
+    n: Option<Vec<Vec3>>,
+    uv: Option<Vec<Vec2>>,
+}
+
+/// pbrt-v3's parameterisation of a triangle without `uv`.
+const DEFAULT_UV: [Vec2; 3] = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0)];
+
+pub struct CwBvhAccel {
+    bvh: CwBvh,
+    /// Vertices in BVH order.
+    tris: Vec<[Vec3; 3]>,
+    prims: Vec<PrimRef>,
+    meshes: Vec<MeshData>,
+    float_textures: Vec<Texture<f32>>,
+    any_alpha: bool,
+    build_seconds: f64,
+}
+
+/// A ray prepared for traversal: the watertight test's shear and the slab test's
+/// reciprocal direction.
+struct PreparedRay {
+    o: Vec3,
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+    o_a: Vec3A,
+    inv_d: Vec3A,
+    neg: [bool; 3],
+}
+
+/// Reciprocal that stays finite and keeps the sign convention of obvhs' octant code
+/// (`d < 0` is negative, so -0 counts as positive).
+#[inline(always)]
+fn safe_recip(x: f32) -> f32 {
+    const TINY: f32 = 1e-30;
+    if x.abs() < TINY {
+        if x < 0.0 { -1.0 / TINY } else { 1.0 / TINY }
+    } else {
+        1.0 / x
+    }
+}
+
+impl PreparedRay {
+    #[inline(always)]
+    fn new(r: &Ray) -> Self {
+        let a = r.d.abs();
+        let kz = if a.x > a.y { if a.x > a.z { 0 } else { 2 } } else if a.y > a.z { 1 } else { 2 };
+        let kx = (kz + 1) % 3;
+        let ky = (kx + 1) % 3;
+        let dz = r.d[kz];
+        PreparedRay {
+            o: r.o,
+            kx,
+            ky,
+            kz,
+            sx: -r.d[kx] / dz,
+            sy: -r.d[ky] / dz,
+            sz: 1.0 / dz,
+            o_a: Vec3A::from(r.o),
+            inv_d: Vec3A::new(safe_recip(r.d.x), safe_recip(r.d.y), safe_recip(r.d.z)),
+            neg: [r.d.x < 0.0, r.d.y < 0.0, r.d.z < 0.0],
+        }
+    }
+}
+
+/// A triangle hit: distance and barycentrics.
+#[derive(Clone, Copy)]
+struct TriHit {
+    t: f32,
+    b: [f32; 3],
+}
+
+/// Watertight ray/triangle test (Woop, Benthin, Wald 2013), two-sided. Accepts only
+/// `0 < t < tmax`. Edge functions that round to exactly zero are redone in f64, as pbrt-v3
+/// does, so that edges shared by two triangles are hit by exactly one or both, never neither.
+#[inline(always)]
+fn intersect_tri(r: &PreparedRay, v: &[Vec3; 3], tmax: f32) -> Option<TriHit> {
+    let p0 = v[0] - r.o;
+    let p1 = v[1] - r.o;
+    let p2 = v[2] - r.o;
+    let (p0z, p1z, p2z) = (p0[r.kz], p1[r.kz], p2[r.kz]);
+    let p0x = p0[r.kx] + r.sx * p0z;
+    let p0y = p0[r.ky] + r.sy * p0z;
+    let p1x = p1[r.kx] + r.sx * p1z;
+    let p1y = p1[r.ky] + r.sy * p1z;
+    let p2x = p2[r.kx] + r.sx * p2z;
+    let p2y = p2[r.ky] + r.sy * p2z;
+    let mut e0 = p1x * p2y - p1y * p2x;
+    let mut e1 = p2x * p0y - p2y * p0x;
+    let mut e2 = p0x * p1y - p0y * p1x;
+    if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
+        e0 = (p1x as f64 * p2y as f64 - p1y as f64 * p2x as f64) as f32;
+        e1 = (p2x as f64 * p0y as f64 - p2y as f64 * p0x as f64) as f32;
+        e2 = (p0x as f64 * p1y as f64 - p0y as f64 * p1x as f64) as f32;
+    }
+    if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+        return None;
+    }
+    let det = e0 + e1 + e2;
+    if det == 0.0 {
+        return None;
+    }
+    let t_scaled = (e0 * p0z + e1 * p1z + e2 * p2z) * r.sz;
+    let inv = 1.0 / det;
+    let t = t_scaled * inv;
+    if !(t > 0.0 && t < tmax) {
+        return None;
+    }
+    Some(TriHit { t, b: [e0 * inv, e1 * inv, e2 * inv] })
+}
+
+/// Near and far planes of a slab for a ray going in the negative (`neg`) direction or not.
+#[inline(always)]
+fn pick<'a>(lo: &'a [u8; 8], hi: &'a [u8; 8], neg: bool) -> (&'a [u8; 8], &'a [u8; 8]) {
+    if neg { (hi, lo) } else { (lo, hi) }
+}
+
+/// Which children of `node` the ray enters within `(0, tmax)`: obvhs' hit-mask layout
+/// (inner children in the top byte, leaf primitive bits below). The slab exit distance is
+/// widened by a few ulps so that rounding never culls a box the ray grazes.
+#[inline(always)]
+fn node_hits(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> u32 {
+    let ext = node.compute_extent();
+    let adj_inv = ext * r.inv_d;
+    let adj_o = (Vec3A::from(node.p) - r.o_a) * r.inv_d;
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let mut mask = 0u32;
+    let (xn, xf) = pick(&node.child_min_x, &node.child_max_x, r.neg[0]);
+    let (yn, yf) = pick(&node.child_min_y, &node.child_max_y, r.neg[1]);
+    let (zn, zf) = pick(&node.child_min_z, &node.child_max_z, r.neg[2]);
+    const WIDEN: f32 = 1.0 + 8.0 * f32::EPSILON;
+    for c in 0..8 {
+        let t0x = xn[c] as f32 * adj_inv.x + adj_o.x;
+        let t1x = xf[c] as f32 * adj_inv.x + adj_o.x;
+        let t0y = yn[c] as f32 * adj_inv.y + adj_o.y;
+        let t1y = yf[c] as f32 * adj_inv.y + adj_o.y;
+        let t0z = zn[c] as f32 * adj_inv.z + adj_o.z;
+        let t1z = zf[c] as f32 * adj_inv.z + adj_o.z;
+        let t0 = t0x.max(t0y).max(t0z).max(0.0);
+        let t1 = (t1x.min(t1y).min(t1z) * WIDEN).min(tmax);
+        if t0 <= t1 {
+            let bits = ((child_bits8 >> (c * 8)) as u32) & 0xff;
+            let idx = ((bit_index8 >> (c * 8)) as u32) & 0xff;
+            mask |= bits << idx;
+        }
+    }
+    mask
+}
+
+impl CwBvhAccel {
+    /// Builds with the default preset (see [`BuildQuality`]; `Medium` was measured to pay
+    /// for its build time within the first million rays on the conference room).
+    pub fn build(scene: &Scene) -> CwBvhAccel {
+        Self::build_with(scene, BuildQuality::Medium)
+    }
+
+    pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
+        let start = std::time::Instant::now();
+        let mut tris = Vec::new();
+        let mut refs = Vec::new();
+        let mut meshes = Vec::with_capacity(scene.meshes.len());
+        for (mi, m) in scene.meshes.iter().enumerate() {
+            for (ti, idx) in m.indices.iter().enumerate() {
+                let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
+                // Defensive: shapes drop degenerates already, but a NaN box would poison the build.
+                let area2 = (v[1] - v[0]).cross(v[2] - v[0]).length_squared();
+                if !(v.iter().all(|p| p.is_finite()) && area2 > 0.0 && area2.is_finite()) {
+                    continue;
+                }
+                tris.push(obvhs::triangle::Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() });
+                refs.push(PrimRef { mesh: mi as u32, tri: ti as u32 });
+            }
+            meshes.push(MeshData {
+                material: m.material,
+                area_light: m.area_light,
+                flip_normal: m.flip_normal,
+                alpha: m.alpha,
+                indices: m.indices.clone(),
+                n: m.n.clone(),
+                uv: m.uv.clone(),
+            });
+        }
+        let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
+        let (bvh, order) = if tris.is_empty() {
+            (CwBvh::default(), Vec::new())
+        } else {
+            let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, quality.params(), &mut Duration::default());
+            let order = bvh.primitive_indices.clone();
+            (bvh, order)
+        };
+        let bvh_tris = order.iter().map(|&i| {
+            let t = &tris[i as usize];
+            [Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2)]
+        });
+        let tris_out: Vec<[Vec3; 3]> = bvh_tris.collect();
+        let prims = order.iter().map(|&i| refs[i as usize]).collect();
+        CwBvhAccel {
+            bvh,
+            tris: tris_out,
+            prims,
+            meshes,
+            float_textures: scene.float_textures.clone(),
+            any_alpha,
+            build_seconds: start.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Wall time of the build, gathering included.
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+
+    #[inline]
+    fn uvs(&self, prim: u32) -> [Vec2; 3] {
+        let r = self.prims[prim as usize];
+        let m = &self.meshes[r.mesh as usize];
+        match &m.uv {
+            Some(uv) => m.indices[r.tri as usize].map(|i| uv[i as usize]),
+            None => DEFAULT_UV,
+        }
+    }
+
+    /// pbrt-v3 alpha test: a hit on a cut-out mesh where alpha evaluates to 0 is no hit.
+    #[inline]
+    fn alpha_rejects(&self, prim: u32, h: &TriHit) -> bool {
+        if !self.any_alpha {
+            return false;
+        }
+        let r = self.prims[prim as usize];
+        let Some(a) = self.meshes[r.mesh as usize].alpha else { return false };
+        let uv = self.uvs(prim);
+        let v = &self.tris[prim as usize];
+        let at = TexCoord {
+            uv: uv[0] * h.b[0] + uv[1] * h.b[1] + uv[2] * h.b[2],
+            p: v[0] * h.b[0] + v[1] * h.b[1] + v[2] * h.b[2],
+        };
+        eval_float(&self.float_textures, &TexRef::Id(a), &at) == 0.0
+    }
+
+    /// Closest hit: primitive and triangle hit.
+    #[inline]
+    fn closest(&self, ray: &Ray) -> Option<(u32, TriHit)> {
+        if !valid(ray) || self.tris.is_empty() {
+            return None;
+        }
+        let pr = PreparedRay::new(ray);
+        let mut tmax = ray.tmax;
+        let mut best: Option<(u32, TriHit)> = None;
+        let mut state = self.bvh.new_traversal(Vec3A::from(ray.d));
+        let mut node;
+        obvhs::traverse!(self.bvh, node, state, node_hits(node, &pr, state.oct_inv4, tmax), {
+            let prim = state.primitive_id;
+            if let Some(h) = intersect_tri(&pr, &self.tris[prim as usize], tmax) {
+                if !self.alpha_rejects(prim, &h) {
+                    tmax = h.t;
+                    best = Some((prim, h));
+                }
+            }
+        });
+        best
+    }
+}
+
+#[inline(always)]
+fn valid(r: &Ray) -> bool {
+    r.o.is_finite() && r.d.is_finite() && r.d != Vec3::ZERO && r.tmax > 0.0
+}
+
+/// pbrt-v3's CoordinateSystem: two vectors perpendicular to unit `v`.
+fn coordinate_system(v: Vec3) -> (Vec3, Vec3) {
+    let v2 = if v.x.abs() > v.y.abs() {
+        Vec3::new(-v.z, 0.0, v.x) / (v.x * v.x + v.z * v.z).sqrt()
+    } else {
+        Vec3::new(0.0, v.z, -v.y) / (v.y * v.y + v.z * v.z).sqrt()
+    };
+    (v2, v.cross(v2))
+}
+
+fn faceforward(n: Vec3, v: Vec3) -> Vec3 {
+    if n.dot(v) < 0.0 { -n } else { n }
+}
+
+impl Accel for CwBvhAccel {
+    /// pbrt-v3 triangle.cpp semantics: `ng` = normalize((p0 - p2) x (p1 - p2)), negated when
+    /// the mesh's `flip_normal`; with per-vertex normals, `ns` is their barycentric blend
+    /// (normalised; `ng` if it vanishes) and `ng` is turned to `ns`'s side.
+    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        let (prim, h) = self.closest(ray)?;
+        let r = self.prims[prim as usize];
+        let m = &self.meshes[r.mesh as usize];
+        let [p0, p1, p2] = self.tris[prim as usize];
+        let [b0, b1, b2] = h.b;
+        let uv = self.uvs(prim);
+        let p = p0 * b0 + p1 * b1 + p2 * b2;
+        let dp02 = p0 - p2;
+        let dp12 = p1 - p2;
+        let mut ng = dp02.cross(dp12).normalize();
+        if m.flip_normal {
+            ng = -ng;
+        }
+        let duv02 = uv[0] - uv[2];
+        let duv12 = uv[1] - uv[2];
+        let det = duv02.x * duv12.y - duv02.y * duv12.x;
+        let mut dpdu = Vec3::ZERO;
+        let mut dpdv = Vec3::ZERO;
+        let degenerate_uv = det.abs() < 1e-8;
+        if !degenerate_uv {
+            let inv = 1.0 / det;
+            dpdu = (dp02 * duv12.y - dp12 * duv02.y) * inv;
+            dpdv = (dp12 * duv02.x - dp02 * duv12.x) * inv;
+        }
+        if degenerate_uv || dpdu.cross(dpdv).length_squared() == 0.0 {
+            let (a, b) = coordinate_system(dp02.cross(dp12).normalize());
+            dpdu = a;
+            dpdv = b;
+        }
+        let mut ns = ng;
+        if let Some(n) = &m.n {
+            let i = m.indices[r.tri as usize];
+            let s = n[i[0] as usize] * b0 + n[i[1] as usize] * b1 + n[i[2] as usize] * b2;
+            if s.length_squared() > 0.0 {
+                ns = s.normalize();
+                ng = faceforward(ng, ns);
+            }
+        }
+        Some(Hit {
+            t: h.t,
+            p,
+            ng,
+            ns,
+            uv: uv[0] * b0 + uv[1] * b1 + uv[2] * b2,
+            dpdu,
+            dpdv,
+            material: m.material,
+            area_light: m.area_light,
+            prim,
+        })
+    }
+
+    fn occluded(&self, ray: &Ray) -> bool {
+        if !valid(ray) || self.tris.is_empty() {
+            return false;
+        }
+        let pr = PreparedRay::new(ray);
+        let tmax = ray.tmax;
+        let mut hit = false;
+        let mut state = self.bvh.new_traversal(Vec3A::from(ray.d));
+        let mut node;
+        // A labelled block: a plain `break` would only leave the macro's inner loop.
+        'search: {
+            obvhs::traverse!(self.bvh, node, state, node_hits(node, &pr, state.oct_inv4, tmax), {
+                let prim = state.primitive_id;
+                if let Some(h) = intersect_tri(&pr, &self.tris[prim as usize], tmax) {
+                    if !self.alpha_rejects(prim, &h) {
+                        hit = true;
+                        break 'search;
+                    }
+                }
+            });
+        }
+        hit
+    }
+
+    fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// The triangle's data; `ng` is oriented as [`Accel::intersect`] orients it at the
+    /// triangle's centre (with vertex normals: turned to their sum's side).
+    fn triangle(&self, prim: u32) -> TriangleData {
+        let r = self.prims[prim as usize];
+        let m = &self.meshes[r.mesh as usize];
+        let p = self.tris[prim as usize];
+        let c = (p[0] - p[2]).cross(p[1] - p[2]);
+        let mut ng = c.normalize();
+        if m.flip_normal {
+            ng = -ng;
+        }
+        let i = m.indices[r.tri as usize];
+        let n = m.n.as_ref().map(|n| i.map(|k| n[k as usize]));
+        if let Some(nv) = n {
+            let s = nv[0] + nv[1] + nv[2];
+            if s.length_squared() > 0.0 {
+                ng = faceforward(ng, s);
+            }
+        }
+        TriangleData {
+            p,
+            n,
+            uv: self.uvs(prim),
+            ng,
+            area: 0.5 * c.length(),
+            material: m.material,
+            area_light: m.area_light,
+            mesh: r.mesh,
+        }
+    }
+}
