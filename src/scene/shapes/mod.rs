@@ -170,3 +170,62 @@ pub(crate) fn checked_indices(vals: &[f64], nverts: usize, what: &str, loc: &Fil
     }
     Ok(out)
 }
+
+/// Reads one PLY file as a world-space mesh with an identity transform (for tools, tests
+/// and benchmarks that assemble scenes by hand).
+pub fn load_ply_mesh(path: &std::path::Path) -> Result<ShapeMesh> {
+    let data = ply::read_ply(path).map_err(|m| crate::diag::Error::new(format!("PLY file \"{}\": {}", path.display(), m)))?;
+    let ctx = ShapeContext {
+        object_to_world: Mat4::IDENTITY,
+        reverse_orientation: false,
+        search_dirs: Vec::new(),
+        loc: FileLoc::new(path.display().to_string().into(), 1, 1),
+    };
+    let read = data.indices.len() as u64;
+    let obj = ObjectMesh { p: data.p, n: data.n, uv: data.uv, indices: data.indices, quadric: false };
+    let mut sm = obj.into_world(&ctx);
+    sm.triangles_read = read;
+    Ok(sm)
+}
+
+/// A scene holding only `meshes` (materials, lights and camera at neutral defaults): for
+/// tests and benchmarks of geometry queries before or without the scene builder.
+pub fn scene_from_meshes(meshes: Vec<Mesh>) -> super::Scene {
+    use super::*;
+    let mut bounds = crate::geometry::Bounds3::EMPTY;
+    let mut counts = SceneCounts::default();
+    for m in &meshes {
+        for &p in &m.p {
+            bounds = bounds.union_point(p);
+        }
+        counts.triangles += m.indices.len() as u64;
+        counts.meshes += 1;
+    }
+    Scene {
+        meshes,
+        materials: Vec::new(),
+        float_textures: Vec::new(),
+        spectrum_textures: Vec::new(),
+        area_lights: Vec::new(),
+        lights: Vec::new(),
+        camera: CameraDesc {
+            projection: Projection::Perspective { fov_deg: 90.0 },
+            camera_to_world: Mat4::IDENTITY,
+            lens_radius: 0.0,
+            focal_distance: 1e6,
+            screen_window: None,
+            frame_aspect_ratio: None,
+            shutter_open: 0.0,
+            shutter_close: 1.0,
+        },
+        film: FilmDesc { xres: 1, yres: 1, crop_window: [0.0, 1.0, 0.0, 1.0], filename: String::new(), scale: 1.0 },
+        sampler: SamplerDesc { name: "random".into(), pixel_samples: 1 },
+        filter: FilterDesc { kind: FilterKind::Box, xwidth: 0.5, ywidth: 0.5 },
+        integrator: IntegratorDesc { name: "path".into(), params: ParamSet::default(), loc: None },
+        bounds,
+        counts,
+        warnings: Vec::new(),
+        timings: Vec::new(),
+        base_dir: PathBuf::from("."),
+    }
+}
