@@ -335,6 +335,18 @@ impl ParamSet {
         self.params.iter().rev().find(|p| p.name == name).is_some_and(|p| p.ty == ParamType::Texture)
     }
 
+    /// Marks the parameter `name` (any type) used: for parameters read and deliberately ignored.
+    pub fn mark_used(&self, name: &str) {
+        for p in self.params.iter().filter(|p| p.name == name) {
+            p.mark();
+        }
+    }
+
+    /// Whether a parameter `name` (any type) is present.
+    pub fn has(&self, name: &str) -> bool {
+        self.params.iter().any(|p| p.name == name)
+    }
+
     /// Marks every parameter used (for shapes whose parameters are consumed elsewhere).
     pub fn mark_all_used(&self) {
         for p in &self.params {
