@@ -1,1 +1,193 @@
-//! camera: filled in by its work.
+//! pbrt-v3's projective cameras (perspective and orthographic, with a thin lens), mapping
+//! film raster positions to world-space rays exactly as pbrt-v3 does:
+//!
+//! raster (x right, y down, in pixels of the *full* resolution, crop windows do not change
+//! it) -> screen window -> camera space (x right, y up, z forward) -> world.
+//!
+//! Screen window default: [-a, a] x [-1, 1] for frame aspect ratio a = xres/yres > 1, else
+//! [-1, 1] x [-1/a, 1/a]; so `fov` spans the shorter image axis. For the perspective camera a
+//! screen point (sx, sy) lies on the camera-space plane z = 1 at (sx tan(fov/2), sy tan(fov/2)).
+
+use crate::diag::{Error, Result};
+use crate::geometry::{Mat4, Ray, Vec2, Vec3};
+use crate::sampling::warp::concentric_disk;
+use crate::scene::{CameraDesc, FilmDesc, Projection};
+
+/// Where on the film and on the lens a camera ray starts. `p_film` is in raster pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSample {
+    pub p_film: Vec2,
+    /// In [0,1)^2; mapped to the lens disk.
+    pub p_lens: Vec2,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    /// tan(fov / 2).
+    Perspective { tan_half: f32 },
+    Orthographic,
+}
+
+#[derive(Clone, Debug)]
+pub struct Camera {
+    kind: Kind,
+    /// Screen window [xmin, xmax, ymin, ymax].
+    screen: [f32; 4],
+    /// Full film resolution (the raster extent).
+    res: Vec2,
+    camera_to_world: Mat4,
+    lens_radius: f32,
+    focal_distance: f32,
+}
+
+impl Camera {
+    pub fn new(cam: &CameraDesc, film: &FilmDesc) -> Result<Camera> {
+        if film.xres == 0 || film.yres == 0 {
+            return Err(Error::new("film resolution must be at least 1x1"));
+        }
+        let frame = cam.frame_aspect_ratio.unwrap_or(film.xres as f32 / film.yres as f32);
+        if !(frame.is_finite() && frame > 0.0) {
+            return Err(Error::new(format!("camera: frameaspectratio {} must be positive", frame)));
+        }
+        let screen = cam.screen_window.unwrap_or(if frame > 1.0 {
+            [-frame, frame, -1.0, 1.0]
+        } else {
+            [-1.0, 1.0, -1.0 / frame, 1.0 / frame]
+        });
+        if screen.iter().any(|v| !v.is_finite()) || screen[0] == screen[1] || screen[2] == screen[3] {
+            return Err(Error::new(format!("camera: degenerate screenwindow {:?}", screen)));
+        }
+        let kind = match cam.projection {
+            Projection::Perspective { fov_deg } => {
+                if !(fov_deg > 0.0 && fov_deg < 180.0) {
+                    return Err(Error::new(format!("camera: fov {} must be in (0, 180) degrees", fov_deg)));
+                }
+                Kind::Perspective { tan_half: (fov_deg.to_radians() * 0.5).tan() }
+            }
+            Projection::Orthographic => Kind::Orthographic,
+        };
+        if !cam.camera_to_world.is_finite() || cam.camera_to_world.determinant() == 0.0 {
+            return Err(Error::new("camera: singular camera transform"));
+        }
+        Ok(Camera {
+            kind,
+            screen,
+            res: Vec2::new(film.xres as f32, film.yres as f32),
+            camera_to_world: cam.camera_to_world,
+            lens_radius: cam.lens_radius.max(0.0),
+            focal_distance: cam.focal_distance,
+        })
+    }
+
+    /// The camera position in world space (the pinhole; the lens centre).
+    pub fn position(&self) -> Vec3 {
+        self.camera_to_world.transform_point3(Vec3::ZERO)
+    }
+
+    /// Screen-space point of a raster position (pbrt-v3's ScreenToRaster inverted).
+    #[inline]
+    fn raster_to_screen(&self, p: Vec2) -> Vec2 {
+        let [x0, x1, y0, y1] = self.screen;
+        Vec2::new(x0 + p.x / self.res.x * (x1 - x0), y1 - p.y / self.res.y * (y1 - y0))
+    }
+
+    /// The world-space ray for a film/lens sample, with a unit direction. pbrt-v3's
+    /// cameras weight every ray 1, so no weight is returned.
+    #[inline]
+    pub fn generate_ray(&self, s: &CameraSample) -> Ray {
+        let sp = self.raster_to_screen(s.p_film);
+        let (mut o, mut d) = match self.kind {
+            Kind::Perspective { tan_half } => {
+                (Vec3::ZERO, Vec3::new(sp.x * tan_half, sp.y * tan_half, 1.0).normalize())
+            }
+            Kind::Orthographic => (Vec3::new(sp.x, sp.y, 0.0), Vec3::Z),
+        };
+        if self.lens_radius > 0.0 {
+            let lens = self.lens_radius * concentric_disk(s.p_lens);
+            let ft = self.focal_distance / d.z;
+            let focus = o + d * ft;
+            // pbrt-v3's orthographic camera puts the lens origin at (lens.x, lens.y, 0),
+            // dropping the camera-space x/y: a bug that pbrt-v4 fixed. We keep the offset.
+            o = match self.kind {
+                Kind::Perspective { .. } => Vec3::new(lens.x, lens.y, 0.0),
+                Kind::Orthographic => Vec3::new(o.x + lens.x, o.y + lens.y, 0.0),
+            };
+            d = (focus - o).normalize();
+        }
+        let ow = self.camera_to_world.transform_point3(o);
+        let dw = self.camera_to_world.transform_vector3(d).normalize();
+        Ray::new(ow, dw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn desc(projection: Projection) -> CameraDesc {
+        CameraDesc {
+            projection,
+            camera_to_world: Mat4::IDENTITY,
+            lens_radius: 0.0,
+            focal_distance: 1e6,
+            screen_window: None,
+            frame_aspect_ratio: None,
+            shutter_open: 0.0,
+            shutter_close: 1.0,
+        }
+    }
+    fn film(x: u32, y: u32) -> FilmDesc {
+        FilmDesc { xres: x, yres: y, crop_window: [0.0, 1.0, 0.0, 1.0], filename: "a.exr".into(), scale: 1.0 }
+    }
+
+    #[test]
+    fn fov_spans_the_shorter_axis() {
+        // 200x100: fov 90 spans the vertical axis; the top-centre ray is 45 degrees up.
+        let c = Camera::new(&desc(Projection::Perspective { fov_deg: 90.0 }), &film(200, 100)).unwrap();
+        let top = c.generate_ray(&CameraSample { p_film: Vec2::new(100.0, 0.0), p_lens: Vec2::ZERO });
+        assert!((top.d - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-6);
+        // Left edge: x = -2 tan(45) = -2 on the z = 1 plane.
+        let left = c.generate_ray(&CameraSample { p_film: Vec2::new(0.0, 50.0), p_lens: Vec2::ZERO });
+        assert!((left.d - Vec3::new(-2.0, 0.0, 1.0).normalize()).length() < 1e-6);
+        // Tall image: fov spans x.
+        let c = Camera::new(&desc(Projection::Perspective { fov_deg: 90.0 }), &film(100, 200)).unwrap();
+        let right = c.generate_ray(&CameraSample { p_film: Vec2::new(100.0, 100.0), p_lens: Vec2::ZERO });
+        assert!((right.d - Vec3::new(1.0, 0.0, 1.0).normalize()).length() < 1e-6);
+    }
+
+    #[test]
+    fn orthographic_maps_screen_window() {
+        let mut d = desc(Projection::Orthographic);
+        d.screen_window = Some([-2.0, 2.0, -1.0, 1.0]);
+        let c = Camera::new(&d, &film(40, 20)).unwrap();
+        let r = c.generate_ray(&CameraSample { p_film: Vec2::new(10.0, 15.0), p_lens: Vec2::ZERO });
+        assert!((r.o - Vec3::new(-1.0, -0.5, 0.0)).length() < 1e-6);
+        assert_eq!(r.d, Vec3::Z);
+    }
+
+    #[test]
+    fn thin_lens_rays_meet_on_the_focal_plane() {
+        let mut d = desc(Projection::Perspective { fov_deg: 40.0 });
+        d.lens_radius = 0.1;
+        d.focal_distance = 3.0;
+        let c = Camera::new(&d, &film(64, 64)).unwrap();
+        let pf = Vec2::new(20.0, 40.0);
+        let a = c.generate_ray(&CameraSample { p_film: pf, p_lens: Vec2::new(0.1, 0.9) });
+        let b = c.generate_ray(&CameraSample { p_film: pf, p_lens: Vec2::new(0.8, 0.3) });
+        let pa = a.at((3.0 - a.o.z) / a.d.z);
+        let pb = b.at((3.0 - b.o.z) / b.d.z);
+        assert!((pa - pb).length() < 1e-5);
+        assert_ne!(a.o, b.o);
+    }
+
+    #[test]
+    fn camera_to_world_applies() {
+        let mut d = desc(Projection::Perspective { fov_deg: 60.0 });
+        d.camera_to_world = Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0)) * Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
+        let c = Camera::new(&d, &film(10, 10)).unwrap();
+        let r = c.generate_ray(&CameraSample { p_film: Vec2::new(5.0, 5.0), p_lens: Vec2::ZERO });
+        assert!((r.o - Vec3::new(1.0, 2.0, 3.0)).length() < 1e-6);
+        assert!((r.d - Vec3::Z).length() < 1e-6);
+        assert!(Camera::new(&desc(Projection::Perspective { fov_deg: 0.0 }), &film(1, 1)).is_err());
+    }
+}
