@@ -1,0 +1,301 @@
+//! RGB float images and their files: EXR (float32, ZIP-compressed, with metadata), PFM
+//! (little-endian, rows bottom to top, as pbrt-v3 writes it) and PNG (sRGB, clamped, 8 bit).
+//! The format is chosen by the file extension. PFM and EXR can be read back (for tests
+//! against pbrt-v3's references).
+
+use crate::diag::{Error, Result};
+use crate::geometry::Rgb;
+use std::io::{BufWriter, Read, Write};
+use std::path::Path;
+
+/// Linear RGB pixels, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: Vec<Rgb>,
+}
+
+/// Name/value text attributes stored in EXR headers (integrator, parameters, spp, ...).
+pub type ImageMetadata = Vec<(String, String)>;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    Exr,
+    Pfm,
+    Png,
+}
+
+impl ImageFormat {
+    pub fn from_path(path: &Path) -> Result<ImageFormat> {
+        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("exr") => Ok(ImageFormat::Exr),
+            Some("pfm") => Ok(ImageFormat::Pfm),
+            Some("png") => Ok(ImageFormat::Png),
+            _ => Err(Error::new(format!(
+                "{}: unsupported image extension (use .exr, .pfm or .png)",
+                path.display()
+            ))),
+        }
+    }
+}
+
+impl Image {
+    pub fn new(width: usize, height: usize) -> Image {
+        Image { width, height, pixels: vec![Rgb::ZERO; width * height] }
+    }
+    pub fn get(&self, x: usize, y: usize) -> Rgb {
+        self.pixels[y * self.width + x]
+    }
+    /// Mean per channel (f64 accumulation).
+    pub fn mean(&self) -> [f64; 3] {
+        let mut s = [0.0f64; 3];
+        for p in &self.pixels {
+            s[0] += p.x as f64;
+            s[1] += p.y as f64;
+            s[2] += p.z as f64;
+        }
+        let n = self.pixels.len().max(1) as f64;
+        [s[0] / n, s[1] / n, s[2] / n]
+    }
+    /// The sub-image [x0, x0 + w) x [y0, y0 + h).
+    pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> Image {
+        let mut out = Image::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                out.pixels[y * w + x] = self.get(x0 + x, y0 + y);
+            }
+        }
+        out
+    }
+
+    /// Writes by extension. `metadata` goes into EXR headers; other formats have no room.
+    pub fn write(&self, path: &Path, metadata: &ImageMetadata) -> Result<()> {
+        let r = match ImageFormat::from_path(path)? {
+            ImageFormat::Exr => self.write_exr(path, metadata),
+            ImageFormat::Pfm => self.write_pfm(path),
+            ImageFormat::Png => self.write_png(path),
+        };
+        r.map_err(|e| Error::new(format!("{}: cannot write image: {}", path.display(), e.message)))
+    }
+
+    pub fn write_pfm(&self, path: &Path) -> Result<()> {
+        let f = std::fs::File::create(path)?;
+        let mut w = BufWriter::new(f);
+        // Negative scale = little endian; rows bottom to top.
+        write!(w, "PF\n{} {}\n-1\n", self.width, self.height)?;
+        for y in (0..self.height).rev() {
+            for x in 0..self.width {
+                let p = self.get(x, y);
+                for c in [p.x, p.y, p.z] {
+                    w.write_all(&c.to_le_bytes())?;
+                }
+            }
+        }
+        w.flush()?;
+        Ok(())
+    }
+
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        let mut buf = Vec::with_capacity(self.width * self.height * 3);
+        for p in &self.pixels {
+            for c in [p.x, p.y, p.z] {
+                buf.push((linear_to_srgb(c) * 255.0 + 0.5).clamp(0.0, 255.0) as u8);
+            }
+        }
+        image::save_buffer(path, &buf, self.width as u32, self.height as u32, image::ColorType::Rgb8)
+            .map_err(|e| Error::new(e.to_string()))
+    }
+
+    pub fn write_exr(&self, path: &Path, metadata: &ImageMetadata) -> Result<()> {
+        use exr::meta::attribute::{AttributeValue, Text};
+        use exr::prelude::*;
+        let (w, h) = (self.width.max(1), self.height.max(1));
+        let empty = self.pixels.is_empty();
+        let mut attrs = LayerAttributes::default();
+        attrs.software_name = Some(Text::from("bicluster"));
+        for (k, v) in metadata {
+            attrs.other.insert(Text::from(k.as_str()), AttributeValue::Text(Text::from(v.as_str())));
+        }
+        let pixels = |pos: Vec2<usize>| {
+            if empty {
+                return (0.0f32, 0.0f32, 0.0f32);
+            }
+            let p = self.get(pos.x(), pos.y());
+            (p.x, p.y, p.z)
+        };
+        let layer = Layer::new((w, h), attrs, Encoding::SMALL_LOSSLESS, SpecificChannels::rgb(pixels));
+        exr::prelude::Image::from_layer(layer).write().to_file(path).map_err(|e| crate::diag::Error::new(e.to_string()))
+    }
+
+    /// Reads a PFM or EXR image (linear RGB).
+    pub fn read(path: &Path) -> Result<Image> {
+        match ImageFormat::from_path(path)? {
+            ImageFormat::Pfm => read_pfm(path),
+            ImageFormat::Exr => read_exr(path),
+            ImageFormat::Png => Err(Error::new(format!("{}: reading PNG is not supported (8-bit display image)", path.display()))),
+        }
+    }
+}
+
+/// sRGB transfer function.
+pub fn linear_to_srgb(v: f32) -> f32 {
+    if v.is_nan() {
+        return 0.0;
+    }
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+fn pfm_error(path: &Path, m: &str) -> Error {
+    Error::new(format!("{}: bad PFM: {}", path.display(), m))
+}
+
+/// Reads a PFM (`PF` colour or `Pf` grey, either endianness), flipping rows to top first.
+pub fn read_pfm(path: &Path) -> Result<Image> {
+    let mut data = Vec::new();
+    std::fs::File::open(path)
+        .map_err(|e| Error::new(format!("{}: {}", path.display(), e)))?
+        .read_to_end(&mut data)?;
+    // Header: three whitespace-separated tokens after the magic, then one whitespace byte.
+    let mut pos = 0usize;
+    let mut tokens = Vec::new();
+    while tokens.len() < 4 {
+        while pos < data.len() && data[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        let start = pos;
+        while pos < data.len() && !data[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        if start == pos {
+            return Err(pfm_error(path, "truncated header"));
+        }
+        tokens.push(String::from_utf8_lossy(&data[start..pos]).to_string());
+        if pos - start > 32 {
+            return Err(pfm_error(path, "header token too long"));
+        }
+    }
+    pos += 1; // the single whitespace byte after the scale
+    let channels = match tokens[0].as_str() {
+        "PF" => 3,
+        "Pf" => 1,
+        _ => return Err(pfm_error(path, "magic is not PF or Pf")),
+    };
+    let w: usize = tokens[1].parse().map_err(|_| pfm_error(path, "bad width"))?;
+    let h: usize = tokens[2].parse().map_err(|_| pfm_error(path, "bad height"))?;
+    let scale: f32 = tokens[3].parse().map_err(|_| pfm_error(path, "bad scale"))?;
+    let n = w.checked_mul(h).and_then(|n| n.checked_mul(channels * 4)).ok_or_else(|| pfm_error(path, "size overflows"))?;
+    if data.len() < pos + n {
+        return Err(pfm_error(path, &format!("{} bytes of pixels, expected {}", data.len().saturating_sub(pos), n)));
+    }
+    let little = scale < 0.0;
+    let mut img = Image::new(w, h);
+    let px = &data[pos..pos + n];
+    for row in 0..h {
+        let y = h - 1 - row;
+        for x in 0..w {
+            let mut c = [0.0f32; 3];
+            for (k, v) in c.iter_mut().enumerate().take(channels) {
+                let o = ((row * w + x) * channels + k) * 4;
+                let b = [px[o], px[o + 1], px[o + 2], px[o + 3]];
+                *v = if little { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) };
+            }
+            if channels == 1 {
+                c = [c[0]; 3];
+            }
+            img.pixels[y * w + x] = Rgb::from(c);
+        }
+    }
+    Ok(img)
+}
+
+/// Reads the first RGB(A) layer of an EXR file.
+pub fn read_exr(path: &Path) -> Result<Image> {
+    let img = exr::prelude::read_first_rgba_layer_from_file(
+        path,
+        |res, _| Image::new(res.width(), res.height()),
+        |im: &mut Image, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            let w = im.width;
+            im.pixels[pos.y() * w + pos.x()] = Rgb::new(r, g, b);
+        },
+    )
+    .map_err(|e| Error::new(format!("{}: cannot read EXR: {}", path.display(), e)))?;
+    Ok(img.layer_data.channel_data.pixels)
+}
+
+/// Reads the text attributes of an EXR file's first layer (for checking metadata).
+pub fn read_exr_metadata(path: &Path) -> Result<ImageMetadata> {
+    use exr::meta::attribute::AttributeValue;
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| Error::new(e.to_string()))?;
+    let mut out = Vec::new();
+    if let Some(h) = meta.headers.first() {
+        for (k, v) in &h.own_attributes.other {
+            if let AttributeValue::Text(t) = v {
+                out.push((k.to_string(), t.to_string()));
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_image() -> Image {
+        let mut im = Image::new(5, 3);
+        for (i, p) in im.pixels.iter_mut().enumerate() {
+            *p = Rgb::new(i as f32 * 0.25, 1.0 / (i as f32 + 1.0), 3.5);
+        }
+        im
+    }
+
+    #[test]
+    fn pfm_and_exr_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let im = sample_image();
+        let p = dir.path().join("a.pfm");
+        im.write(&p, &vec![]).unwrap();
+        assert_eq!(Image::read(&p).unwrap(), im);
+        // Bottom-to-top rows: the first stored pixel is the bottom-left one.
+        let bytes = std::fs::read(&p).unwrap();
+        let hdr = b"PF\n5 3\n-1\n".len();
+        let first = f32::from_le_bytes(bytes[hdr..hdr + 4].try_into().unwrap());
+        assert_eq!(first, im.get(0, 2).x);
+        let e = dir.path().join("a.exr");
+        let md = vec![("integrator".to_string(), "path".to_string()), ("spp".to_string(), "4".to_string())];
+        im.write(&e, &md).unwrap();
+        assert_eq!(Image::read(&e).unwrap(), im);
+        let got = read_exr_metadata(&e).unwrap();
+        assert!(got.contains(&("integrator".to_string(), "path".to_string())));
+        let png = dir.path().join("a.png");
+        im.write(&png, &md).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 0);
+        assert!(im.write(&dir.path().join("a.tif"), &md).is_err());
+    }
+
+    #[test]
+    fn bad_pfm_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.pfm");
+        std::fs::write(&p, b"PF\n100000 100000\n-1\n\0\0\0\0").unwrap();
+        assert!(read_pfm(&p).is_err());
+        std::fs::write(&p, b"P6\n1 1\n-1\n\0\0\0\0\0\0\0\0\0\0\0\0").unwrap();
+        assert!(read_pfm(&p).is_err());
+        std::fs::write(&p, b"PF").unwrap();
+        assert!(read_pfm(&p).is_err());
+    }
+
+    #[test]
+    fn srgb_curve() {
+        assert_eq!(linear_to_srgb(0.0), 0.0);
+        assert!((linear_to_srgb(1.0) - 1.0).abs() < 1e-6);
+        assert!((linear_to_srgb(0.18) - 0.4614).abs() < 1e-3);
+    }
+}
