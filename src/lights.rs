@@ -1,1 +1,716 @@
-//! lights: filled in by its work.
+//! Render-side lights: every emitter of a scene behind one index space, with light
+//! selection, incident-radiance sampling (`sample_li`), emission sampling (`sample_le`) and
+//! the densities that multiple importance sampling needs.
+//!
+//! Light indices: first every emitting triangle (in accelerator order), then
+//! `Scene::lights` in order. Conventions follow pbrt-v3 with two documented exceptions:
+//! - `power` is the flux that `sample_le` actually emits (so light tracing and VPL
+//!   generation stay consistent): for a spot light the exact integral of pbrt-v3's falloff
+//!   (pbrt-v3 uses an approximation), for an infinite light `pi r^2 * integral of L over the
+//!   sphere` (pbrt-v3 reports `pi r^2 * L_avg`, which ignores the solid angle).
+//! - `sample_li` returns `None` when the sample carries no radiance (back of a one-sided
+//!   emitter, outside a spot cone, zero pdf), so callers never see zero-pdf samples.
+
+use crate::accel::{Accel, Hit};
+use crate::geometry::{Frame, Mat4, Ray, Rgb, Vec2, Vec3};
+use crate::scene::textures::TexImage;
+use crate::scene::{Light, Scene};
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+/// How `choose` picks a light.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LightStrategy {
+    Uniform,
+    /// Proportional to the luminance of `power` (pbrt-v3's "power").
+    Power,
+}
+
+/// A sample of incident radiance at a point from one light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiSample {
+    pub li: Rgb,
+    /// Unit direction from the receiver toward the light.
+    pub wi: Vec3,
+    /// Solid-angle density of `wi` (1 for delta lights), excluding the choice pmf.
+    pub pdf: f32,
+    /// The sampled point on the light (for distant and infinite lights, a point far along `wi`).
+    pub p_light: Vec3,
+    /// Surface normal at `p_light` (zero for point and spot lights, `-wi` for distant and infinite).
+    pub n_light: Vec3,
+    /// Distance from the receiver to `p_light`; `f32::INFINITY` for distant and infinite
+    /// lights (a shadow ray then tests the whole half-line).
+    pub dist: f32,
+    /// Delta in direction or position (point, spot, distant): no MIS with BSDF sampling.
+    pub is_delta: bool,
+}
+
+/// A sampled emitted ray (light tracing, VPL generation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeSample {
+    /// Origin on the light, unit direction.
+    pub ray: Ray,
+    /// Normal at the origin; zero for delta-position lights (point, spot).
+    pub n: Vec3,
+    /// `Le * |cos| / (pdf_pos * pdf_dir * pmf)`: the flux the particle carries.
+    pub beta: Rgb,
+}
+
+pub fn luminance(c: Rgb) -> f32 {
+    // pbrt-v3's RGBSpectrum::y().
+    0.212671 * c.x + 0.715160 * c.y + 0.072169 * c.z
+}
+
+enum Kind {
+    /// An emitting triangle: its accelerator index and the radiance of its area light.
+    Tri { prim: u32, l: Rgb, two_sided: bool },
+    Point { pos: Vec3, intensity: Rgb },
+    Spot { pos: Vec3, frame: Frame, intensity: Rgb, cos_total: f32, cos_start: f32 },
+    Distant { w: Vec3, l: Rgb },
+    Infinite(Box<Infinite>),
+}
+
+struct Infinite {
+    radiance: Rgb,
+    map: Option<(Arc<TexImage>, Distribution2D)>,
+    light_to_world: Mat4,
+    world_to_light: Mat4,
+}
+
+/// All lights of a scene, built once per render.
+pub struct SceneLights<'a> {
+    accel: &'a dyn Accel,
+    kinds: Vec<Kind>,
+    power: Vec<Rgb>,
+    choose: Distribution1D,
+    /// Emitting triangles, sorted by prim: (prim, light index).
+    tri_lights: Vec<(u32, u32)>,
+    infinite: Vec<u32>,
+    /// Scene bounding sphere (distant and infinite lights).
+    center: Vec3,
+    radius: f32,
+}
+
+impl<'a> SceneLights<'a> {
+    pub fn new(scene: &Scene, accel: &'a dyn Accel, strategy: LightStrategy) -> Self {
+        let (center, radius) = if scene.bounds.is_empty() {
+            (Vec3::ZERO, 1.0)
+        } else {
+            let r = scene.bounds.diagonal().length() * 0.5;
+            (scene.bounds.center(), if r > 0.0 { r } else { 1.0 })
+        };
+        let mut kinds = Vec::new();
+        let mut tri_lights = Vec::new();
+        for prim in 0..accel.triangle_count() as u32 {
+            let t = accel.triangle(prim);
+            if let Some(al) = t.area_light.and_then(|i| scene.area_lights.get(i as usize)) {
+                if al.l.max_element() > 0.0 && t.area > 0.0 {
+                    tri_lights.push((prim, kinds.len() as u32));
+                    kinds.push(Kind::Tri { prim, l: al.l, two_sided: al.two_sided });
+                }
+            }
+        }
+        let mut infinite = Vec::new();
+        for light in &scene.lights {
+            let k = match light {
+                Light::Point { pos, intensity } => Kind::Point { pos: *pos, intensity: *intensity },
+                Light::Spot { pos, dir, intensity, cos_total_width, cos_falloff_start } => Kind::Spot {
+                    pos: *pos,
+                    frame: Frame::from_normal(dir.normalize_or(Vec3::Z)),
+                    intensity: *intensity,
+                    cos_total: *cos_total_width,
+                    cos_start: cos_falloff_start.max(*cos_total_width),
+                },
+                Light::Distant { dir_to_light, radiance } => {
+                    Kind::Distant { w: dir_to_light.normalize_or(Vec3::Z), l: *radiance }
+                }
+                Light::Infinite { radiance, map, light_to_world } => {
+                    infinite.push(kinds.len() as u32);
+                    let map = map.as_ref().filter(|m| m.width > 0 && m.height > 0).map(|m| {
+                        let (w, h) = (m.width as usize, m.height as usize);
+                        let mut f = Vec::with_capacity(w * h);
+                        for v in 0..h {
+                            let sin_theta = (PI * (v as f32 + 0.5) / h as f32).sin();
+                            for u in 0..w {
+                                f.push(luminance(m.texels[v * w + u]).max(0.0) * sin_theta);
+                            }
+                        }
+                        // Le is a bilinear lookup, so it can be non-zero in a texel whose own
+                        // value is zero; a small floor keeps the pdf positive wherever Le is.
+                        let avg = f.iter().map(|&x| x as f64).sum::<f64>() / f.len() as f64;
+                        let floor = (avg * 1e-3) as f32;
+                        for x in &mut f {
+                            *x += floor;
+                        }
+                        (m.clone(), Distribution2D::new(&f, w, h))
+                    });
+                    Kind::Infinite(Box::new(Infinite {
+                        radiance: *radiance,
+                        map,
+                        light_to_world: *light_to_world,
+                        world_to_light: light_to_world.inverse(),
+                    }))
+                }
+            };
+            kinds.push(k);
+        }
+        let mut me = SceneLights {
+            accel,
+            kinds,
+            power: Vec::new(),
+            choose: Distribution1D::new(&[]),
+            tri_lights,
+            infinite,
+            center,
+            radius,
+        };
+        me.power = (0..me.kinds.len() as u32).map(|i| me.compute_power(i)).collect();
+        let weights: Vec<f32> = match strategy {
+            LightStrategy::Uniform => vec![1.0; me.kinds.len()],
+            LightStrategy::Power => me.power.iter().map(|p| luminance(*p).max(0.0)).collect(),
+        };
+        me.choose = Distribution1D::new(&weights);
+        me
+    }
+
+    pub fn len(&self) -> usize {
+        self.kinds.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.kinds.is_empty()
+    }
+    /// Scene bounding sphere used by distant and infinite lights.
+    pub fn bounding_sphere(&self) -> (Vec3, f32) {
+        (self.center, self.radius)
+    }
+
+    /// Picks a light; `None` if the scene has none.
+    pub fn choose(&self, u: f32) -> Option<(u32, f32)> {
+        if self.kinds.is_empty() {
+            return None;
+        }
+        let (i, pmf, _) = self.choose.sample_discrete(u);
+        Some((i as u32, pmf))
+    }
+    pub fn choose_pmf(&self, light: u32) -> f32 {
+        if (light as usize) < self.kinds.len() { self.choose.discrete_pmf(light as usize) } else { 0.0 }
+    }
+    /// True for point, spot and distant lights.
+    pub fn is_delta(&self, light: u32) -> bool {
+        matches!(self.kinds[light as usize], Kind::Point { .. } | Kind::Spot { .. } | Kind::Distant { .. })
+    }
+    /// Total emitted flux (see the module notes).
+    pub fn power(&self, light: u32) -> Rgb {
+        self.power[light as usize]
+    }
+
+    fn compute_power(&self, light: u32) -> Rgb {
+        let r2 = self.radius * self.radius;
+        match &self.kinds[light as usize] {
+            Kind::Tri { prim, l, two_sided } => {
+                *l * self.accel.triangle(*prim).area * PI * if *two_sided { 2.0 } else { 1.0 }
+            }
+            Kind::Point { intensity, .. } => *intensity * 4.0 * PI,
+            Kind::Spot { intensity, cos_total, cos_start, .. } => {
+                // Exact integral of the falloff delta^4 over the cone.
+                *intensity * 2.0 * PI * ((1.0 - cos_start) + (cos_start - cos_total) / 5.0)
+            }
+            Kind::Distant { l, .. } => *l * PI * r2,
+            Kind::Infinite(inf) => {
+                let integral = match &inf.map {
+                    None => Rgb::ONE * 4.0 * PI,
+                    Some((img, _)) => {
+                        // Integral over the sphere of the texels (dOmega = 2 pi^2 sin(theta) du dv).
+                        let (w, h) = (img.width as usize, img.height as usize);
+                        let mut s = glam::DVec3::ZERO;
+                        for v in 0..h {
+                            let sin_t = (std::f64::consts::PI * (v as f64 + 0.5) / h as f64).sin();
+                            for u in 0..w {
+                                s += img.texels[v * w + u].as_dvec3() * sin_t;
+                            }
+                        }
+                        (s * (2.0 * std::f64::consts::PI * std::f64::consts::PI) / (w * h) as f64).as_vec3()
+                    }
+                };
+                inf.radiance * integral * PI * r2
+            }
+        }
+    }
+
+    /// Index of the light of an emitting triangle hit (`u32::MAX` if it is not one).
+    pub fn light_of_area_hit(&self, hit: &Hit) -> u32 {
+        match self.tri_lights.binary_search_by_key(&hit.prim, |&(p, _)| p) {
+            Ok(i) => self.tri_lights[i].1,
+            Err(_) => u32::MAX,
+        }
+    }
+
+    /// Radiance emitted by the surface at `hit` toward `wo` (unit, pointing away from the surface).
+    pub fn le_area(&self, hit: &Hit, wo: Vec3) -> Rgb {
+        let i = self.light_of_area_hit(hit);
+        if i == u32::MAX {
+            return Rgb::ZERO;
+        }
+        match &self.kinds[i as usize] {
+            Kind::Tri { l, two_sided, .. } if *two_sided || hit.ng.dot(wo) > 0.0 => *l,
+            _ => Rgb::ZERO,
+        }
+    }
+
+    /// Solid-angle density with which `sample_li` of the triangle hit at `hit` picks the
+    /// direction from `p_ref` to `hit.p` (excluding the choice pmf).
+    pub fn pdf_li_area(&self, p_ref: Vec3, hit: &Hit) -> f32 {
+        let i = self.light_of_area_hit(hit);
+        if i == u32::MAX {
+            return 0.0;
+        }
+        let Kind::Tri { prim, .. } = &self.kinds[i as usize] else { return 0.0 };
+        let area = self.accel.triangle(*prim).area;
+        let d = hit.p - p_ref;
+        let d2 = d.length_squared();
+        if d2 == 0.0 {
+            return 0.0;
+        }
+        let cos = hit.ng.dot(d).abs() / d2.sqrt();
+        if cos == 0.0 {
+            return 0.0;
+        }
+        d2 / (cos * area)
+    }
+
+    /// Radiance arriving along a ray that leaves the scene in direction `dir` (sum of infinite lights).
+    pub fn le_escape(&self, dir: Vec3) -> Rgb {
+        self.infinite.iter().map(|&i| self.infinite_le(i, dir)).sum()
+    }
+
+    /// Combined solid-angle density with which light selection plus `sample_li` pick `dir`
+    /// from the infinite lights: `sum_i choose_pmf(i) * pdf_i(dir)`. Unlike `pdf_li_area`
+    /// this INCLUDES the choice pmf (an escaped ray names no single light).
+    pub fn pdf_li_escape(&self, dir: Vec3) -> f32 {
+        self.infinite.iter().map(|&i| self.choose_pmf(i) * self.infinite_pdf(i, dir)).sum()
+    }
+
+    fn infinite_le(&self, light: u32, dir: Vec3) -> Rgb {
+        let Kind::Infinite(inf) = &self.kinds[light as usize] else { return Rgb::ZERO };
+        match &inf.map {
+            None => inf.radiance,
+            Some((img, _)) => {
+                let wl = inf.world_to_light.transform_vector3(dir).normalize_or_zero();
+                inf.radiance * bilerp(img, dir_to_uv(wl))
+            }
+        }
+    }
+
+    fn infinite_pdf(&self, light: u32, dir: Vec3) -> f32 {
+        let Kind::Infinite(inf) = &self.kinds[light as usize] else { return 0.0 };
+        match &inf.map {
+            None => 1.0 / (4.0 * PI),
+            Some((_, dist)) => {
+                let wl = inf.world_to_light.transform_vector3(dir).normalize_or_zero();
+                let uv = dir_to_uv(wl);
+                let sin_t = (uv.y * PI).sin();
+                if sin_t <= 0.0 { 0.0 } else { dist.pdf(uv) / (2.0 * PI * PI * sin_t) }
+            }
+        }
+    }
+
+    /// Samples a direction (infinite lights): returns (light-space uv, world dir, pdf).
+    fn infinite_sample_dir(&self, inf: &Infinite, u: Vec2) -> Option<(Vec3, f32)> {
+        match &inf.map {
+            None => Some((uniform_sphere(u), 1.0 / (4.0 * PI))),
+            Some((_, dist)) => {
+                let (uv, map_pdf) = dist.sample_continuous(u);
+                let (theta, phi) = (uv.y * PI, uv.x * 2.0 * PI);
+                let sin_t = theta.sin();
+                if sin_t <= 0.0 || map_pdf <= 0.0 {
+                    return None;
+                }
+                let wl = Vec3::new(sin_t * phi.cos(), sin_t * phi.sin(), theta.cos());
+                let w = inf.light_to_world.transform_vector3(wl).normalize_or_zero();
+                if w == Vec3::ZERO {
+                    return None;
+                }
+                Some((w, map_pdf / (2.0 * PI * PI * sin_t)))
+            }
+        }
+    }
+
+    /// Samples incident radiance at `p` from `light`.
+    pub fn sample_li(&self, light: u32, p: Vec3, u: Vec2) -> Option<LiSample> {
+        let s = match self.kinds.get(light as usize)? {
+            Kind::Tri { prim, l, two_sided } => {
+                let t = self.accel.triangle(*prim);
+                let (b0, b1) = uniform_triangle(u);
+                let b2 = 1.0 - b0 - b1;
+                let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
+                let n = tri_normal(&t, b0, b1, b2);
+                let d = pl - p;
+                let d2 = d.length_squared();
+                if !(d2 > 0.0) {
+                    return None;
+                }
+                let dist = d2.sqrt();
+                let wi = d / dist;
+                let cos_l = -n.dot(wi);
+                if cos_l == 0.0 || (!two_sided && cos_l < 0.0) {
+                    return None;
+                }
+                let pdf = d2 / (cos_l.abs() * t.area);
+                if !pdf.is_finite() {
+                    return None;
+                }
+                LiSample { li: *l, wi, pdf, p_light: pl, n_light: n, dist, is_delta: false }
+            }
+            Kind::Point { pos, intensity } => {
+                let d = *pos - p;
+                let d2 = d.length_squared();
+                if !(d2 > 0.0) {
+                    return None;
+                }
+                let dist = d2.sqrt();
+                LiSample { li: *intensity / d2, wi: d / dist, pdf: 1.0, p_light: *pos, n_light: Vec3::ZERO, dist, is_delta: true }
+            }
+            Kind::Spot { pos, frame, intensity, cos_total, cos_start } => {
+                let d = *pos - p;
+                let d2 = d.length_squared();
+                if !(d2 > 0.0) {
+                    return None;
+                }
+                let dist = d2.sqrt();
+                let wi = d / dist;
+                let f = spot_falloff(frame.n.dot(-wi), *cos_total, *cos_start);
+                if f == 0.0 {
+                    return None;
+                }
+                LiSample { li: *intensity * f / d2, wi, pdf: 1.0, p_light: *pos, n_light: Vec3::ZERO, dist, is_delta: true }
+            }
+            Kind::Distant { w, l } => LiSample {
+                li: *l,
+                wi: *w,
+                pdf: 1.0,
+                p_light: p + *w * (2.0 * self.radius + (p - self.center).length()),
+                n_light: -*w,
+                dist: f32::INFINITY,
+                is_delta: true,
+            },
+            Kind::Infinite(inf) => {
+                let (wi, pdf) = self.infinite_sample_dir(inf, u)?;
+                let li = self.infinite_le(light, wi);
+                if li.max_element() <= 0.0 {
+                    return None;
+                }
+                LiSample {
+                    li,
+                    wi,
+                    pdf,
+                    p_light: p + wi * (2.0 * self.radius + (p - self.center).length()),
+                    n_light: -wi,
+                    dist: f32::INFINITY,
+                    is_delta: false,
+                }
+            }
+        };
+        if s.li.max_element() <= 0.0 || !(s.pdf > 0.0) { None } else { Some(s) }
+    }
+
+    /// Samples an emitted ray: chooses a light with `u_choose`, a position with `u1`, a
+    /// direction with `u2`.
+    pub fn sample_le(&self, u_choose: f32, u1: Vec2, u2: Vec2) -> Option<LeSample> {
+        let (light, pmf) = self.choose(u_choose)?;
+        let s = match &self.kinds[light as usize] {
+            Kind::Tri { prim, l, two_sided } => {
+                let t = self.accel.triangle(*prim);
+                let (b0, b1) = uniform_triangle(u1);
+                let b2 = 1.0 - b0 - b1;
+                let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
+                let n = tri_normal(&t, b0, b1, b2);
+                let (mut u2, mut side, mut dir_factor) = (u2, 1.0, 1.0);
+                if *two_sided {
+                    // Pick a hemisphere with u2.x, then reuse it; the density halves.
+                    if u2.x < 0.5 {
+                        u2.x = (u2.x * 2.0).min(ONE_MINUS_EPS);
+                    } else {
+                        u2.x = ((u2.x - 0.5) * 2.0).min(ONE_MINUS_EPS);
+                        side = -1.0;
+                    }
+                    dir_factor = 2.0;
+                }
+                let ns = n * side;
+                let wl = cosine_hemisphere(u2);
+                let d = Frame::from_normal(ns).to_world(wl);
+                // Le cos / (pdf_pos pdf_dir) with pdf_pos = 1/A, pdf_dir = cos/(pi * dir_factor).
+                let beta = *l * (PI * t.area * dir_factor / pmf);
+                if !(wl.z > 0.0) {
+                    return None;
+                }
+                LeSample { ray: Ray::new(pl, d), n: ns, beta }
+            }
+            Kind::Point { pos, intensity } => {
+                LeSample { ray: Ray::new(*pos, uniform_sphere(u1)), n: Vec3::ZERO, beta: *intensity * (4.0 * PI / pmf) }
+            }
+            Kind::Spot { pos, frame, intensity, cos_total, cos_start } => {
+                let wl = uniform_cone(u1, *cos_total);
+                let pdf = 1.0 / (2.0 * PI * (1.0 - cos_total));
+                let f = spot_falloff(wl.z, *cos_total, *cos_start);
+                LeSample { ray: Ray::new(*pos, frame.to_world(wl)), n: Vec3::ZERO, beta: *intensity * (f / (pdf * pmf)) }
+            }
+            Kind::Distant { w, l } => {
+                let fr = Frame::from_normal(*w);
+                let dsk = concentric_disk(u1);
+                let o = self.center + (*w + fr.s * dsk.x + fr.t * dsk.y) * self.radius;
+                let area = PI * self.radius * self.radius;
+                LeSample { ray: Ray::new(o, -*w), n: -*w, beta: *l * (area / pmf) }
+            }
+            Kind::Infinite(inf) => {
+                let (wi, pdf_dir) = self.infinite_sample_dir(inf, u1)?;
+                let fr = Frame::from_normal(wi);
+                let dsk = concentric_disk(u2);
+                let o = self.center + (wi + fr.s * dsk.x + fr.t * dsk.y) * self.radius;
+                let area = PI * self.radius * self.radius;
+                let le = self.infinite_le(light, wi);
+                LeSample { ray: Ray::new(o, -wi), n: -wi, beta: le * (area / (pdf_dir * pmf)) }
+            }
+        };
+        if s.beta.max_element() <= 0.0 || !s.beta.is_finite() { None } else { Some(s) }
+    }
+}
+
+const ONE_MINUS_EPS: f32 = 1.0 - f32::EPSILON / 2.0;
+
+/// The emitting side of a triangle at barycentrics (b0, b1, b2): the geometric normal,
+/// turned toward the interpolated shading normal when the mesh has normals (pbrt-v3's
+/// Triangle::Sample).
+fn tri_normal(t: &crate::accel::TriangleData, b0: f32, b1: f32, b2: f32) -> Vec3 {
+    let mut n = t.ng;
+    if let Some(ns) = t.n {
+        let s = ns[0] * b0 + ns[1] * b1 + ns[2] * b2;
+        if s.dot(n) < 0.0 {
+            n = -n;
+        }
+    }
+    n
+}
+
+/// pbrt-v3's spot falloff: 0 outside the cone, 1 inside the inner cone, delta^4 between.
+fn spot_falloff(cos_theta: f32, cos_total: f32, cos_start: f32) -> f32 {
+    if cos_theta < cos_total {
+        0.0
+    } else if cos_theta >= cos_start {
+        1.0
+    } else {
+        let d = (cos_theta - cos_total) / (cos_start - cos_total);
+        (d * d) * (d * d)
+    }
+}
+
+/// pbrt-v3's (phi / 2pi, theta / pi) for a light-space unit direction.
+fn dir_to_uv(w: Vec3) -> Vec2 {
+    let theta = w.z.clamp(-1.0, 1.0).acos();
+    let mut phi = w.y.atan2(w.x);
+    if phi < 0.0 {
+        phi += 2.0 * PI;
+    }
+    Vec2::new(phi / (2.0 * PI), theta / PI)
+}
+
+/// Bilinear lookup with repeat wrapping (pbrt-v3's MIPMap level-0 lookup).
+fn bilerp(img: &TexImage, st: Vec2) -> Rgb {
+    let (w, h) = (img.width as i64, img.height as i64);
+    let x = st.x * w as f32 - 0.5;
+    let y = st.y * h as f32 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (dx, dy) = (x - x0, y - y0);
+    let texel = |xi: i64, yi: i64| -> Rgb {
+        let xi = xi.rem_euclid(w) as usize;
+        let yi = yi.rem_euclid(h) as usize;
+        img.texels[yi * w as usize + xi]
+    };
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    texel(xi, yi) * ((1.0 - dx) * (1.0 - dy))
+        + texel(xi + 1, yi) * (dx * (1.0 - dy))
+        + texel(xi, yi + 1) * ((1.0 - dx) * dy)
+        + texel(xi + 1, yi + 1) * (dx * dy)
+}
+
+// ---- warping (small private copies until the sampling module offers them) ----
+
+/// Uniform barycentrics (b0, b1) on a triangle (pbrt-v3's UniformSampleTriangle).
+pub(crate) fn uniform_triangle(u: Vec2) -> (f32, f32) {
+    let su0 = u.x.sqrt();
+    (1.0 - su0, u.y * su0)
+}
+
+pub(crate) fn uniform_sphere(u: Vec2) -> Vec3 {
+    let z = 1.0 - 2.0 * u.x;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = 2.0 * PI * u.y;
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+pub(crate) fn uniform_cone(u: Vec2, cos_max: f32) -> Vec3 {
+    let cos_t = (1.0 - u.x) + u.x * cos_max;
+    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+    let phi = u.y * 2.0 * PI;
+    Vec3::new(phi.cos() * sin_t, phi.sin() * sin_t, cos_t)
+}
+
+pub(crate) fn concentric_disk(u: Vec2) -> Vec2 {
+    let o = u * 2.0 - Vec2::ONE;
+    if o.x == 0.0 && o.y == 0.0 {
+        return Vec2::ZERO;
+    }
+    let (r, theta) = if o.x.abs() > o.y.abs() {
+        (o.x, PI / 4.0 * (o.y / o.x))
+    } else {
+        (o.y, PI / 2.0 - PI / 4.0 * (o.x / o.y))
+    };
+    Vec2::new(r * theta.cos(), r * theta.sin())
+}
+
+/// Cosine-weighted direction around +z (pdf cos/pi).
+pub(crate) fn cosine_hemisphere(u: Vec2) -> Vec3 {
+    let d = concentric_disk(u);
+    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
+    Vec3::new(d.x, d.y, z)
+}
+
+// ---- piecewise-constant distributions ----
+
+/// A piecewise-constant 1D distribution over `[0, 1)` with `n` cells (pbrt-v3's
+/// Distribution1D). The CDF is accumulated in f64 so that millions of cells (the
+/// triangles of a scene) keep their share. An all-zero function samples uniformly.
+#[derive(Clone, Debug)]
+pub struct Distribution1D {
+    func: Vec<f32>,
+    cdf: Vec<f64>,
+    func_int: f64,
+}
+
+impl Distribution1D {
+    pub fn new(f: &[f32]) -> Self {
+        let n = f.len();
+        let func: Vec<f32> = f.iter().map(|&x| if x.is_finite() && x > 0.0 { x } else { 0.0 }).collect();
+        let mut cdf = Vec::with_capacity(n + 1);
+        cdf.push(0.0f64);
+        let mut acc = 0.0f64;
+        for &x in &func {
+            acc += x as f64 / n as f64;
+            cdf.push(acc);
+        }
+        let func_int = acc;
+        if func_int > 0.0 {
+            for c in &mut cdf {
+                *c /= func_int;
+            }
+        } else {
+            for (i, c) in cdf.iter_mut().enumerate() {
+                *c = i as f64 / n.max(1) as f64;
+            }
+        }
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        Distribution1D { func, cdf, func_int }
+    }
+    pub fn count(&self) -> usize {
+        self.func.len()
+    }
+    /// Integral of the function over `[0, 1)`.
+    pub fn integral(&self) -> f64 {
+        self.func_int
+    }
+    fn find(&self, u: f64) -> usize {
+        // Last i with cdf[i] <= u; zero-width cells are never returned for u < 1.
+        let i = self.cdf.partition_point(|&c| c <= u);
+        i.saturating_sub(1).min(self.func.len().saturating_sub(1))
+    }
+    /// (cell, pmf, u remapped to `[0, 1)` within the cell).
+    pub fn sample_discrete(&self, u: f32) -> (usize, f32, f32) {
+        let i = self.find(u as f64);
+        let (c0, c1) = (self.cdf[i], self.cdf[i + 1]);
+        let w = c1 - c0;
+        let ur = if w > 0.0 { (((u as f64) - c0) / w).clamp(0.0, 1.0) as f32 } else { 0.0 };
+        (i, w as f32, ur.min(ONE_MINUS_EPS))
+    }
+    pub fn discrete_pmf(&self, i: usize) -> f32 {
+        (self.cdf[i + 1] - self.cdf[i]) as f32
+    }
+    /// (x in `[0, 1)`, density over `[0, 1)`, cell).
+    pub fn sample_continuous(&self, u: f32) -> (f32, f32, usize) {
+        let (i, pmf, ur) = self.sample_discrete(u);
+        let n = self.func.len() as f32;
+        let x = ((i as f32 + ur) / n).min(ONE_MINUS_EPS);
+        (x, pmf * n, i)
+    }
+    /// Density at `x` in `[0, 1)` (as `sample_continuous` returns it).
+    pub fn pdf(&self, x: f32) -> f32 {
+        let n = self.func.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let i = ((x * n as f32) as usize).min(n - 1);
+        self.discrete_pmf(i) * n as f32
+    }
+}
+
+/// A piecewise-constant 2D distribution over `[0, 1)^2` of a `w x h` row-major function
+/// (rows are v), sampled as a marginal over rows and a conditional within the row.
+#[derive(Clone, Debug)]
+pub struct Distribution2D {
+    rows: Vec<Distribution1D>,
+    marginal: Distribution1D,
+}
+
+impl Distribution2D {
+    pub fn new(f: &[f32], w: usize, h: usize) -> Self {
+        let rows: Vec<Distribution1D> = (0..h).map(|v| Distribution1D::new(&f[v * w..(v + 1) * w])).collect();
+        let marg: Vec<f32> = rows.iter().map(|r| r.integral() as f32).collect();
+        Distribution2D { marginal: Distribution1D::new(&marg), rows }
+    }
+    /// (uv, density over the unit square).
+    pub fn sample_continuous(&self, u: Vec2) -> (Vec2, f32) {
+        let (v, pv, row) = self.marginal.sample_continuous(u.y);
+        let (x, pu, _) = self.rows[row].sample_continuous(u.x);
+        (Vec2::new(x, v), pu * pv)
+    }
+    pub fn pdf(&self, uv: Vec2) -> f32 {
+        let h = self.rows.len();
+        if h == 0 {
+            return 0.0;
+        }
+        let v = ((uv.y * h as f32) as usize).min(h - 1);
+        self.marginal.pdf(uv.y) * self.rows[v].pdf(uv.x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distribution_pmf_matches_sampling() {
+        let d = Distribution1D::new(&[1.0, 0.0, 3.0, 0.0]);
+        assert_eq!(d.sample_discrete(0.0).0, 0);
+        assert_eq!(d.sample_discrete(0.2499).0, 0);
+        assert_eq!(d.sample_discrete(0.25).0, 2);
+        assert_eq!(d.sample_discrete(0.9999999).0, 2);
+        assert!((d.discrete_pmf(2) - 0.75).abs() < 1e-6);
+        assert_eq!(d.discrete_pmf(1), 0.0);
+        let (x, pdf, _) = d.sample_continuous(0.5);
+        assert!((d.pdf(x) - pdf).abs() < 1e-5);
+        let z = Distribution1D::new(&[0.0, 0.0]);
+        assert_eq!(z.sample_discrete(0.7).0, 1);
+        assert!((z.discrete_pmf(0) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn uv_mapping_round_trip() {
+        for &w in &[Vec3::new(0.3, -0.5, 0.81), Vec3::new(-0.9, 0.1, -0.2), Vec3::new(0.0, 0.7, 0.7)] {
+            let w = w.normalize();
+            let uv = dir_to_uv(w);
+            let (theta, phi) = (uv.y * PI, uv.x * 2.0 * PI);
+            let b = Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            assert!((b - w).length() < 1e-5);
+        }
+    }
+}
