@@ -373,7 +373,7 @@ impl ParamSet {
         self.params.push(Param { ty, name: name.to_string(), values, loc, used: AtomicBool::new(false) });
     }
 
-    pub fn iter(&self) -> impl Iterator<Item = &Param> {
+    pub fn iter(&self) -> impl DoubleEndedIterator<Item = &Param> {
         self.params.iter()
     }
 }
