@@ -417,7 +417,20 @@ impl<'a> SceneLights<'a> {
     /// direction with `u2`.
     pub fn sample_le(&self, u_choose: f32, u1: Vec2, u2: Vec2) -> Option<LeSample> {
         let (light, pmf) = self.choose(u_choose)?;
-        let s = match &self.kinds[light as usize] {
+        self.sample_le_from(light, pmf, u1, u2)
+    }
+
+    /// True for emitting triangles (Lambertian emitters).
+    pub fn is_area(&self, light: u32) -> bool {
+        matches!(self.kinds.get(light as usize), Some(Kind::Tri { .. }))
+    }
+
+    /// `sample_le` for a given light, chosen with probability `pmf` by the caller.
+    pub fn sample_le_from(&self, light: u32, pmf: f32, u1: Vec2, u2: Vec2) -> Option<LeSample> {
+        if !(pmf > 0.0) {
+            return None;
+        }
+        let s = match self.kinds.get(light as usize)? {
             Kind::Tri { prim, l, two_sided } => {
                 let t = self.accel.triangle(*prim);
                 let (b0, b1) = uniform_triangle(u1);

@@ -1,1 +1,311 @@
-//! vpl: filled in by its work.
+//! Virtual point lights as data: generation (`surface`, the paper's; `lighttrace`, Keller's
+//! instant radiosity), the virtual-spherical-light radius (k nearest neighbours), the
+//! evaluation shared by every VPL integrator ([`vsl`]) and a binary file format.
+//! This module knows nothing of integrators.
+//!
+//! # Power convention
+//! Every VPL is a Lambertian emitter whose stored `power` Φ (RGB, watts) is the flux it
+//! reflects (for emitter VPLs, emits) into its hemisphere around `normal`. Its radiant
+//! intensity toward a direction at angle θ from the normal is `Φ/π · cos θ`, so a diffuse
+//! receiver x (albedo ρx, normal nx) at distance d sees
+//! `L = ρx/π · Φ/π · cos θ_vpl · cos θ_x / d² · V`.
+//! For a surface sample with irradiance E, albedo ρ, drawn from N samples over a total area
+//! A_total, Φ = ρ · E · A_total / N; for a particle of flux β arriving at a surface, Φ = ρ · β.
+//!
+//! # Determinism
+//! Sample i draws its random numbers from a stream keyed by (seed, i) only, and work is cut
+//! in fixed-size chunks whose results are concatenated in order: the same seed gives the
+//! same VPLs, bit for bit, at any thread count.
+
+use crate::accel::{Accel, TriangleData};
+use crate::diag::{Error, Result};
+use crate::geometry::{Rgb, Vec2, Vec3};
+use crate::lights::SceneLights;
+use crate::scene::textures::{eval_rgb, TexCoord};
+use crate::scene::{Scene, TexRef};
+use std::io::{Read, Write};
+use std::path::Path;
+use std::time::Instant;
+
+pub mod knn;
+mod lighttrace;
+pub mod rng;
+mod surface;
+pub mod vsl;
+
+/// The largest VPL count accepted (memory bound: 40 bytes each).
+pub const MAX_VPLS: usize = 200_000_000;
+
+/// How VPLs are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VplMode {
+    /// Surfaces sampled uniformly by area; direct irradiance from every light at each.
+    Surface,
+    /// Particles traced from the lights, a VPL at each diffuse hit up to `max_depth`.
+    LightTrace,
+}
+
+impl VplMode {
+    pub fn parse(s: &str) -> Option<VplMode> {
+        match s {
+            "surface" => Some(VplMode::Surface),
+            "lighttrace" => Some(VplMode::LightTrace),
+            _ => None,
+        }
+    }
+}
+
+/// Generation parameters.
+#[derive(Clone, Debug)]
+pub struct VplParams {
+    pub mode: VplMode,
+    /// Surface mode: number of surface samples; lighttrace: number of light paths.
+    pub count: usize,
+    /// Lighttrace: the deepest bounce that deposits a VPL (1 = one-bounce indirect).
+    pub max_depth: u32,
+    /// Surface mode: light samples (each with one shadow ray) per surface sample.
+    pub light_samples: u32,
+    pub seed: u64,
+    /// k of the k-nearest-neighbour VSL radius (0: radius 0, point lights).
+    pub vsl_k: usize,
+    /// The VSL radius is `vsl_scale` times the distance to the k-th nearest VPL.
+    pub vsl_scale: f32,
+}
+
+impl Default for VplParams {
+    fn default() -> Self {
+        VplParams { mode: VplMode::Surface, count: 100_000, max_depth: 1, light_samples: 1, seed: 0, vsl_k: 8, vsl_scale: 1.0 }
+    }
+}
+
+/// Generation statistics.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct VplStats {
+    pub count: u64,
+    pub total_power: [f64; 3],
+    pub samples: u64,
+    pub shadow_rays: u64,
+    pub seconds_generate: f64,
+    pub seconds_radius: f64,
+}
+
+/// VPLs as a structure of arrays.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VplSet {
+    pub position: Vec<Vec3>,
+    /// Unit normal of the emitting side.
+    pub normal: Vec<Vec3>,
+    /// Φ of the module notes (RGB flux).
+    pub power: Vec<Rgb>,
+    /// VSL radius (0 = a point light).
+    pub radius: Vec<f32>,
+}
+
+/// One VPL while it is being built.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Vpl {
+    pub p: Vec3,
+    pub n: Vec3,
+    pub power: Rgb,
+}
+
+impl VplSet {
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+    pub fn total_power(&self) -> [f64; 3] {
+        let mut t = [0.0f64; 3];
+        for p in &self.power {
+            for c in 0..3 {
+                t[c] += p[c] as f64;
+            }
+        }
+        t
+    }
+    pub(crate) fn from_vpls(v: Vec<Vpl>) -> Self {
+        let mut s = VplSet {
+            position: Vec::with_capacity(v.len()),
+            normal: Vec::with_capacity(v.len()),
+            power: Vec::with_capacity(v.len()),
+            radius: vec![0.0; v.len()],
+        };
+        for x in v {
+            s.position.push(x.p);
+            s.normal.push(x.n);
+            s.power.push(x.power);
+        }
+        s
+    }
+    /// Appends another set (e.g. emitter VPLs after indirect ones).
+    pub fn extend(&mut self, o: &VplSet) {
+        self.position.extend_from_slice(&o.position);
+        self.normal.extend_from_slice(&o.normal);
+        self.power.extend_from_slice(&o.power);
+        self.radius.extend_from_slice(&o.radius);
+    }
+
+    /// Sets every radius to `scale` × the distance to the k-th nearest other VPL.
+    pub fn compute_radii(&mut self, k: usize, scale: f32) {
+        if k == 0 || self.position.len() < 2 {
+            self.radius.iter_mut().for_each(|r| *r = 0.0);
+            return;
+        }
+        let d = knn::kth_neighbour_distance(&self.position, k);
+        for (r, d) in self.radius.iter_mut().zip(d) {
+            *r = d * scale;
+        }
+    }
+
+    const MAGIC: &'static [u8; 8] = b"BCVPL01\n";
+
+    /// Writes the set: magic, u64 count, then positions, normals, powers (3 f32 each) and
+    /// radii (f32), little-endian.
+    pub fn write_to(&self, w: &mut impl Write) -> std::io::Result<()> {
+        w.write_all(Self::MAGIC)?;
+        w.write_all(&(self.len() as u64).to_le_bytes())?;
+        let mut buf = Vec::with_capacity(self.len() * 40);
+        for arr in [&self.position, &self.normal, &self.power] {
+            for v in arr.iter() {
+                for c in v.to_array() {
+                    buf.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+        }
+        for r in &self.radius {
+            buf.extend_from_slice(&r.to_le_bytes());
+        }
+        w.write_all(&buf)
+    }
+
+    /// Reads a set written by `write_to`; a wrong magic, a count beyond [`MAX_VPLS`], a
+    /// truncated file or non-finite values are errors.
+    pub fn read_from(r: &mut impl Read) -> Result<VplSet> {
+        let mut head = [0u8; 16];
+        r.read_exact(&mut head).map_err(|e| Error::new(format!("VPL file: cannot read header: {e}")))?;
+        if &head[..8] != Self::MAGIC {
+            return Err(Error::new("VPL file: not a bicluster VPL file (bad magic)"));
+        }
+        let n = u64::from_le_bytes(head[8..16].try_into().unwrap());
+        if n > MAX_VPLS as u64 {
+            return Err(Error::new(format!("VPL file: count {n} exceeds the limit {MAX_VPLS}")));
+        }
+        let n = n as usize;
+        let mut body = Vec::new();
+        // Read at most the expected size + 1 byte, so a lying header cannot make us allocate more.
+        r.take((n * 40 + 1) as u64).read_to_end(&mut body).map_err(|e| Error::new(format!("VPL file: {e}")))?;
+        if body.len() != n * 40 {
+            return Err(Error::new(format!("VPL file: expected {} bytes of data for {n} VPLs, found {}", n * 40, body.len())));
+        }
+        let f = |i: usize| f32::from_le_bytes(body[i * 4..i * 4 + 4].try_into().unwrap());
+        let v3 = |base: usize, i: usize| Vec3::new(f(base + 3 * i), f(base + 3 * i + 1), f(base + 3 * i + 2));
+        let s = VplSet {
+            position: (0..n).map(|i| v3(0, i)).collect(),
+            normal: (0..n).map(|i| v3(3 * n, i)).collect(),
+            power: (0..n).map(|i| v3(6 * n, i)).collect(),
+            radius: (0..n).map(|i| f(9 * n + i)).collect(),
+        };
+        let finite = s.position.iter().chain(&s.normal).chain(&s.power).all(|v| v.is_finite())
+            && s.radius.iter().all(|r| r.is_finite() && *r >= 0.0);
+        if !finite {
+            return Err(Error::new("VPL file: non-finite or negative values"));
+        }
+        Ok(s)
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let f = std::fs::File::create(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
+        let mut w = std::io::BufWriter::new(f);
+        self.write_to(&mut w).and_then(|_| w.flush()).map_err(|e| Error::new(format!("{}: {e}", path.display())))
+    }
+    pub fn load(path: &Path) -> Result<VplSet> {
+        let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
+        Self::read_from(&mut std::io::BufReader::new(f)).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
+    }
+}
+
+/// Generates the VPLs of `scene` (indirect light only: emission stays with direct lighting)
+/// and their VSL radii.
+pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams) -> Result<(VplSet, VplStats)> {
+    if p.count > MAX_VPLS {
+        return Err(Error::new(format!("nvpls {} exceeds the limit {MAX_VPLS}", p.count)));
+    }
+    let t0 = Instant::now();
+    let (vpls, rays) = match p.mode {
+        VplMode::Surface => surface::generate(scene, accel, lights, p),
+        VplMode::LightTrace => lighttrace::generate(scene, accel, lights, p),
+    };
+    let mut set = VplSet::from_vpls(vpls);
+    let seconds_generate = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    set.compute_radii(p.vsl_k, p.vsl_scale);
+    let stats = VplStats {
+        count: set.len() as u64,
+        total_power: set.total_power(),
+        samples: p.count as u64,
+        shadow_rays: rays,
+        seconds_generate,
+        seconds_radius: t1.elapsed().as_secs_f64(),
+    };
+    Ok((set, stats))
+}
+
+/// VPLs standing for the area lights themselves (the `direct=vpl` option): `count` points
+/// on the emitting triangles, chosen by power, each a Lambertian emitter of its share of the
+/// light's flux. Point, spot, distant and infinite lights are not representable as
+/// Lambertian VPLs and are left out (callers keep sampling them directly).
+pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
+    let area: Vec<u32> = (0..lights.len() as u32).filter(|&i| lights.is_area(i)).collect();
+    let w: Vec<f32> = area.iter().map(|&i| crate::lights::luminance(lights.power(i))).collect();
+    let dist = crate::lights::Distribution1D::new(&w);
+    if area.is_empty() || count == 0 {
+        return VplSet::default();
+    }
+    let v: Vec<Vpl> = rng::par_chunks_ordered(count, |i| {
+        let mut r = rng::Rng::new(seed ^ 0x5eed_e417, i as u64);
+        let (k, pmf, _) = dist.sample_discrete(r.f32());
+        let le = lights.sample_le_from(area[k], pmf, r.v2(), r.v2())?;
+        Some(Vpl { p: le.ray.o, n: le.n, power: le.beta / count as f32 })
+    });
+    let mut s = VplSet::from_vpls(v);
+    s.radius.iter_mut().for_each(|r| *r = 0.0);
+    s
+}
+
+/// The diffuse albedo of material `m` at a surface point (constant Kd needs no texture code).
+pub fn albedo(scene: &Scene, m: u32, uv: Vec2, p: Vec3) -> Rgb {
+    let Some(mat) = scene.materials.get(m as usize) else { return Rgb::ZERO };
+    if mat.black {
+        return Rgb::ZERO;
+    }
+    let kd = match mat.kd {
+        TexRef::Constant(c) => c,
+        r @ TexRef::Id(_) => eval_rgb(&scene.spectrum_textures, &scene.float_textures, &r, &TexCoord { uv, p }),
+    };
+    kd.clamp(Rgb::ZERO, Rgb::ONE)
+}
+
+/// True if the material can never reflect (black), so no VPL can live on it.
+pub(crate) fn is_black(scene: &Scene, m: u32) -> bool {
+    match scene.materials.get(m as usize) {
+        None => true,
+        Some(mat) => mat.black || matches!(mat.kd, TexRef::Constant(c) if c.max_element() <= 0.0),
+    }
+}
+
+/// Point, uv and shading normal (on the side of `ng`) of barycentrics (b0, b1).
+pub(crate) fn triangle_point(t: &TriangleData, b0: f32, b1: f32) -> (Vec3, Vec2, Vec3) {
+    let b2 = 1.0 - b0 - b1;
+    let p = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
+    let uv = t.uv[0] * b0 + t.uv[1] * b1 + t.uv[2] * b2;
+    let ns = match t.n {
+        Some(n) => {
+            let s = (n[0] * b0 + n[1] * b1 + n[2] * b2).normalize_or(t.ng);
+            if s.dot(t.ng) < 0.0 { -s } else { s }
+        }
+        None => t.ng,
+    };
+    (p, uv, ns)
+}
