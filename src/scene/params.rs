@@ -335,6 +335,18 @@ impl ParamSet {
         self.params.iter().rev().find(|p| p.name == name).is_some_and(|p| p.ty == ParamType::Texture)
     }
 
+    /// Marks the parameter `name` (any type) used: for parameters read and deliberately ignored.
+    pub fn mark_used(&self, name: &str) {
+        for p in self.params.iter().filter(|p| p.name == name) {
+            p.mark();
+        }
+    }
+
+    /// Whether a parameter `name` (any type) is present.
+    pub fn has(&self, name: &str) -> bool {
+        self.params.iter().any(|p| p.name == name)
+    }
+
     /// Marks every parameter used (for shapes whose parameters are consumed elsewhere).
     pub fn mark_all_used(&self) {
         for p in &self.params {
@@ -361,7 +373,7 @@ impl ParamSet {
         self.params.push(Param { ty, name: name.to_string(), values, loc, used: AtomicBool::new(false) });
     }
 
-    pub fn iter(&self) -> impl Iterator<Item = &Param> {
+    pub fn iter(&self) -> impl DoubleEndedIterator<Item = &Param> {
         self.params.iter()
     }
 }
