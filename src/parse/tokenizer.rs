@@ -304,29 +304,37 @@ pub enum Bare {
 }
 
 /// Classifies a bare token.
+#[inline]
 pub fn classify_bare(s: &str) -> Bare {
-    if let Some(v) = parse_number(s) {
-        return Bare::Number(v);
+    let first = s.as_bytes()[0];
+    if matches!(first, b'0'..=b'9' | b'+' | b'-' | b'.') {
+        if let Some(v) = parse_number(s) {
+            return Bare::Number(v);
+        }
+        return bad_number(s);
     }
     match s {
-        "true" => return Bare::Bool(true),
-        "false" => return Bare::Bool(false),
-        _ => {}
-    }
-    let unsigned = s.trim_start_matches(['+', '-']);
-    let lower = unsigned.to_ascii_lowercase();
-    if matches!(lower.as_str(), "nan" | "inf" | "infinity") {
-        return Bare::BadNumber(format!("`{}`: NaN and infinite values are not allowed", s));
-    }
-    match s.as_bytes()[0] {
-        b'0'..=b'9' | b'+' | b'-' | b'.' => {
-            if s.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
-                Bare::BadNumber(format!("`{}`: number out of range (overflows to infinity)", s))
-            } else {
-                Bare::BadNumber(format!("`{}`: invalid number", s))
-            }
-        }
+        "true" => Bare::Bool(true),
+        "false" => Bare::Bool(false),
+        _ if is_nan_or_inf(s) => bad_number(s),
         _ => Bare::Ident,
+    }
+}
+
+fn is_nan_or_inf(s: &str) -> bool {
+    let u = s.trim_start_matches(['+', '-']);
+    ["nan", "inf", "infinity"].iter().any(|w| u.eq_ignore_ascii_case(w))
+}
+
+/// Why a number-like token is not a finite number.
+#[cold]
+fn bad_number(s: &str) -> Bare {
+    if is_nan_or_inf(s) {
+        Bare::BadNumber(format!("`{}`: NaN and infinite values are not allowed", s))
+    } else if s.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+        Bare::BadNumber(format!("`{}`: number out of range (overflows to infinity)", s))
+    } else {
+        Bare::BadNumber(format!("`{}`: invalid number", s))
     }
 }
 

@@ -1,0 +1,133 @@
+//! Tokenizer and parser throughput on San Miguel's number-heavy text files
+//! (`sanmiguel/geometry/hojas_*-geom.pbrt`, about 10 MB), reported in bytes/s.
+//! Run: `cargo bench --bench tokenizer`.
+//!
+//! Each benchmark runs twice: in wall time (`wall/...`) and in this thread's CPU time
+//! (`cpu/...`). On a shared, oversubscribed machine the CPU-time figure is the one that
+//! says what the code costs; the wall-time one says what this run happened to get.
+
+use bicluster::diag::Diagnostics;
+use bicluster::parse::tokenizer::{classify_bare, Bare, TokenKind, Tokenizer};
+use bicluster::parse::{parse_str, ParseOptions};
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::hint::black_box;
+use std::path::Path;
+use std::sync::Arc;
+
+fn hojas_text() -> String {
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/sanmiguel/geometry"));
+    let mut names: Vec<_> = std::fs::read_dir(dir)
+        .expect("sanmiguel geometry dir")
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            let n = p.file_name().unwrap().to_string_lossy();
+            n.starts_with("hojas_") && n.ends_with("-geom.pbrt")
+        })
+        .collect();
+    names.sort();
+    let mut text = String::new();
+    for n in names {
+        text += &std::fs::read_to_string(n).unwrap();
+        text.push('\n');
+    }
+    text
+}
+
+/// CPU time of the calling thread, in nanoseconds (criterion runs a routine on one thread).
+struct ThreadCpu;
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(r, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+static WALL: WallTime = WallTime;
+
+impl Measurement for ThreadCpu {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, i: u64) -> u64 {
+        thread_cpu_ns() - i
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    // Values are nanoseconds, as wall time's are: reuse its formatting (ms, MiB/s).
+    fn formatter(&self) -> &dyn ValueFormatter {
+        WALL.formatter()
+    }
+}
+
+fn bench_wall(c: &mut Criterion) {
+    bench(c, "wall")
+}
+
+fn bench_cpu(c: &mut Criterion<ThreadCpu>) {
+    bench(c, "cpu")
+}
+
+fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
+    let text = hojas_text();
+    let file: Arc<str> = Arc::from("hojas.pbrt");
+    let mut g = c.benchmark_group(format!("{}/sanmiguel-hojas", clock));
+    g.throughput(Throughput::Bytes(text.len() as u64));
+    g.sample_size(20);
+
+    // Token boundaries, string decoding and line tracking only.
+    g.bench_function("tokenize", |b| {
+        b.iter(|| {
+            let mut t = Tokenizer::new(black_box(&text), file.clone());
+            let mut n = 0usize;
+            while let Some(tok) = t.next_token().unwrap() {
+                n += tok.text.len();
+            }
+            n
+        })
+    });
+
+    // Plus converting every bare token to a number/bool/identifier: the tokenizer's real work.
+    g.bench_function("tokenize+numbers", |b| {
+        b.iter(|| {
+            let mut t = Tokenizer::new(black_box(&text), file.clone());
+            let mut sum = 0.0f64;
+            while let Some(tok) = t.next_token().unwrap() {
+                if tok.kind == TokenKind::Bare {
+                    if let Bare::Number(v) = classify_bare(&tok.text) {
+                        sum += v;
+                    }
+                }
+            }
+            sum
+        })
+    });
+
+    // Whole directives with parameter lists and locations.
+    g.bench_function("parse", |b| {
+        b.iter(|| {
+            let mut d = Diagnostics::new(true);
+            parse_str(black_box(&text), "hojas.pbrt", Path::new("."), &ParseOptions::default(), &mut d).unwrap().len()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(wall, bench_wall);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = bench_cpu
+}
+criterion_main!(wall, cpu);
