@@ -339,6 +339,10 @@ impl<'o> Ctx<'o> {
         };
         let p = Path::new(file);
         let path = if p.is_absolute() {
+            // Regular files only: a device such as /dev/zero would read without end.
+            if !p.is_file() {
+                return Err(at(format!("cannot find Include file \"{}\" (or it is not a regular file)", file)));
+            }
             p.to_path_buf()
         } else {
             let main = self.main_dir.join(p);
