@@ -156,6 +156,11 @@ impl<'a> Src<'a> {
     }
     /// The next token if it is a bare number, with a located error for a bad number.
     fn number(&mut self) -> Result<Option<f64>> {
+        if self.peeked.is_none() {
+            if let Some(v) = self.tk.try_number() {
+                return Ok(Some(v));
+            }
+        }
         let Some(t) = self.peek()? else { return Ok(None) };
         if t.kind != TokenKind::Bare {
             return Ok(None);
@@ -213,21 +218,9 @@ impl<'o> Ctx<'o> {
                     return Err(s.err(pos, format!("unexpected '{}': expected a directive", tok.text)));
                 }
             }
-            match classify_bare(&tok.text) {
-                Bare::Ident => {}
-                Bare::BadNumber(m) => return Err(s.err(pos, m)),
-                Bare::Number(_) => {
-                    let msg = match last_fixed {
-                        Some((name, n)) => format!("unexpected number `{}`: {} takes exactly {} numbers", tok.text, name, n),
-                        None => format!("unexpected number `{}`: expected a directive", tok.text),
-                    };
-                    return Err(s.err(pos, msg));
-                }
-                Bare::Bool(_) => return Err(s.err(pos, format!("unexpected `{}`: expected a directive", tok.text))),
-            }
             let name: &str = &tok.text;
             let loc = s.loc(pos);
-            last_fixed = None;
+            let prev_fixed = last_fixed.take();
             let kind = match name {
                 "AttributeBegin" => DirectiveKind::AttributeBegin,
                 "AttributeEnd" => DirectiveKind::AttributeEnd,
@@ -316,6 +309,19 @@ impl<'o> Ctx<'o> {
                         DirectiveKind::Entity { directive, type_name, params: params(&mut s)? }
                     }
                     None => {
+                        // Known names are matched first: only strays get classified.
+                        match classify_bare(name) {
+                            Bare::Ident => {}
+                            Bare::BadNumber(m) => return Err(s.err(pos, m)),
+                            Bare::Number(_) => {
+                                let msg = match prev_fixed {
+                                    Some((d, n)) => format!("unexpected number `{}`: {} takes exactly {} numbers", name, d, n),
+                                    None => format!("unexpected number `{}`: expected a directive", name),
+                                };
+                                return Err(s.err(pos, msg));
+                            }
+                            Bare::Bool(_) => return Err(s.err(pos, format!("unexpected `{}`: expected a directive", name))),
+                        }
                         self.diags.warn(Some(&loc), format!("unknown directive `{}`", name))?;
                         skip_arguments(&mut s)?;
                         continue;
@@ -477,6 +483,18 @@ fn params(s: &mut Src) -> Result<Vec<RawParam>> {
             Some(v) if v.kind == TokenKind::Open => {
                 let open = v.pos;
                 loop {
+                    // Number lists dominate real scenes: take them without building tokens.
+                    if let Acc::Empty | Acc::Num(_) = acc {
+                        if s.peeked.is_none() {
+                            if let Some(x) = s.tk.try_number() {
+                                match &mut acc {
+                                    Acc::Num(v) => v.push(x),
+                                    _ => acc = Acc::Num(vec![x]),
+                                }
+                                continue;
+                            }
+                        }
+                    }
                     match s.next()? {
                         None => return Err(s.err(open, format!("unterminated '[' in the values of \"{}\"", decl.text))),
                         Some(v) if v.kind == TokenKind::Close => break,

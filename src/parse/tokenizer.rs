@@ -174,6 +174,26 @@ impl<'a> Tokenizer<'a> {
         }
     }
 
+    /// Fast path for number lists: when the next token is a bare token that is a finite
+    /// number, consumes it and returns its value, without building a [`Token`]. Anything
+    /// else (including a malformed number) is left for [`Self::next_token`] to report.
+    #[inline]
+    pub fn try_number(&mut self) -> Option<f64> {
+        self.skip_space();
+        let bytes = self.text.as_bytes();
+        if !matches!(bytes.get(self.pos), Some(b'0'..=b'9' | b'+' | b'-' | b'.')) {
+            return None;
+        }
+        let rest = &bytes[self.pos..];
+        let len = match bare(rest) {
+            Ok((_, tok)) => tok.len(),
+            Err(_) => return None,
+        };
+        let v = parse_number(&self.text[self.pos..self.pos + len])?;
+        self.pos += len;
+        Some(v)
+    }
+
     fn string(&mut self, open: Pos) -> Result<Token<'a>> {
         let bytes = self.text.as_bytes();
         let start = self.pos + 1;
