@@ -174,6 +174,26 @@ impl<'a> Tokenizer<'a> {
         }
     }
 
+    /// Fast path for number lists: when the next token is a bare token that is a finite
+    /// number, consumes it and returns its value, without building a [`Token`]. Anything
+    /// else (including a malformed number) is left for [`Self::next_token`] to report.
+    #[inline]
+    pub fn try_number(&mut self) -> Option<f64> {
+        self.skip_space();
+        let bytes = self.text.as_bytes();
+        if !matches!(bytes.get(self.pos), Some(b'0'..=b'9' | b'+' | b'-' | b'.')) {
+            return None;
+        }
+        let rest = &bytes[self.pos..];
+        let len = match bare(rest) {
+            Ok((_, tok)) => tok.len(),
+            Err(_) => return None,
+        };
+        let v = parse_number(&self.text[self.pos..self.pos + len])?;
+        self.pos += len;
+        Some(v)
+    }
+
     fn string(&mut self, open: Pos) -> Result<Token<'a>> {
         let bytes = self.text.as_bytes();
         let start = self.pos + 1;
@@ -304,29 +324,37 @@ pub enum Bare {
 }
 
 /// Classifies a bare token.
+#[inline]
 pub fn classify_bare(s: &str) -> Bare {
-    if let Some(v) = parse_number(s) {
-        return Bare::Number(v);
+    let first = s.as_bytes()[0];
+    if matches!(first, b'0'..=b'9' | b'+' | b'-' | b'.') {
+        if let Some(v) = parse_number(s) {
+            return Bare::Number(v);
+        }
+        return bad_number(s);
     }
     match s {
-        "true" => return Bare::Bool(true),
-        "false" => return Bare::Bool(false),
-        _ => {}
-    }
-    let unsigned = s.trim_start_matches(['+', '-']);
-    let lower = unsigned.to_ascii_lowercase();
-    if matches!(lower.as_str(), "nan" | "inf" | "infinity") {
-        return Bare::BadNumber(format!("`{}`: NaN and infinite values are not allowed", s));
-    }
-    match s.as_bytes()[0] {
-        b'0'..=b'9' | b'+' | b'-' | b'.' => {
-            if s.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
-                Bare::BadNumber(format!("`{}`: number out of range (overflows to infinity)", s))
-            } else {
-                Bare::BadNumber(format!("`{}`: invalid number", s))
-            }
-        }
+        "true" => Bare::Bool(true),
+        "false" => Bare::Bool(false),
+        _ if is_nan_or_inf(s) => bad_number(s),
         _ => Bare::Ident,
+    }
+}
+
+fn is_nan_or_inf(s: &str) -> bool {
+    let u = s.trim_start_matches(['+', '-']);
+    ["nan", "inf", "infinity"].iter().any(|w| u.eq_ignore_ascii_case(w))
+}
+
+/// Why a number-like token is not a finite number.
+#[cold]
+fn bad_number(s: &str) -> Bare {
+    if is_nan_or_inf(s) {
+        Bare::BadNumber(format!("`{}`: NaN and infinite values are not allowed", s))
+    } else if s.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+        Bare::BadNumber(format!("`{}`: number out of range (overflows to infinity)", s))
+    } else {
+        Bare::BadNumber(format!("`{}`: invalid number", s))
     }
 }
 
