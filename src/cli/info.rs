@@ -1,11 +1,65 @@
-//! `bicluster info`: filled in by its work.
+//! `bicluster info`: loads a scene (parse, build, BVH) and prints its counts, the warnings
+//! and the time and peak memory of each stage.
 
+use crate::accel::cwbvh::CwBvhAccel;
+use crate::accel::Accel;
 use crate::diag::Result;
+use crate::scene::{load_scene, LoadOptions, SceneCounts, StageTiming};
+use crate::stats::StageTimer;
+use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
-pub struct InfoArgs {}
+pub struct InfoArgs {
+    /// The pbrt-v3 scene file.
+    pub scene: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Turn warnings into errors.
+    #[arg(long)]
+    pub strict: bool,
+}
+
+#[derive(serde::Serialize)]
+struct InfoJson<'a> {
+    scene: String,
+    #[serde(flatten)]
+    counts: &'a SceneCounts,
+    warnings: Vec<String>,
+    timings: &'a [StageTiming],
+}
 
 pub fn run(args: InfoArgs) -> Result<i32> {
-    let _ = args;
-    Err(crate::diag::Error::new("`info` is not built yet"))
+    let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
+    let t = StageTimer::start("bvh");
+    let accel = CwBvhAccel::build(&scene);
+    let bvh_tris = accel.triangle_count();
+    scene.timings.push(t.finish());
+    drop(accel);
+    let warnings: Vec<String> = scene.warnings.iter().map(|w| w.to_string()).collect();
+    if args.json {
+        let j = InfoJson { scene: args.scene.display().to_string(), counts: &scene.counts, warnings, timings: &scene.timings };
+        println!("{}", serde_json::to_string(&j).map_err(|e| crate::diag::Error::new(e.to_string()))?);
+        return Ok(0);
+    }
+    for w in &warnings {
+        eprintln!("{}", w);
+    }
+    let c = &scene.counts;
+    println!("scene          {}", args.scene.display());
+    println!("mesh triangles {} (pbrt-v3's \"Triangles per triangle mesh\")", c.mesh_triangles);
+    println!("triangles      {} in the BVH ({} degenerate dropped)", bvh_tris, c.degenerate_triangles);
+    println!("meshes         {}", c.meshes);
+    println!("objects        {} ({} instances)", c.objects, c.instances);
+    println!("lights         {} ({} area lights)", c.lights, scene.area_lights.len());
+    println!("materials      {}", c.materials);
+    println!("textures       {}", c.textures);
+    println!("warnings       {}", warnings.len());
+    let mut total = 0.0;
+    for t in &scene.timings {
+        total += t.seconds;
+        println!("stage {:<8} {:>8.3} s   peak {:>8.1} MiB", t.stage, t.seconds, t.peak_rss_bytes as f64 / (1024.0 * 1024.0));
+    }
+    println!("total          {:>8.3} s", total);
+    Ok(0)
 }

@@ -190,7 +190,7 @@ fn make_mix(
             diags.warn(Some(loc), format!("mix: couldn't find texture \"{}\" for \"amount\"", tex))?;
             TexRef::Constant(0.5)
         }
-    } else if params.iter().rev().find(|p| p.name == "amount").is_some_and(|p| p.ty == super::params::ParamType::Float) {
+    } else if params.iter().find(|p| p.name == "amount").is_some_and(|p| p.ty == super::params::ParamType::Float) {
         TexRef::Constant(params.float("amount", 0.5)?)
     } else {
         match spectrum_param_opt(params, "amount", named, env.base_dir, diags)? {

@@ -371,7 +371,7 @@ pub fn float_param_opt(
         if let Some(&id) = named.float.get(&tex) {
             return Ok(Some(TexRef::Id(id)));
         }
-        let loc = params.iter().rev().find(|p| p.name == name).map(|p| p.loc.clone());
+        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
         diags.warn(loc.as_ref(), format!("couldn't find float texture named \"{}\" for parameter \"{}\"", tex, name))?;
         return Ok(None);
     }
@@ -403,7 +403,7 @@ pub fn spectrum_param_opt(
         if let Some(&id) = named.spectrum.get(&tex) {
             return Ok(Some(TexRef::Id(id)));
         }
-        let loc = params.iter().rev().find(|p| p.name == name).map(|p| p.loc.clone());
+        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
         diags.warn(loc.as_ref(), format!("couldn't find spectrum texture named \"{}\" for parameter \"{}\"", tex, name))?;
         return Ok(None);
     }
