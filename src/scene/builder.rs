@@ -126,6 +126,8 @@ struct Builder {
     instances: Vec<(usize, Mat4)>,
     /// Directory of each source file (for the second search directory), by file name.
     file_dirs: HashMap<Arc<str>, PathBuf>,
+    /// Location of the last directive (end-of-input messages point there).
+    last_loc: Option<FileLoc>,
 }
 
 fn mat_from_pbrt(m: &[f64; 16]) -> Mat4 {
@@ -236,6 +238,7 @@ impl Builder {
             current_object: None,
             instances: Vec::new(),
             file_dirs: HashMap::new(),
+            last_loc: None,
         }
     }
 
@@ -286,6 +289,7 @@ impl Builder {
 
     fn directive(&mut self, d: Directive) -> Result<()> {
         let loc = d.loc;
+        self.last_loc = Some(loc.clone());
         if self.block == Block::AfterWorld {
             return self.warn(&loc, format!("{} after WorldEnd: ignored", directive_name(&d.kind)));
         }
@@ -598,12 +602,12 @@ impl Builder {
     }
 
     fn finish(mut self) -> Result<Scene> {
-        let end_loc = self.jobs.last().map(|j| j.ctx.loc.clone());
+        let end_loc = self.last_loc.clone();
         match self.block {
             Block::Options => self.diags.warn(end_loc.as_ref(), "no WorldBegin: the scene is empty")?,
             Block::World => {
                 self.diags.warn(end_loc.as_ref(), "missing WorldEnd")?;
-                if let Some(l) = end_loc.clone() {
+                if let Some(l) = end_loc {
                     self.close_world(&l)?;
                 }
             }
