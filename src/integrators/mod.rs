@@ -1,1 +1,304 @@
-//! integrators: filled in by its work.
+//! Integrators: one static registry of `{name, description, parameters, create}`, the render
+//! context every integrator receives, and the tiled camera-sample driver that per-sample
+//! integrators (path, direct) share.
+//!
+//! Two kinds of integrator fit the one [`Integrator`] trait:
+//! - *per camera sample* (`path`, `direct`): `render` calls [`render_camera_samples`] with a
+//!   closure computing the radiance of one camera ray; the driver does tiles, threads,
+//!   sampler positioning, filtering, progress and ray counts.
+//! - *whole image* (`vpl`, later `pbgi`, `bidir`): `render` runs its own stages (generate
+//!   VPLs, shade the shading points, ...) and writes the film with [`Film::add_samples`] or
+//!   [`Film::add_pixel_splat`] in a deterministic order, timing each stage into
+//!   `RenderStats::stages`.
+//!
+//! To add an integrator: write `integrators/<name>.rs` with a `pub static INFO: IntegratorInfo`
+//! (parameter table at the top of the file) and add `&<name>::INFO` to [`REGISTRY`].
+
+pub mod direct;
+pub mod path;
+pub mod surface;
+
+use crate::accel::Accel;
+use crate::camera::{Camera, CameraSample};
+use crate::diag::{Diagnostics, Error, FileLoc, Result};
+use crate::film::{Bounds2i, Film, FilmTile};
+use crate::geometry::{Ray, Rgb, Vec2};
+use crate::parse::ParamValues;
+use crate::sampling::{Sampler, SamplerSettings};
+use crate::scene::params::ParamType;
+use crate::scene::{ParamSet, Scene};
+use crate::stats::{Progress, RayCounts, RenderStats};
+use rayon::prelude::*;
+
+/// One documented integrator parameter. `ty` is the scene-file type word
+/// (`integer`, `float`, `bool`, `string`); `default` is shown by `bicluster integrators`.
+#[derive(Clone, Copy, Debug)]
+pub struct ParamDoc {
+    pub name: &'static str,
+    pub ty: &'static str,
+    pub default: &'static str,
+    pub doc: &'static str,
+}
+
+/// Creates an integrator from its parameters (scene file + `--set`). Look parameters up in
+/// `params` (which marks them used); the caller reports the unused ones.
+pub type CreateFn = fn(&ParamSet, &mut Diagnostics) -> Result<Box<dyn Integrator>>;
+
+#[derive(Clone, Copy)]
+pub struct IntegratorInfo {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub params: &'static [ParamDoc],
+    pub create: CreateFn,
+}
+
+/// Every integrator bicluster has.
+pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO];
+
+/// pbrt-v3 integrator names with no bicluster counterpart, and what renders in their place.
+pub static STAND_INS: &[(&str, &str)] = &[
+    ("bdpt", "path"),
+    ("mlt", "path"),
+    ("sppm", "path"),
+    ("volpath", "path"),
+    ("whitted", "path"),
+    ("ambientocclusion", "path"),
+];
+
+pub fn lookup(name: &str) -> Result<&'static IntegratorInfo> {
+    REGISTRY.iter().copied().find(|i| i.name == name).ok_or_else(|| {
+        let names: Vec<&str> = REGISTRY.iter().map(|i| i.name).collect();
+        Error::new(format!("unknown integrator \"{}\" (available: {})", name, names.join(", ")))
+    })
+}
+
+/// Maps the scene file's Integrator name to a registry name (pbrt-v3's `directlighting` is
+/// `direct`; integrators bicluster lacks are stood in for by `path`, with a warning).
+pub fn from_scene_name(name: &str, loc: Option<&FileLoc>, diags: &mut Diagnostics) -> Result<&'static str> {
+    if name == "directlighting" {
+        return Ok("direct");
+    }
+    if let Some(i) = REGISTRY.iter().find(|i| i.name == name) {
+        return Ok(i.name);
+    }
+    if let Some((_, to)) = STAND_INS.iter().find(|(from, _)| *from == name) {
+        diags.warn(
+            loc,
+            format!(
+                "integrator \"{}\" is not available: rendering with \"{}\" (Lambertian path tracing) instead",
+                name, to
+            ),
+        )?;
+        return Ok(to);
+    }
+    let names: Vec<&str> = REGISTRY.iter().map(|i| i.name).collect();
+    let msg = format!("unknown integrator \"{}\" (available: {}, directlighting)", name, names.join(", "));
+    Err(match loc {
+        Some(l) => Error::at(l, msg),
+        None => Error::new(msg),
+    })
+}
+
+/// Applies one `--set` override to `params`: `"TYPE NAME=VALUE"` (typed as in a scene
+/// file) or `"NAME=VALUE"` with the type taken from the integrator's parameter docs.
+/// Numbers may be separated by spaces or commas.
+pub fn apply_set(info: &IntegratorInfo, params: &mut ParamSet, arg: &str) -> Result<()> {
+    let bad = |m: String| Error::new(format!("--set \"{}\": {}", arg, m));
+    let (lhs, value) = arg.split_once('=').ok_or_else(|| bad("expected NAME=VALUE or \"TYPE NAME=VALUE\"".into()))?;
+    let lhs: Vec<&str> = lhs.split_whitespace().collect();
+    let known = || info.params.iter().map(|p| p.name).collect::<Vec<_>>().join(", ");
+    let (ty_word, name) = match lhs.as_slice() {
+        [name] => {
+            let doc = info
+                .params
+                .iter()
+                .find(|p| p.name == *name)
+                .ok_or_else(|| bad(format!("integrator \"{}\" has no parameter \"{}\" (known: {})", info.name, name, known())))?;
+            (doc.ty, *name)
+        }
+        [ty, name] => (*ty, *name),
+        _ => return Err(bad("expected NAME=VALUE or \"TYPE NAME=VALUE\"".into())),
+    };
+    let ty = ParamType::from_word(ty_word).ok_or_else(|| bad(format!("unknown parameter type \"{}\"", ty_word)))?;
+    let value = value.trim();
+    let values = match ty {
+        ParamType::String => ParamValues::Strings(vec![value.trim_matches('"').to_string()]),
+        ParamType::Bool => match value.trim_matches('"') {
+            "true" => ParamValues::Bools(vec![true]),
+            "false" => ParamValues::Bools(vec![false]),
+            v => return Err(bad(format!("\"{}\" is not a bool (true or false)", v))),
+        },
+        ParamType::Integer | ParamType::Float => {
+            let mut v = Vec::new();
+            for tok in value.split(|c: char| c == ',' || c.is_whitespace()).filter(|t| !t.is_empty()) {
+                let x: f64 = tok.parse().map_err(|_| bad(format!("\"{}\" is not a number", tok)))?;
+                if !x.is_finite() || (ty == ParamType::Integer && (x.fract() != 0.0 || x.abs() > i32::MAX as f64)) {
+                    return Err(bad(format!("\"{}\" is not a valid {}", tok, ty_word)));
+                }
+                v.push(x);
+            }
+            if v.is_empty() {
+                return Err(bad("no value".into()));
+            }
+            ParamValues::Numbers(v)
+        }
+        _ => return Err(bad(format!("type \"{}\" is not supported on the command line", ty_word))),
+    };
+    if let Some(doc) = info.params.iter().find(|p| p.name == name) {
+        if ParamType::from_word(doc.ty) != Some(ty) {
+            return Err(bad(format!("parameter \"{}\" of \"{}\" is a {}", name, info.name, doc.ty)));
+        }
+    }
+    params.set(ty, name, values, FileLoc::new("<command line>".into(), 1, 1));
+    Ok(())
+}
+
+/// Everything an integrator may use. The thread pool is installed by the caller
+/// (`rayon::ThreadPool::install`), so `rayon` calls inside `render` use `threads` workers.
+pub struct RenderContext<'a> {
+    pub scene: &'a Scene,
+    pub accel: &'a dyn Accel,
+    pub camera: &'a Camera,
+    pub sampler: SamplerSettings,
+    pub threads: usize,
+    pub progress: &'a Progress,
+}
+
+pub trait Integrator: Send + Sync {
+    /// Renders the crop window of `film`. Adds its rays, samples and any stage timings
+    /// ("preprocess", ...) to `stats`; the caller times the whole call as "render".
+    fn render(&self, ctx: &RenderContext, film: &mut Film, stats: &mut RenderStats) -> Result<()>;
+    /// Work units for the progress bar (default: camera samples of the crop's sample bounds).
+    fn progress_total(&self, ctx: &RenderContext, film: &Film) -> u64 {
+        film.sample_bounds().area() * ctx.sampler.spp as u64
+    }
+}
+
+/// Tile edge in pixels for the per-sample driver.
+pub const TILE_SIZE: i32 = 16;
+
+/// The per-sample driver: for every pixel of the film's sample bounds and every sample
+/// index, positions the sampler, draws the film (2D) and lens (2D) dimensions, generates
+/// the camera ray and adds `li(ray, sampler, counts)` through the filter. Tiles run in
+/// parallel and are merged in row-major order, so the image is identical for any thread
+/// count. Tiles are processed in batches to bound memory.
+pub fn render_camera_samples<F>(ctx: &RenderContext, film: &mut Film, stats: &mut RenderStats, li: F)
+where
+    F: Fn(&Ray, &mut Sampler, &mut RayCounts) -> Rgb + Sync,
+{
+    let tiles = film.sample_bounds().tiles(TILE_SIZE);
+    let spp = ctx.sampler.spp;
+    let filter = film.filter.clone();
+    let render_tile = |(tb, mut tile): (&Bounds2i, FilmTile)| -> (FilmTile, RayCounts) {
+        let mut sampler = Sampler::new(&ctx.sampler);
+        let mut counts = RayCounts::default();
+        for y in tb.min[1]..tb.max[1] {
+            for x in tb.min[0]..tb.max[0] {
+                for i in 0..spp {
+                    sampler.start_pixel_sample(x, y, i);
+                    let p_film = Vec2::new(x as f32, y as f32) + sampler.get_2d();
+                    let p_lens = sampler.get_2d();
+                    let ray = ctx.camera.generate_ray(&CameraSample { p_film, p_lens });
+                    counts.camera += 1;
+                    let l = li(&ray, &mut sampler, &mut counts);
+                    tile.add_sample(&filter, p_film, l, 1.0);
+                }
+            }
+            ctx.progress.inc(tb.width() as u64 * spp as u64);
+        }
+        (tile, counts)
+    };
+    // Enough tiles per batch to keep every worker busy, few enough to bound memory.
+    let batch = (ctx.threads.max(1) * 16).max(64);
+    let mut results: Vec<(FilmTile, RayCounts)> = Vec::new();
+    for chunk in tiles.chunks(batch) {
+        let fresh: Vec<FilmTile> = chunk.iter().map(|tb| film.tile(*tb)).collect();
+        chunk.par_iter().zip(fresh.into_par_iter()).map(render_tile).collect_into_vec(&mut results);
+        for (tile, counts) in results.drain(..) {
+            film.merge_tile(tile);
+            stats.rays.add(&counts);
+        }
+    }
+    stats.camera_samples += tiles.iter().map(|t| t.area()).sum::<u64>() * spp as u64;
+}
+
+/// Looks up `lightsamplestrategy` (pbrt-v3's values; `spatial`, pbrt-v3's path default,
+/// is served by `power`).
+pub fn light_strategy(params: &ParamSet, default: &str, diags: &mut Diagnostics) -> Result<crate::lights::LightStrategy> {
+    use crate::lights::LightStrategy;
+    let s = params.string("lightsamplestrategy", default)?;
+    match s.as_str() {
+        "uniform" => Ok(LightStrategy::Uniform),
+        "power" => Ok(LightStrategy::Power),
+        "spatial" => Ok(LightStrategy::Power),
+        other => {
+            diags.warn(params.loc.as_ref(), format!("lightsamplestrategy \"{}\" unknown: using \"power\"", other))?;
+            Ok(LightStrategy::Power)
+        }
+    }
+}
+
+/// A shadow ray from a surface point (offset along its geometric normal) to a light sample.
+#[inline]
+pub fn shadow_ray(p: crate::geometry::Vec3, ng: crate::geometry::Vec3, ls: &crate::lights::LiSample) -> Ray {
+    let o = crate::geometry::offset_ray_origin(p, ng, ls.wi);
+    if ls.dist.is_finite() {
+        // Stop just short of the light's surface so that the emitter does not occlude itself.
+        Ray::segment(o, ls.p_light - o, 1.0 - 1e-4)
+    } else {
+        Ray::new(o, ls.wi)
+    }
+}
+
+/// Integer parameter check shared by integrators.
+pub fn int_param_at_least(params: &ParamSet, name: &str, default: i32, min: i32) -> Result<i32> {
+    let v = params.int(name, default)?;
+    if v < min {
+        let p = params.iter().rev().find(|p| p.name == name);
+        let msg = format!("parameter \"{}\" must be at least {}, got {}", name, min, v);
+        return Err(match p {
+            Some(p) => Error::at(&p.loc, msg),
+            None => Error::new(msg),
+        });
+    }
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_names_map() {
+        let mut d = Diagnostics::new(false);
+        assert_eq!(from_scene_name("path", None, &mut d).unwrap(), "path");
+        assert_eq!(from_scene_name("directlighting", None, &mut d).unwrap(), "direct");
+        assert!(d.warnings.is_empty());
+        assert_eq!(from_scene_name("bdpt", None, &mut d).unwrap(), "path");
+        assert_eq!(d.warnings.len(), 1);
+        let e = from_scene_name("nope", None, &mut d).unwrap_err();
+        assert!(e.message.contains("path") && e.message.contains("direct"));
+        assert!(lookup("nope").unwrap_err().message.contains("available: path, direct"));
+    }
+
+    #[test]
+    fn set_overrides() {
+        let info = lookup("path").unwrap();
+        let mut ps = ParamSet::default();
+        apply_set(info, &mut ps, "maxdepth=2").unwrap();
+        assert_eq!(ps.int("maxdepth", 5).unwrap(), 2);
+        apply_set(info, &mut ps, "integer maxdepth=7").unwrap();
+        assert_eq!(ps.int("maxdepth", 5).unwrap(), 7);
+        apply_set(info, &mut ps, "rrthreshold=0.5").unwrap();
+        assert_eq!(ps.float("rrthreshold", 1.0).unwrap(), 0.5);
+        apply_set(info, &mut ps, "lightsamplestrategy=uniform").unwrap();
+        assert_eq!(ps.string("lightsamplestrategy", "").unwrap(), "uniform");
+        assert!(apply_set(info, &mut ps, "maxdepth=2.5").is_err());
+        assert!(apply_set(info, &mut ps, "float maxdepth=2").is_err());
+        assert!(apply_set(info, &mut ps, "bogus=1").is_err());
+        assert!(apply_set(info, &mut ps, "maxdepth").is_err());
+        // A typed parameter the docs do not list is accepted (and later reported unused).
+        apply_set(info, &mut ps, "float custom=1, 2").unwrap();
+        assert_eq!(ps.floats("custom").unwrap().unwrap(), &[1.0, 2.0]);
+    }
+}
