@@ -27,6 +27,7 @@ use std::io::{Read, Write};
 use std::path::Path;
 use std::time::Instant;
 
+pub mod brute;
 pub mod knn;
 mod lighttrace;
 pub mod rng;
