@@ -72,7 +72,56 @@ impl Measurement for ThreadCpu {
 }
 
 fn bench_wall(c: &mut Criterion) {
+    best_of_report();
     bench(c, "wall")
+}
+
+/// Best-of-N wall-time throughput: on a shared machine the fastest run is the one least
+/// disturbed by other processes, so it is the steadiest estimate of what the code costs.
+fn best_of_report() {
+    let text = hojas_text();
+    let file: Arc<str> = Arc::from("hojas.pbrt");
+    let mb = text.len() as f64 / 1e6;
+    let best = |f: &dyn Fn() -> usize| {
+        (0..30)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                black_box(f());
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let tok = best(&|| {
+        let mut t = Tokenizer::new(black_box(&text), file.clone());
+        let mut n = 0;
+        while let Some(tok) = t.next_token().unwrap() {
+            n += tok.text.len();
+        }
+        n
+    });
+    let num = best(&|| {
+        let mut t = Tokenizer::new(black_box(&text), file.clone());
+        let mut n = 0;
+        while let Some(tok) = t.next_token().unwrap() {
+            if tok.kind == TokenKind::Bare {
+                if let Bare::Number(v) = classify_bare(&tok.text) {
+                    n += (v != 0.0) as usize;
+                }
+            }
+        }
+        n
+    });
+    let parse = best(&|| {
+        let mut d = Diagnostics::new(true);
+        parse_str(black_box(&text), "hojas.pbrt", Path::new("."), &ParseOptions::default(), &mut d).unwrap().len()
+    });
+    eprintln!(
+        "best of 30 on {:.1} MB: tokenize {:.0} MB/s, tokenize+numbers {:.0} MB/s, parse {:.0} MB/s",
+        mb,
+        mb / tok,
+        mb / num,
+        mb / parse
+    );
 }
 
 fn bench_cpu(c: &mut Criterion<ThreadCpu>) {

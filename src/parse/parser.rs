@@ -7,9 +7,9 @@
 //! accepted as bool values, and numbers must be whole finite tokens (pbrt-v3's strtod takes
 //! prefixes and lets `inf`/`nan` through).
 
-use super::tokenizer::{classify_bare, Bare, Pos, Token, TokenKind, Tokenizer};
+use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
 use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam};
-use crate::diag::{excerpt_of, Diagnostics, Error, FileLoc, Result};
+use crate::diag::{Diagnostics, Error, FileLoc, Result};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -87,7 +87,14 @@ pub fn read_source(path: &Path) -> Result<String> {
         let col = valid[line_start..].chars().count() as u32 + 1;
         let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
         let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
-        match excerpt_of(&String::from_utf8_lossy(bytes), line, col) {
+        // Only a window around the bad byte is decoded for the excerpt.
+        let mut lo = good.saturating_sub(400).max(line_start);
+        while !valid.is_char_boundary(lo) {
+            lo += 1;
+        }
+        let hi = (good + 400).min(bytes.len());
+        let window = format!("{}{}", &valid[lo..], String::from_utf8_lossy(&bytes[good..hi]));
+        match excerpt_window(&window, 0, good - lo) {
             Some(ex) => err.with_excerpt(ex),
             None => err,
         }
@@ -300,7 +307,7 @@ impl<'o> Ctx<'o> {
                 }
                 "Include" => {
                     let file = string_arg(&mut s, pos, name, "file name")?;
-                    self.include(&file, &loc, file_dir, &s)?;
+                    self.include(&file, pos, &loc, file_dir, &s)?;
                     continue;
                 }
                 _ => match entity(name) {
@@ -335,10 +342,10 @@ impl<'o> Ctx<'o> {
 
     /// Follows an Include: pbrt-v3 resolves against the main file's directory; where no such
     /// file exists, the including file's directory is tried (pbrt-v4's rule).
-    fn include(&mut self, file: &str, loc: &FileLoc, file_dir: &Path, s: &Src) -> Result<()> {
+    fn include(&mut self, file: &str, pos: Pos, loc: &FileLoc, file_dir: &Path, s: &Src) -> Result<()> {
         let at = |msg: String| {
             let e = Error::at(loc, msg);
-            match excerpt_of(s.tk.text(), loc.line, loc.col) {
+            match s.tk.excerpt(pos) {
                 Some(ex) => e.with_excerpt(ex),
                 None => e,
             }

@@ -105,10 +105,15 @@ impl<'a> Tokenizer<'a> {
         c
     }
 
+    /// The excerpt (line and caret) at `p`, from the text at hand.
+    pub fn excerpt(&self, p: Pos) -> Option<String> {
+        excerpt_window(self.text, p.line_start, p.offset)
+    }
+
     /// A located error with the excerpt taken from the text at hand.
     pub fn error(&self, p: Pos, msg: impl Into<String>) -> Error {
         let loc = self.loc(p);
-        let ex = excerpt_of(self.text, loc.line, loc.col);
+        let ex = self.excerpt(p);
         let e = Error::at(&loc, msg);
         match ex {
             Some(ex) => e.with_excerpt(ex),
@@ -124,22 +129,25 @@ impl<'a> Tokenizer<'a> {
     #[inline]
     fn skip_space(&mut self) {
         let bytes = self.text.as_bytes();
-        loop {
-            match bytes.get(self.pos) {
-                Some(b' ' | b'\t' | b'\r') => self.pos += 1,
-                Some(b'\n') => {
-                    self.pos += 1;
-                    self.line = self.line.saturating_add(1);
-                    self.line_start = self.pos;
+        // Locals, so the loop keeps its state in registers.
+        let (mut pos, mut line, mut line_start) = (self.pos, self.line, self.line_start);
+        while let Some(&b) = bytes.get(pos) {
+            match b {
+                b' ' | b'\t' | b'\r' => pos += 1,
+                b'\n' => {
+                    pos += 1;
+                    line = line.saturating_add(1);
+                    line_start = pos;
                 }
-                Some(b'#') => {
-                    let rest = &bytes[self.pos..];
-                    let (after, _) = comment_body(rest).unwrap_or((&rest[rest.len()..], rest));
-                    self.pos = bytes.len() - after.len();
+                b'#' => {
+                    let rest = &bytes[pos..];
+                    let after = comment_body(rest).map_or(0, |(after, _)| after.len());
+                    pos = bytes.len() - after;
                 }
-                _ => return,
+                _ => break,
             }
         }
+        (self.pos, self.line, self.line_start) = (pos, line, line_start);
     }
 
     /// The next token, `None` at the end of the text.
@@ -245,6 +253,27 @@ impl<'a> Tokenizer<'a> {
             }
         }
     }
+}
+
+/// `diag::excerpt_of` applied to a window of a few hundred bytes around `offset` (on the line
+/// starting at `line_start`) rather than the whole line: the excerpt shows 80 characters
+/// either side, and a hostile multi-gigabyte line must not be copied to show them.
+pub fn excerpt_window(text: &str, line_start: usize, offset: usize) -> Option<String> {
+    const REACH: usize = 400; // > 80 characters of up to 4 bytes
+    let offset = offset.min(text.len());
+    let mut lo = offset.saturating_sub(REACH).max(line_start.min(offset));
+    while !text.is_char_boundary(lo) {
+        lo += 1;
+    }
+    let mut hi = (offset + REACH).min(text.len());
+    while !text.is_char_boundary(hi) {
+        hi -= 1;
+    }
+    let tail = &text[offset..hi];
+    let end = offset + tail.find('\n').unwrap_or(tail.len());
+    let window = text[lo..end].trim_end_matches('\r');
+    let col = text[lo..offset].chars().count() as u32 + 1;
+    excerpt_of(window, 1, col)
 }
 
 /// Powers of ten exactly representable as f64 (Clinger's fast path).
@@ -401,6 +430,16 @@ mod tests {
     fn columns_count_characters() {
         let v = toks("\"é\" x");
         assert_eq!(v[1].3, 5);
+    }
+
+    #[test]
+    fn windowed_excerpt_matches_whole_line() {
+        let line = format!("{}é{}", "x".repeat(1000), "y".repeat(1000));
+        let text = format!("a\n{}\r\nb", line);
+        for col in [1u32, 50, 999, 1001, 1002, 1500, 2001] {
+            let off = 2 + line.char_indices().nth(col as usize - 1).unwrap().0;
+            assert_eq!(excerpt_window(&text, 2, off), excerpt_of(&text, 2, col), "col {}", col);
+        }
     }
 
     #[test]
