@@ -193,6 +193,13 @@ impl<'a> Tokenizer<'a> {
             return None;
         }
         let rest = &bytes[self.pos..];
+        // Parse and delimit in one pass when the fast path applies.
+        if let Some((v, len)) = fast_decimal(rest) {
+            if rest.get(len).is_none_or(|&c| !is_bare_byte(c)) {
+                self.pos += len;
+                return Some(v);
+            }
+        }
         let len = match bare(rest) {
             Ok((_, tok)) => tok.len(),
             Err(_) => return None,
@@ -291,6 +298,25 @@ const POW10: [f64; 23] = [
 #[inline]
 pub fn parse_number(s: &str) -> Option<f64> {
     let b = s.as_bytes();
+    if let Some((v, len)) = fast_decimal(b) {
+        if len == b.len() {
+            return Some(v);
+        }
+    }
+    // Exponents, long mantissas, or junk: std decides. It also takes "inf"/"nan"/"infinity",
+    // which pbrt-v3 files must not contain, hence the alphabet check first.
+    if b.is_empty() || !b.iter().all(|c| matches!(c, b'0'..=b'9' | b'+' | b'-' | b'.' | b'e' | b'E')) {
+        return None;
+    }
+    let v: f64 = s.parse().ok()?;
+    v.is_finite().then_some(v)
+}
+
+/// Clinger's fast path over a prefix of `b`: `(value, length)` of a leading plain decimal
+/// (`[+-]digits[.digits]`) with at most 19 digits, below 2^53 and at most 22 fraction
+/// digits; `None` when the prefix is not one (the caller then takes the slow path).
+#[inline(always)]
+fn fast_decimal(b: &[u8]) -> Option<(f64, usize)> {
     let mut i = 0;
     let neg = match b.first()? {
         b'-' => {
@@ -306,10 +332,11 @@ pub fn parse_number(s: &str) -> Option<f64> {
     let mut mant: u64 = 0;
     let mut ndig = 0u32;
     while let Some(&c) = b.get(i) {
-        if !c.is_ascii_digit() {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
             break;
         }
-        mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+        mant = mant.wrapping_mul(10).wrapping_add(d as u64);
         ndig += 1;
         i += 1;
     }
@@ -317,28 +344,22 @@ pub fn parse_number(s: &str) -> Option<f64> {
     if b.get(i) == Some(&b'.') {
         i += 1;
         while let Some(&c) = b.get(i) {
-            if !c.is_ascii_digit() {
+            let d = c.wrapping_sub(b'0');
+            if d > 9 {
                 break;
             }
-            mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+            mant = mant.wrapping_mul(10).wrapping_add(d as u64);
             ndig += 1;
             frac += 1;
             i += 1;
         }
     }
-    if ndig == 0 {
+    if ndig == 0 || ndig > 19 || mant >= (1u64 << 53) || frac > 22 {
         return None;
     }
-    if i == b.len() && ndig <= 19 && mant < (1u64 << 53) && frac <= 22 {
-        let v = mant as f64 / POW10[frac as usize];
-        return Some(if neg { -v } else { v });
-    }
-    // Exponents, long mantissas, or junk: std decides (and rejects junk).
-    if i < b.len() && !matches!(b[i], b'e' | b'E') {
-        return None;
-    }
-    let v: f64 = s.parse().ok()?;
-    v.is_finite().then_some(v)
+    // Both operands are exact, so one correctly rounded division gives the nearest double.
+    let v = mant as f64 / POW10[frac as usize];
+    Some((if neg { -v } else { v }, i))
 }
 
 /// What a bare token is.
@@ -484,6 +505,22 @@ mod tests {
         for s in ["", "-", ".", "e5", "1.2.3", "1x", "nan", "inf", "-inf", "1e999", "0x10", "1e", "--1"] {
             assert_eq!(parse_number(s), None, "{}", s);
         }
+    }
+
+    #[test]
+    fn try_number_delimits_like_next_token() {
+        let mut t = Tokenizer::new(" 1.5]-2e3\n\"x\" 1.5abc .5", Arc::from("t"));
+        assert_eq!(t.try_number(), Some(1.5));
+        assert_eq!(t.try_number(), None);
+        assert_eq!(t.next_token().unwrap().unwrap().kind, TokenKind::Close);
+        assert_eq!(t.try_number(), Some(-2000.0));
+        assert_eq!(t.try_number(), None);
+        let s = t.next_token().unwrap().unwrap();
+        assert_eq!((s.kind, s.pos.line), (TokenKind::Str, 2));
+        assert_eq!(t.try_number(), None);
+        assert_eq!(t.next_token().unwrap().unwrap().text, "1.5abc");
+        assert_eq!(t.try_number(), Some(0.5));
+        assert_eq!(t.next_token().unwrap(), None);
     }
 
     #[test]
