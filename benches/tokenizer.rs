@@ -102,7 +102,12 @@ fn best_of_report() {
     let num = best(&|| {
         let mut t = Tokenizer::new(black_box(&text), file.clone());
         let mut n = 0;
-        while let Some(tok) = t.next_token().unwrap() {
+        loop {
+            if let Some(v) = t.try_number() {
+                n += (v != 0.0) as usize;
+                continue;
+            }
+            let Some(tok) = t.next_token().unwrap() else { break };
             if tok.kind == TokenKind::Bare {
                 if let Bare::Number(v) = classify_bare(&tok.text) {
                     n += (v != 0.0) as usize;
@@ -115,6 +120,21 @@ fn best_of_report() {
         let mut d = Diagnostics::new(true);
         parse_str(black_box(&text), "hojas.pbrt", Path::new("."), &ParseOptions::default(), &mut d).unwrap().len()
     });
+    // Whole main scenes through parse_file (reading, Includes, locations), best of 3.
+    let scenes = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes"));
+    for main in ["sanmiguel/sanmiguel-staged.pbrt", "conference/conference.pbrt", "room/room-path.pbrt"] {
+        let path = scenes.join(main);
+        let mut n = 0;
+        let secs = (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let mut d = Diagnostics::new(true);
+                n = bicluster::parse::parse_file(&path, &ParseOptions::default(), &mut d).unwrap().len();
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("parse_file {}: {} directives in {:.1} ms", main, n, secs * 1e3);
+    }
     eprintln!(
         "best of 30 on {:.1} MB: tokenize {:.0} MB/s, tokenize+numbers {:.0} MB/s, parse {:.0} MB/s",
         mb,
@@ -147,12 +167,18 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
         })
     });
 
-    // Plus converting every bare token to a number/bool/identifier: the tokenizer's real work.
+    // Plus converting every number to f64: the tokenizer's real work.
     g.bench_function("tokenize+numbers", |b| {
         b.iter(|| {
             let mut t = Tokenizer::new(black_box(&text), file.clone());
             let mut sum = 0.0f64;
-            while let Some(tok) = t.next_token().unwrap() {
+            loop {
+                // As the parser reads number lists: the fast path first, tokens otherwise.
+                if let Some(v) = t.try_number() {
+                    sum += v;
+                    continue;
+                }
+                let Some(tok) = t.next_token().unwrap() else { break };
                 if tok.kind == TokenKind::Bare {
                     if let Bare::Number(v) = classify_bare(&tok.text) {
                         sum += v;
