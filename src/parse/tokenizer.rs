@@ -105,10 +105,15 @@ impl<'a> Tokenizer<'a> {
         c
     }
 
+    /// The excerpt (line and caret) at `p`, from the text at hand.
+    pub fn excerpt(&self, p: Pos) -> Option<String> {
+        excerpt_window(self.text, p.line_start, p.offset)
+    }
+
     /// A located error with the excerpt taken from the text at hand.
     pub fn error(&self, p: Pos, msg: impl Into<String>) -> Error {
         let loc = self.loc(p);
-        let ex = excerpt_of(self.text, loc.line, loc.col);
+        let ex = self.excerpt(p);
         let e = Error::at(&loc, msg);
         match ex {
             Some(ex) => e.with_excerpt(ex),
@@ -124,22 +129,25 @@ impl<'a> Tokenizer<'a> {
     #[inline]
     fn skip_space(&mut self) {
         let bytes = self.text.as_bytes();
-        loop {
-            match bytes.get(self.pos) {
-                Some(b' ' | b'\t' | b'\r') => self.pos += 1,
-                Some(b'\n') => {
-                    self.pos += 1;
-                    self.line = self.line.saturating_add(1);
-                    self.line_start = self.pos;
+        // Locals, so the loop keeps its state in registers.
+        let (mut pos, mut line, mut line_start) = (self.pos, self.line, self.line_start);
+        while let Some(&b) = bytes.get(pos) {
+            match b {
+                b' ' | b'\t' | b'\r' => pos += 1,
+                b'\n' => {
+                    pos += 1;
+                    line = line.saturating_add(1);
+                    line_start = pos;
                 }
-                Some(b'#') => {
-                    let rest = &bytes[self.pos..];
-                    let (after, _) = comment_body(rest).unwrap_or((&rest[rest.len()..], rest));
-                    self.pos = bytes.len() - after.len();
+                b'#' => {
+                    let rest = &bytes[pos..];
+                    let after = comment_body(rest).map_or(0, |(after, _)| after.len());
+                    pos = bytes.len() - after;
                 }
-                _ => return,
+                _ => break,
             }
         }
+        (self.pos, self.line, self.line_start) = (pos, line, line_start);
     }
 
     /// The next token, `None` at the end of the text.
@@ -185,6 +193,13 @@ impl<'a> Tokenizer<'a> {
             return None;
         }
         let rest = &bytes[self.pos..];
+        // Parse and delimit in one pass when the fast path applies.
+        if let Some((v, len)) = fast_decimal(rest) {
+            if rest.get(len).is_none_or(|&c| !is_bare_byte(c)) {
+                self.pos += len;
+                return Some(v);
+            }
+        }
         let len = match bare(rest) {
             Ok((_, tok)) => tok.len(),
             Err(_) => return None,
@@ -247,6 +262,27 @@ impl<'a> Tokenizer<'a> {
     }
 }
 
+/// `diag::excerpt_of` applied to a window of a few hundred bytes around `offset` (on the line
+/// starting at `line_start`) rather than the whole line: the excerpt shows 80 characters
+/// either side, and a hostile multi-gigabyte line must not be copied to show them.
+pub fn excerpt_window(text: &str, line_start: usize, offset: usize) -> Option<String> {
+    const REACH: usize = 400; // > 80 characters of up to 4 bytes
+    let offset = offset.min(text.len());
+    let mut lo = offset.saturating_sub(REACH).max(line_start.min(offset));
+    while !text.is_char_boundary(lo) {
+        lo += 1;
+    }
+    let mut hi = (offset + REACH).min(text.len());
+    while !text.is_char_boundary(hi) {
+        hi -= 1;
+    }
+    let tail = &text[offset..hi];
+    let end = offset + tail.find('\n').unwrap_or(tail.len());
+    let window = text[lo..end].trim_end_matches('\r');
+    let col = text[lo..offset].chars().count() as u32 + 1;
+    excerpt_of(window, 1, col)
+}
+
 /// Powers of ten exactly representable as f64 (Clinger's fast path).
 const POW10: [f64; 23] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18,
@@ -262,6 +298,25 @@ const POW10: [f64; 23] = [
 #[inline]
 pub fn parse_number(s: &str) -> Option<f64> {
     let b = s.as_bytes();
+    if let Some((v, len)) = fast_decimal(b) {
+        if len == b.len() {
+            return Some(v);
+        }
+    }
+    // Exponents, long mantissas, or junk: std decides. It also takes "inf"/"nan"/"infinity",
+    // which pbrt-v3 files must not contain, hence the alphabet check first.
+    if b.is_empty() || !b.iter().all(|c| matches!(c, b'0'..=b'9' | b'+' | b'-' | b'.' | b'e' | b'E')) {
+        return None;
+    }
+    let v: f64 = s.parse().ok()?;
+    v.is_finite().then_some(v)
+}
+
+/// Clinger's fast path over a prefix of `b`: `(value, length)` of a leading plain decimal
+/// (`[+-]digits[.digits]`) with at most 19 digits, below 2^53 and at most 22 fraction
+/// digits; `None` when the prefix is not one (the caller then takes the slow path).
+#[inline(always)]
+fn fast_decimal(b: &[u8]) -> Option<(f64, usize)> {
     let mut i = 0;
     let neg = match b.first()? {
         b'-' => {
@@ -277,10 +332,11 @@ pub fn parse_number(s: &str) -> Option<f64> {
     let mut mant: u64 = 0;
     let mut ndig = 0u32;
     while let Some(&c) = b.get(i) {
-        if !c.is_ascii_digit() {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
             break;
         }
-        mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+        mant = mant.wrapping_mul(10).wrapping_add(d as u64);
         ndig += 1;
         i += 1;
     }
@@ -288,28 +344,22 @@ pub fn parse_number(s: &str) -> Option<f64> {
     if b.get(i) == Some(&b'.') {
         i += 1;
         while let Some(&c) = b.get(i) {
-            if !c.is_ascii_digit() {
+            let d = c.wrapping_sub(b'0');
+            if d > 9 {
                 break;
             }
-            mant = mant.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+            mant = mant.wrapping_mul(10).wrapping_add(d as u64);
             ndig += 1;
             frac += 1;
             i += 1;
         }
     }
-    if ndig == 0 {
+    if ndig == 0 || ndig > 19 || mant >= (1u64 << 53) || frac > 22 {
         return None;
     }
-    if i == b.len() && ndig <= 19 && mant < (1u64 << 53) && frac <= 22 {
-        let v = mant as f64 / POW10[frac as usize];
-        return Some(if neg { -v } else { v });
-    }
-    // Exponents, long mantissas, or junk: std decides (and rejects junk).
-    if i < b.len() && !matches!(b[i], b'e' | b'E') {
-        return None;
-    }
-    let v: f64 = s.parse().ok()?;
-    v.is_finite().then_some(v)
+    // Both operands are exact, so one correctly rounded division gives the nearest double.
+    let v = mant as f64 / POW10[frac as usize];
+    Some((if neg { -v } else { v }, i))
 }
 
 /// What a bare token is.
@@ -404,6 +454,16 @@ mod tests {
     }
 
     #[test]
+    fn windowed_excerpt_matches_whole_line() {
+        let line = format!("{}é{}", "x".repeat(1000), "y".repeat(1000));
+        let text = format!("a\n{}\r\nb", line);
+        for col in [1u32, 50, 999, 1001, 1002, 1500, 2001] {
+            let off = 2 + line.char_indices().nth(col as usize - 1).unwrap().0;
+            assert_eq!(excerpt_window(&text, 2, off), excerpt_of(&text, 2, col), "col {}", col);
+        }
+    }
+
+    #[test]
     fn escapes() {
         let v = toks(r#""a\b\f\n\r\t\\\'\"z""#);
         assert_eq!(v[0].1, "a\u{8}\u{c}\n\r\t\\'\"z");
@@ -445,6 +505,22 @@ mod tests {
         for s in ["", "-", ".", "e5", "1.2.3", "1x", "nan", "inf", "-inf", "1e999", "0x10", "1e", "--1"] {
             assert_eq!(parse_number(s), None, "{}", s);
         }
+    }
+
+    #[test]
+    fn try_number_delimits_like_next_token() {
+        let mut t = Tokenizer::new(" 1.5]-2e3\n\"x\" 1.5abc .5", Arc::from("t"));
+        assert_eq!(t.try_number(), Some(1.5));
+        assert_eq!(t.try_number(), None);
+        assert_eq!(t.next_token().unwrap().unwrap().kind, TokenKind::Close);
+        assert_eq!(t.try_number(), Some(-2000.0));
+        assert_eq!(t.try_number(), None);
+        let s = t.next_token().unwrap().unwrap();
+        assert_eq!((s.kind, s.pos.line), (TokenKind::Str, 2));
+        assert_eq!(t.try_number(), None);
+        assert_eq!(t.next_token().unwrap().unwrap().text, "1.5abc");
+        assert_eq!(t.try_number(), Some(0.5));
+        assert_eq!(t.next_token().unwrap(), None);
     }
 
     #[test]
