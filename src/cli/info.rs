@@ -1,7 +1,7 @@
 //! `bicluster info`: loads a scene (parse, build, BVH) and prints its counts, the warnings
 //! and the time and peak memory of each stage.
 
-use crate::accel::cwbvh::CwBvhAccel;
+use crate::accel::cwbvh::{BuildQuality, CwBvhAccel};
 use crate::accel::Accel;
 use crate::diag::Result;
 use crate::scene::{load_scene, LoadOptions, SceneCounts, StageTiming};
@@ -18,6 +18,9 @@ pub struct InfoArgs {
     /// Turn warnings into errors.
     #[arg(long)]
     pub strict: bool,
+    /// BVH build preset for the bvh stage: fast, medium (what `render` uses) or slow.
+    #[arg(long, default_value = "medium")]
+    pub bvh: String,
 }
 
 #[derive(serde::Serialize)]
@@ -30,9 +33,15 @@ struct InfoJson<'a> {
 }
 
 pub fn run(args: InfoArgs) -> Result<i32> {
+    let quality = match args.bvh.as_str() {
+        "fast" => BuildQuality::Fast,
+        "medium" => BuildQuality::Medium,
+        "slow" => BuildQuality::Slow,
+        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected fast, medium or slow", other))),
+    };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
-    let accel = CwBvhAccel::build(&scene);
+    let accel = CwBvhAccel::build_with(&scene, quality);
     let bvh_tris = accel.triangle_count();
     scene.timings.push(t.finish());
     drop(accel);
