@@ -17,6 +17,7 @@
 pub mod direct;
 pub mod path;
 pub mod surface;
+pub mod vpl;
 
 use crate::accel::Accel;
 use crate::camera::{Camera, CameraSample};
@@ -53,7 +54,7 @@ pub struct IntegratorInfo {
 }
 
 /// Every integrator bicluster has.
-pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO];
+pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO];
 
 /// pbrt-v3 integrator names with no bicluster counterpart, and what renders in their place.
 pub static STAND_INS: &[(&str, &str)] = &[
