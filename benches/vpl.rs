@@ -59,6 +59,32 @@ fn bench(c: &mut Criterion) {
         total as f64 / s / 1e6,
         rayon::current_num_threads()
     );
+    // The same machine, the same moment: raw occlusion rate of 1M segments between
+    // area-uniform surface points (the obvhs reference suite's kind of ray), so the ratio
+    // holds even when other work shares the cores.
+    use bicluster::accel::Accel;
+    use rayon::prelude::*;
+    let n_tri = accel.triangle_count();
+    let areas: Vec<f32> = (0..n_tri as u32).map(|i| accel.triangle(i).area).collect();
+    let dist = bicluster::lights::Distribution1D::new(&areas);
+    let point = |r: &mut bicluster::vpl::rng::Rng| {
+        let (k, _, _) = dist.sample_discrete(r.f32());
+        let t = accel.triangle(k as u32);
+        let (u, v) = (r.f32().sqrt(), r.f32());
+        (t.p[0] * (1.0 - u) + t.p[1] * (u * (1.0 - v)) + t.p[2] * (u * v), t.ng)
+    };
+    let segs: Vec<bicluster::geometry::Ray> = (0..1_000_000u64)
+        .map(|i| {
+            let mut r = bicluster::vpl::rng::Rng::new(9, i);
+            let (a, na) = point(&mut r);
+            let (b, nb) = point(&mut r);
+            bicluster::vpl::vsl::shadow_ray(a, na, b, nb)
+        })
+        .collect();
+    let t = Instant::now();
+    let blocked = segs.par_iter().filter(|r| accel.occluded(r)).count();
+    let raw = segs.len() as f64 / t.elapsed().as_secs_f64() / 1e6;
+    println!("raw occlusion: {raw:.2} M rays/s ({blocked} of {} blocked); VPL shading at {:.0}% of it", segs.len(), 100.0 * (total as f64 / s / 1e6) / raw);
 }
 
 criterion_group!(benches, bench);
