@@ -17,6 +17,7 @@
 pub mod direct;
 pub mod path;
 pub mod surface;
+pub mod vpl;
 
 use crate::accel::Accel;
 use crate::camera::{Camera, CameraSample};
@@ -44,7 +45,7 @@ pub struct ParamDoc {
 /// `params` (which marks them used); the caller reports the unused ones.
 pub type CreateFn = fn(&ParamSet, &mut Diagnostics) -> Result<Box<dyn Integrator>>;
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 pub struct IntegratorInfo {
     pub name: &'static str,
     pub description: &'static str,
@@ -53,7 +54,7 @@ pub struct IntegratorInfo {
 }
 
 /// Every integrator bicluster has.
-pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO];
+pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO];
 
 /// pbrt-v3 integrator names with no bicluster counterpart, and what renders in their place.
 pub static STAND_INS: &[(&str, &str)] = &[
