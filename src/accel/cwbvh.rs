@@ -181,27 +181,79 @@ fn node_hits(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> u32
     let adj_inv = ext * r.inv_d;
     let adj_o = (Vec3A::from(node.p) - r.o_a) * r.inv_d;
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let mut mask = 0u32;
     let (xn, xf) = pick(&node.child_min_x, &node.child_max_x, r.neg[0]);
     let (yn, yf) = pick(&node.child_min_y, &node.child_max_y, r.neg[1]);
     let (zn, zf) = pick(&node.child_min_z, &node.child_max_z, r.neg[2]);
-    const WIDEN: f32 = 1.0 + 8.0 * f32::EPSILON;
+    let hits = slab_mask(
+        [xn, xf, yn, yf, zn, zf],
+        [adj_inv.x, adj_inv.y, adj_inv.z],
+        [adj_o.x, adj_o.y, adj_o.z],
+        tmax,
+    );
+    let mut mask = 0u32;
     for c in 0..8 {
-        let t0x = xn[c] as f32 * adj_inv.x + adj_o.x;
-        let t1x = xf[c] as f32 * adj_inv.x + adj_o.x;
-        let t0y = yn[c] as f32 * adj_inv.y + adj_o.y;
-        let t1y = yf[c] as f32 * adj_inv.y + adj_o.y;
-        let t0z = zn[c] as f32 * adj_inv.z + adj_o.z;
-        let t1z = zf[c] as f32 * adj_inv.z + adj_o.z;
-        let t0 = t0x.max(t0y).max(t0z).max(0.0);
-        let t1 = (t1x.min(t1y).min(t1z) * WIDEN).min(tmax);
-        if t0 <= t1 {
+        if hits & (1 << c) != 0 {
             let bits = ((child_bits8 >> (c * 8)) as u32) & 0xff;
             let idx = ((bit_index8 >> (c * 8)) as u32) & 0xff;
             mask |= bits << idx;
         }
     }
     mask
+}
+
+const WIDEN: f32 = 1.0 + 8.0 * f32::EPSILON;
+
+/// Bit c set when child c's quantised box [near, far] planes give an entry <= exit.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86_64 baseline; all loads are from fixed-size arrays.
+    unsafe {
+        #[inline(always)]
+        unsafe fn load4(v: &[u8; 8], i: usize) -> __m128 {
+            let w = u32::from_le_bytes([v[4 * i], v[4 * i + 1], v[4 * i + 2], v[4 * i + 3]]);
+            let b = _mm_cvtsi32_si128(w as i32);
+            let z = _mm_setzero_si128();
+            _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(b, z), z))
+        }
+        let mut out = 0u32;
+        let zero = _mm_setzero_ps();
+        let tm = _mm_set1_ps(tmax);
+        let widen = _mm_set1_ps(WIDEN);
+        for i in 0..2 {
+            let mut t0 = zero;
+            let mut t1 = tm;
+            for a in 0..3 {
+                let s = _mm_set1_ps(inv[a]);
+                let b = _mm_set1_ps(o[a]);
+                let n = _mm_add_ps(_mm_mul_ps(load4(q[2 * a], i), s), b);
+                let f = _mm_add_ps(_mm_mul_ps(load4(q[2 * a + 1], i), s), b);
+                t0 = _mm_max_ps(t0, n);
+                t1 = _mm_min_ps(t1, _mm_mul_ps(f, widen));
+            }
+            out |= (_mm_movemask_ps(_mm_cmple_ps(t0, t1)) as u32) << (4 * i);
+        }
+        out
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
+    let mut out = 0;
+    for c in 0..8 {
+        let mut t0 = 0.0f32;
+        let mut t1 = tmax;
+        for a in 0..3 {
+            t0 = t0.max(q[2 * a][c] as f32 * inv[a] + o[a]);
+            t1 = t1.min((q[2 * a + 1][c] as f32 * inv[a] + o[a]) * WIDEN);
+        }
+        if t0 <= t1 {
+            out |= 1 << c;
+        }
+    }
+    out
 }
 
 impl CwBvhAccel {
