@@ -272,8 +272,8 @@ impl CwBvhAccel {
             for (ti, idx) in m.indices.iter().enumerate() {
                 let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
                 // Defensive: shapes drop degenerates already, but a NaN box would poison the build.
-                let area2 = (v[1] - v[0]).cross(v[2] - v[0]).length_squared();
-                if !(v.iter().all(|p| p.is_finite()) && area2 > 0.0 && area2.is_finite()) {
+                let cr = (v[1] - v[0]).cross(v[2] - v[0]);
+                if !(cr.is_finite() && cr != Vec3::ZERO) {
                     continue;
                 }
                 tris.push(obvhs::triangle::Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() });
@@ -385,6 +385,11 @@ fn coordinate_system(v: Vec3) -> (Vec3, Vec3) {
     (v2, v.cross(v2))
 }
 
+/// Normalises a non-zero vector whose squared length may underflow (tiny triangles).
+fn unit(v: Vec3) -> Vec3 {
+    (v / v.abs().max_element()).normalize()
+}
+
 fn faceforward(n: Vec3, v: Vec3) -> Vec3 {
     if n.dot(v) < 0.0 { -n } else { n }
 }
@@ -403,7 +408,7 @@ impl Accel for CwBvhAccel {
         let p = p0 * b0 + p1 * b1 + p2 * b2;
         let dp02 = p0 - p2;
         let dp12 = p1 - p2;
-        let mut ng = dp02.cross(dp12).normalize();
+        let mut ng = unit(dp02.cross(dp12));
         if m.flip_normal {
             ng = -ng;
         }
@@ -419,7 +424,7 @@ impl Accel for CwBvhAccel {
             dpdv = (dp12 * duv02.x - dp02 * duv12.x) * inv;
         }
         if degenerate_uv || dpdu.cross(dpdv).length_squared() == 0.0 {
-            let (a, b) = coordinate_system(dp02.cross(dp12).normalize());
+            let (a, b) = coordinate_system(unit(dp02.cross(dp12)));
             dpdu = a;
             dpdv = b;
         }
@@ -481,7 +486,7 @@ impl Accel for CwBvhAccel {
         let m = &self.meshes[r.mesh as usize];
         let p = self.tris[prim as usize];
         let c = (p[0] - p[2]).cross(p[1] - p[2]);
-        let mut ng = c.normalize();
+        let mut ng = unit(c);
         if m.flip_normal {
             ng = -ng;
         }
@@ -498,7 +503,7 @@ impl Accel for CwBvhAccel {
             n,
             uv: self.uvs(prim),
             ng,
-            area: 0.5 * c.length(),
+            area: 0.5 * (c / c.abs().max_element()).length() * c.abs().max_element(),
             material: m.material,
             area_light: m.area_light,
             mesh: r.mesh,

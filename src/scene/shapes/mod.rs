@@ -127,8 +127,10 @@ impl ObjectMesh {
         let mut degenerate = 0u64;
         for &[a, b, c] in &self.indices {
             let (pa, pb, pc) = (p[a as usize], p[b as usize], p[c as usize]);
-            let area2 = (pb - pa).cross(pc - pa).length_squared();
-            let ok = a != b && b != c && a != c && pa.is_finite() && pb.is_finite() && pc.is_finite() && area2 > 0.0 && area2.is_finite();
+            // The cross product itself, not its squared length, which underflows for
+            // tiny (1e-6-scale) triangles that are perfectly valid.
+            let cr = (pb - pa).cross(pc - pa);
+            let ok = a != b && b != c && a != c && cr.is_finite() && cr != Vec3::ZERO;
             if !ok {
                 degenerate += 1;
                 continue;
