@@ -105,6 +105,47 @@ fn bench(c: &mut Criterion) {
             });
             g.finish();
         }
+        // Baseline in the same run: obvhs' own CWBVH traversal and Möller-Trumbore test on
+        // the same segments, so that the ratio survives a busy machine (the reference table
+        // was measured on an idle one with target-cpu=native).
+        let tris: Vec<obvhs::triangle::Triangle> = scene
+            .meshes
+            .iter()
+            .flat_map(|m| {
+                m.indices.iter().map(|i| obvhs::triangle::Triangle {
+                    v0: m.p[i[0] as usize].into(),
+                    v1: m.p[i[1] as usize].into(),
+                    v2: m.p[i[2] as usize].into(),
+                })
+            })
+            .collect();
+        let bvh = pool.install(|| {
+            obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, obvhs::BvhBuildParams::medium_build(), &mut Default::default())
+        });
+        let bt: Vec<_> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let accel = pool.install(|| CwBvhAccel::build(&scene));
+        let occ = occlusion_rays(&accel, 1);
+        let mut g = c.benchmark_group(format!("rays/{}", name));
+        g.sample_size(10);
+        g.throughput(Throughput::Elements(RAYS as u64));
+        g.bench_with_input(BenchmarkId::new("occlusion", "obvhs-baseline"), &occ, |b, rays| {
+            b.iter(|| {
+                pool.install(|| {
+                    rays.par_chunks(4096)
+                        .map(|ch| {
+                            ch.iter()
+                                .filter(|r| {
+                                    let len = r.d.length();
+                                    let ray = obvhs::ray::Ray::new(r.o.into(), (r.d / len).into(), 0.0, r.tmax * len);
+                                    !bvh.ray_traverse_miss(ray, |ray, id| bt[id].intersect(ray))
+                                })
+                                .count()
+                        })
+                        .sum::<usize>()
+                })
+            })
+        });
+        g.finish();
     }
 }
 
