@@ -12,8 +12,10 @@ pub mod cwbvh;
 pub struct Hit {
     pub t: f32,
     pub p: Vec3,
-    /// Geometric normal (unit), oriented as pbrt-v3 orients it (winding, flipped by
-    /// ReverseOrientation ^ handedness).
+    /// Geometric normal (unit), oriented as pbrt-v3 triangle.cpp orients it:
+    /// normalize((p0 - p2) x (p1 - p2)), negated when `Mesh::flip_normal`
+    /// (ReverseOrientation ^ handedness); when the mesh has per-vertex normals it is then
+    /// turned to the side of `ns` instead.
     pub ng: Vec3,
     /// Interpolated shading normal (unit), on the same side as `ng`; `ng` when the mesh has none.
     pub ns: Vec3,

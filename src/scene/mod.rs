@@ -27,8 +27,12 @@ pub type SpectrumTextureId = u32;
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
     pub p: Vec<Vec3>,
-    /// Per-vertex shading normals, already transformed to world space and flipped by
-    /// ReverseOrientation / handedness the way pbrt-v3 does.
+    /// Per-vertex shading normals in world space (unit, or zero where the input was), in
+    /// their final orientation: for trianglemesh/plymesh/loopsubdiv the inverse-transpose
+    /// transformed `N`, negated under ReverseOrientation only (pbrt-v3 Triangle::Intersect);
+    /// for tessellated spheres/cylinders the analytic normal, negated under
+    /// ReverseOrientation ^ handedness (pbrt-v3 quadrics). The accelerator turns the
+    /// geometric normal to their side (pbrt-v3: "orientation is authoritative").
     pub n: Option<Vec<Vec3>>,
     pub uv: Option<Vec<Vec2>>,
     pub indices: Vec<[u32; 3]>,
