@@ -44,7 +44,7 @@ pub struct ParamDoc {
 /// `params` (which marks them used); the caller reports the unused ones.
 pub type CreateFn = fn(&ParamSet, &mut Diagnostics) -> Result<Box<dyn Integrator>>;
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 pub struct IntegratorInfo {
     pub name: &'static str,
     pub description: &'static str,
