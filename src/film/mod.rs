@@ -67,7 +67,9 @@ impl Bounds2i {
 
 /// pbrt-v3's cropped pixel bounds: [ceil(res * x0), ceil(res * x1)) per axis.
 pub fn crop_pixel_bounds(xres: u32, yres: u32, crop: [f32; 4]) -> Bounds2i {
-    let c = |res: u32, f: f32| (res as f64 * f.clamp(0.0, 1.0) as f64).ceil() as i32;
+    // In f32 as pbrt-v3 does: 40 * 0.1f rounds to exactly 4 in f32 (ceil 4), but is
+    // 4.00000006 in f64 (ceil 5).
+    let c = |res: u32, f: f32| (res as f32 * f.clamp(0.0, 1.0)).ceil() as i32;
     Bounds2i::new([c(xres, crop[0]), c(yres, crop[2])], [c(xres, crop[1]), c(yres, crop[3])])
 }
 
@@ -269,6 +271,7 @@ mod tests {
         // ceil(10 * 0.25) = 3, ceil(10 * 0.75) = 8.
         let b = crop_pixel_bounds(10, 20, [0.25, 0.75, 0.0, 0.5]);
         assert_eq!(b, Bounds2i::new([3, 0], [8, 10]));
+        assert_eq!(crop_pixel_bounds(40, 30, [0.1, 0.9, 0.2, 1.0]), Bounds2i::new([4, 6], [36, 30]));
     }
 
     #[test]
