@@ -2,14 +2,8 @@
 //! generation independent of the thread count.
 
 use crate::geometry::Vec2;
+use crate::sampling::rng::mix64;
 use rayon::prelude::*;
-
-fn mix64(mut z: u64) -> u64 {
-    // SplitMix64's finaliser: a bijection with full avalanche.
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
 
 /// A SplitMix64 stream keyed by (seed, stream): sample i of a generator uses stream i.
 #[derive(Clone, Debug)]
