@@ -13,8 +13,9 @@
 
 use crate::accel::{Accel, Hit};
 use crate::geometry::{Frame, Mat4, Ray, Rgb, Vec2, Vec3};
+use crate::sampling::warp::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::scene::textures::TexImage;
-use crate::scene::{Light, Scene};
+use crate::scene::{Light, Scene, WrapMode};
 use std::f32::consts::PI;
 use std::sync::Arc;
 
@@ -56,10 +57,8 @@ pub struct LeSample {
     pub beta: Rgb,
 }
 
-pub fn luminance(c: Rgb) -> f32 {
-    // pbrt-v3's RGBSpectrum::y().
-    0.212671 * c.x + 0.715160 * c.y + 0.072169 * c.z
-}
+/// pbrt-v3's RGBSpectrum::y() (one definition, shared with the textures).
+pub use crate::scene::textures::luminance;
 
 enum Kind {
     /// An emitting triangle: its accelerator index and the radiance of its area light.
@@ -296,7 +295,8 @@ impl<'a> SceneLights<'a> {
             None => inf.radiance,
             Some((img, _)) => {
                 let wl = inf.world_to_light.transform_vector3(dir).normalize_or_zero();
-                inf.radiance * bilerp(img, dir_to_uv(wl))
+                // Environment maps are not flipped (pbrt-v3's infinite light looks v up from the top row).
+                inf.radiance * img.bilerp_top_down(dir_to_uv(wl), WrapMode::Repeat)
             }
         }
     }
@@ -340,7 +340,7 @@ impl<'a> SceneLights<'a> {
         let s = match self.kinds.get(light as usize)? {
             Kind::Tri { prim, l, two_sided } => {
                 let t = self.accel.triangle(*prim);
-                let (b0, b1) = uniform_triangle(u);
+                let Vec2 { x: b0, y: b1 } = uniform_triangle(u);
                 let b2 = 1.0 - b0 - b1;
                 let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
                 let n = tri_normal(&t, b0, b1, b2);
@@ -433,7 +433,7 @@ impl<'a> SceneLights<'a> {
         let s = match self.kinds.get(light as usize)? {
             Kind::Tri { prim, l, two_sided } => {
                 let t = self.accel.triangle(*prim);
-                let (b0, b1) = uniform_triangle(u1);
+                let Vec2 { x: b0, y: b1 } = uniform_triangle(u1);
                 let b2 = 1.0 - b0 - b1;
                 let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
                 let n = tri_normal(&t, b0, b1, b2);
@@ -524,67 +524,6 @@ fn dir_to_uv(w: Vec3) -> Vec2 {
         phi += 2.0 * PI;
     }
     Vec2::new(phi / (2.0 * PI), theta / PI)
-}
-
-/// Bilinear lookup with repeat wrapping (pbrt-v3's MIPMap level-0 lookup).
-fn bilerp(img: &TexImage, st: Vec2) -> Rgb {
-    let (w, h) = (img.width as i64, img.height as i64);
-    let x = st.x * w as f32 - 0.5;
-    let y = st.y * h as f32 - 0.5;
-    let (x0, y0) = (x.floor(), y.floor());
-    let (dx, dy) = (x - x0, y - y0);
-    let texel = |xi: i64, yi: i64| -> Rgb {
-        let xi = xi.rem_euclid(w) as usize;
-        let yi = yi.rem_euclid(h) as usize;
-        img.texels[yi * w as usize + xi]
-    };
-    let (xi, yi) = (x0 as i64, y0 as i64);
-    texel(xi, yi) * ((1.0 - dx) * (1.0 - dy))
-        + texel(xi + 1, yi) * (dx * (1.0 - dy))
-        + texel(xi, yi + 1) * ((1.0 - dx) * dy)
-        + texel(xi + 1, yi + 1) * (dx * dy)
-}
-
-// ---- warping (small private copies until the sampling module offers them) ----
-
-/// Uniform barycentrics (b0, b1) on a triangle (pbrt-v3's UniformSampleTriangle).
-pub(crate) fn uniform_triangle(u: Vec2) -> (f32, f32) {
-    let su0 = u.x.sqrt();
-    (1.0 - su0, u.y * su0)
-}
-
-pub(crate) fn uniform_sphere(u: Vec2) -> Vec3 {
-    let z = 1.0 - 2.0 * u.x;
-    let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * PI * u.y;
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
-pub(crate) fn uniform_cone(u: Vec2, cos_max: f32) -> Vec3 {
-    let cos_t = (1.0 - u.x) + u.x * cos_max;
-    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-    let phi = u.y * 2.0 * PI;
-    Vec3::new(phi.cos() * sin_t, phi.sin() * sin_t, cos_t)
-}
-
-pub(crate) fn concentric_disk(u: Vec2) -> Vec2 {
-    let o = u * 2.0 - Vec2::ONE;
-    if o.x == 0.0 && o.y == 0.0 {
-        return Vec2::ZERO;
-    }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, PI / 4.0 * (o.y / o.x))
-    } else {
-        (o.y, PI / 2.0 - PI / 4.0 * (o.x / o.y))
-    };
-    Vec2::new(r * theta.cos(), r * theta.sin())
-}
-
-/// Cosine-weighted direction around +z (pdf cos/pi).
-pub(crate) fn cosine_hemisphere(u: Vec2) -> Vec3 {
-    let d = concentric_disk(u);
-    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    Vec3::new(d.x, d.y, z)
 }
 
 // ---- piecewise-constant distributions ----

@@ -115,8 +115,19 @@ impl TexImage {
     pub fn bilerp(&self, st: Vec2, wrap: WrapMode) -> Rgb {
         // pbrt-v3 flips the image so that t = 0 is the bottom row; our rows run top down,
         // so the continuous row coordinate is (1 - t) * h - 0.5.
-        let s = st.x * self.width as f32 - 0.5;
-        let t = (1.0 - st.y) * self.height as f32 - 0.5;
+        self.bilerp_px(st.x * self.width as f32 - 0.5, (1.0 - st.y) * self.height as f32 - 0.5, wrap)
+    }
+
+    /// Bilinear lookup with t = 0 at the TOP row (no flip): pbrt-v3's environment maps
+    /// (ImageInfiniteLight) are looked up this way, unlike image textures.
+    #[inline]
+    pub fn bilerp_top_down(&self, st: Vec2, wrap: WrapMode) -> Rgb {
+        self.bilerp_px(st.x * self.width as f32 - 0.5, st.y * self.height as f32 - 0.5, wrap)
+    }
+
+    /// Bilinear lookup at continuous texel coordinates (texel (x, y) has its centre at (x, y)).
+    #[inline]
+    fn bilerp_px(&self, s: f32, t: f32, wrap: WrapMode) -> Rgb {
         if !(s.is_finite() && t.is_finite()) {
             return Rgb::ZERO;
         }
@@ -582,6 +593,10 @@ mod tests {
         assert!((im.bilerp(Vec2::new(0.75, 0.75), WrapMode::Clamp).x - 1.0).abs() < 1e-6);
         // Centre of the image: mean 1.5 (bilinear of the four).
         assert!((im.bilerp(Vec2::new(0.5, 0.5), WrapMode::Clamp).x - 1.5).abs() < 1e-6);
+        // Top-down lookups (environment maps): t = 0.25 is the top row's centre, value 0.
+        // 1 - 0.75 and 0.25 are exact, so the two conventions agree bit for bit.
+        assert_eq!(im.bilerp_top_down(Vec2::new(0.25, 0.25), WrapMode::Repeat).x, 0.0);
+        assert_eq!(im.bilerp_top_down(Vec2::new(0.6, 1.0 - 0.75), WrapMode::Repeat), im.bilerp(Vec2::new(0.6, 0.75), WrapMode::Repeat));
     }
 
     #[test]

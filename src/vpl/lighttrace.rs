@@ -7,7 +7,8 @@ use super::rng::{par_chunks_ordered_multi, Rng};
 use super::{albedo, is_black, Vpl, VplParams};
 use crate::accel::Accel;
 use crate::geometry::{offset_ray_origin, Frame, Ray};
-use crate::lights::{cosine_hemisphere, SceneLights};
+use crate::lights::SceneLights;
+use crate::sampling::warp::cosine_hemisphere;
 use crate::scene::Scene;
 use std::sync::atomic::{AtomicU64, Ordering};
 

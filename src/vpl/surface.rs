@@ -9,7 +9,8 @@ use super::rng::{par_chunks_ordered_multi, Rng};
 use super::{albedo, is_black, triangle_point, Vpl, VplParams};
 use crate::accel::Accel;
 use crate::geometry::{offset_ray_origin, Ray, Rgb};
-use crate::lights::{uniform_triangle, Distribution1D, SceneLights};
+use crate::lights::{Distribution1D, SceneLights};
+use crate::sampling::warp::uniform_triangle;
 use crate::scene::Scene;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -31,8 +32,8 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
         let u = ((i as f64 + r.f32() as f64) / n as f64) as f32;
         let (k, _, _) = dist.sample_discrete(u);
         let t = accel.triangle(prims[k]);
-        let (b0, b1) = uniform_triangle(r.v2());
-        let (x, uv, ns) = triangle_point(&t, b0, b1);
+        let b = uniform_triangle(r.v2());
+        let (x, uv, ns) = triangle_point(&t, b.x, b.y);
         let rho = albedo(scene, t.material, uv, x);
         let mut e = [Rgb::ZERO; 2]; // front (ng side), back
         let mut nrays = 0;

@@ -108,7 +108,7 @@ mod tests {
         let m = 400_000;
         let mut s = 0.0f64;
         for _ in 0..m {
-            let w = crate::lights::uniform_cone(r.v2(), cos_a);
+            let w = crate::sampling::warp::uniform_cone(r.v2(), cos_a);
             s += w.dot(n).max(0.0) as f64;
         }
         s / m as f64 * 2.0 * std::f64::consts::PI * (1.0 - cos_a as f64)
