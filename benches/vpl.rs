@@ -66,7 +66,7 @@ fn bench(c: &mut Criterion) {
     use rayon::prelude::*;
     let n_tri = accel.triangle_count();
     let areas: Vec<f32> = (0..n_tri as u32).map(|i| accel.triangle(i).area).collect();
-    let dist = bicluster::lights::Distribution1D::new(&areas);
+    let dist = bicluster::sampling::Distribution1D::new(&areas);
     let point = |r: &mut bicluster::vpl::rng::Rng| {
         let (k, _, _) = dist.sample_discrete(r.f32());
         let t = accel.triangle(k as u32);

@@ -13,6 +13,7 @@
 
 use crate::accel::{Accel, Hit};
 use crate::geometry::{Frame, Mat4, Ray, Rgb, Vec2, Vec3};
+use crate::sampling::{Distribution1D, Distribution2D};
 use crate::sampling::warp::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::scene::textures::TexImage;
 use crate::scene::{Light, Scene, WrapMode};
@@ -526,134 +527,9 @@ fn dir_to_uv(w: Vec3) -> Vec2 {
     Vec2::new(phi / (2.0 * PI), theta / PI)
 }
 
-// ---- piecewise-constant distributions ----
-
-/// A piecewise-constant 1D distribution over `[0, 1)` with `n` cells (pbrt-v3's
-/// Distribution1D). The CDF is accumulated in f64 so that millions of cells (the
-/// triangles of a scene) keep their share. An all-zero function samples uniformly.
-#[derive(Clone, Debug)]
-pub struct Distribution1D {
-    func: Vec<f32>,
-    cdf: Vec<f64>,
-    func_int: f64,
-}
-
-impl Distribution1D {
-    pub fn new(f: &[f32]) -> Self {
-        let n = f.len();
-        let func: Vec<f32> = f.iter().map(|&x| if x.is_finite() && x > 0.0 { x } else { 0.0 }).collect();
-        let mut cdf = Vec::with_capacity(n + 1);
-        cdf.push(0.0f64);
-        let mut acc = 0.0f64;
-        for &x in &func {
-            acc += x as f64 / n as f64;
-            cdf.push(acc);
-        }
-        let func_int = acc;
-        if func_int > 0.0 {
-            for c in &mut cdf {
-                *c /= func_int;
-            }
-        } else {
-            for (i, c) in cdf.iter_mut().enumerate() {
-                *c = i as f64 / n.max(1) as f64;
-            }
-        }
-        if let Some(last) = cdf.last_mut() {
-            *last = 1.0;
-        }
-        Distribution1D { func, cdf, func_int }
-    }
-    pub fn count(&self) -> usize {
-        self.func.len()
-    }
-    /// Integral of the function over `[0, 1)`.
-    pub fn integral(&self) -> f64 {
-        self.func_int
-    }
-    fn find(&self, u: f64) -> usize {
-        // Last i with cdf[i] <= u; zero-width cells are never returned for u < 1.
-        let i = self.cdf.partition_point(|&c| c <= u);
-        i.saturating_sub(1).min(self.func.len().saturating_sub(1))
-    }
-    /// (cell, pmf, u remapped to `[0, 1)` within the cell).
-    pub fn sample_discrete(&self, u: f32) -> (usize, f32, f32) {
-        let i = self.find(u as f64);
-        let (c0, c1) = (self.cdf[i], self.cdf[i + 1]);
-        let w = c1 - c0;
-        let ur = if w > 0.0 { (((u as f64) - c0) / w).clamp(0.0, 1.0) as f32 } else { 0.0 };
-        (i, w as f32, ur.min(ONE_MINUS_EPS))
-    }
-    pub fn discrete_pmf(&self, i: usize) -> f32 {
-        (self.cdf[i + 1] - self.cdf[i]) as f32
-    }
-    /// (x in `[0, 1)`, density over `[0, 1)`, cell).
-    pub fn sample_continuous(&self, u: f32) -> (f32, f32, usize) {
-        let (i, pmf, ur) = self.sample_discrete(u);
-        let n = self.func.len() as f32;
-        let x = ((i as f32 + ur) / n).min(ONE_MINUS_EPS);
-        (x, pmf * n, i)
-    }
-    /// Density at `x` in `[0, 1)` (as `sample_continuous` returns it).
-    pub fn pdf(&self, x: f32) -> f32 {
-        let n = self.func.len();
-        if n == 0 {
-            return 0.0;
-        }
-        let i = ((x * n as f32) as usize).min(n - 1);
-        self.discrete_pmf(i) * n as f32
-    }
-}
-
-/// A piecewise-constant 2D distribution over `[0, 1)^2` of a `w x h` row-major function
-/// (rows are v), sampled as a marginal over rows and a conditional within the row.
-#[derive(Clone, Debug)]
-pub struct Distribution2D {
-    rows: Vec<Distribution1D>,
-    marginal: Distribution1D,
-}
-
-impl Distribution2D {
-    pub fn new(f: &[f32], w: usize, h: usize) -> Self {
-        let rows: Vec<Distribution1D> = (0..h).map(|v| Distribution1D::new(&f[v * w..(v + 1) * w])).collect();
-        let marg: Vec<f32> = rows.iter().map(|r| r.integral() as f32).collect();
-        Distribution2D { marginal: Distribution1D::new(&marg), rows }
-    }
-    /// (uv, density over the unit square).
-    pub fn sample_continuous(&self, u: Vec2) -> (Vec2, f32) {
-        let (v, pv, row) = self.marginal.sample_continuous(u.y);
-        let (x, pu, _) = self.rows[row].sample_continuous(u.x);
-        (Vec2::new(x, v), pu * pv)
-    }
-    pub fn pdf(&self, uv: Vec2) -> f32 {
-        let h = self.rows.len();
-        if h == 0 {
-            return 0.0;
-        }
-        let v = ((uv.y * h as f32) as usize).min(h - 1);
-        self.marginal.pdf(uv.y) * self.rows[v].pdf(uv.x)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn distribution_pmf_matches_sampling() {
-        let d = Distribution1D::new(&[1.0, 0.0, 3.0, 0.0]);
-        assert_eq!(d.sample_discrete(0.0).0, 0);
-        assert_eq!(d.sample_discrete(0.2499).0, 0);
-        assert_eq!(d.sample_discrete(0.25).0, 2);
-        assert_eq!(d.sample_discrete(0.9999999).0, 2);
-        assert!((d.discrete_pmf(2) - 0.75).abs() < 1e-6);
-        assert_eq!(d.discrete_pmf(1), 0.0);
-        let (x, pdf, _) = d.sample_continuous(0.5);
-        assert!((d.pdf(x) - pdf).abs() < 1e-5);
-        let z = Distribution1D::new(&[0.0, 0.0]);
-        assert_eq!(z.sample_discrete(0.7).0, 1);
-        assert!((z.discrete_pmf(0) - 0.5).abs() < 1e-6);
-    }
 
     #[test]
     fn uv_mapping_round_trip() {

@@ -260,7 +260,7 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
 pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
     let area: Vec<u32> = (0..lights.len() as u32).filter(|&i| lights.is_area(i)).collect();
     let w: Vec<f32> = area.iter().map(|&i| crate::lights::luminance(lights.power(i))).collect();
-    let dist = crate::lights::Distribution1D::new(&w);
+    let dist = crate::sampling::Distribution1D::new(&w);
     if area.is_empty() || count == 0 {
         return VplSet::default();
     }
