@@ -190,6 +190,43 @@ pub struct FilterDesc {
     pub ywidth: f32,
 }
 
+// pbrt-v3's defaults, as a scene without the directive gets them (and for scenes built by hand).
+
+impl Default for CameraDesc {
+    /// `Camera "perspective"` with fov 90 at the origin looking down +z.
+    fn default() -> Self {
+        CameraDesc {
+            projection: Projection::Perspective { fov_deg: 90.0 },
+            camera_to_world: Mat4::IDENTITY,
+            lens_radius: 0.0,
+            focal_distance: 1e6,
+            screen_window: None,
+            frame_aspect_ratio: None,
+            shutter_open: 0.0,
+            shutter_close: 1.0,
+        }
+    }
+}
+
+impl Default for FilmDesc {
+    fn default() -> Self {
+        FilmDesc { xres: 1280, yres: 720, crop_window: [0.0, 1.0, 0.0, 1.0], filename: "pbrt.exr".into(), scale: 1.0 }
+    }
+}
+
+impl Default for SamplerDesc {
+    fn default() -> Self {
+        SamplerDesc { name: "halton".into(), pixel_samples: 16 }
+    }
+}
+
+impl Default for FilterDesc {
+    /// pbrt-v3's default filter: box of radius 0.5.
+    fn default() -> Self {
+        FilterDesc { kind: FilterKind::Box, xwidth: 0.5, ywidth: 0.5 }
+    }
+}
+
 /// The Integrator directive: its pbrt-v3 name and its parameters, for the registry.
 #[derive(Clone, Debug)]
 pub struct IntegratorDesc {
