@@ -125,19 +125,10 @@ mod tests {
     use super::*;
 
     fn desc(projection: Projection) -> CameraDesc {
-        CameraDesc {
-            projection,
-            camera_to_world: Mat4::IDENTITY,
-            lens_radius: 0.0,
-            focal_distance: 1e6,
-            screen_window: None,
-            frame_aspect_ratio: None,
-            shutter_open: 0.0,
-            shutter_close: 1.0,
-        }
+        CameraDesc { projection, ..Default::default() }
     }
     fn film(x: u32, y: u32) -> FilmDesc {
-        FilmDesc { xres: x, yres: y, crop_window: [0.0, 1.0, 0.0, 1.0], filename: "a.exr".into(), scale: 1.0 }
+        FilmDesc { xres: x, yres: y, filename: "a.exr".into(), ..Default::default() }
     }
 
     #[test]

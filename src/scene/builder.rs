@@ -759,16 +759,7 @@ impl Builder {
 
     fn camera_desc(&mut self) -> Result<CameraDesc> {
         let Some((e, camera_to_world)) = self.camera.take() else {
-            return Ok(CameraDesc {
-                projection: Projection::Perspective { fov_deg: 90.0 },
-                camera_to_world: Mat4::IDENTITY,
-                lens_radius: 0.0,
-                focal_distance: 1e6,
-                screen_window: None,
-                frame_aspect_ratio: None,
-                shutter_open: 0.0,
-                shutter_close: 1.0,
-            });
+            return Ok(CameraDesc::default());
         };
         let p = &e.params;
         let projection = match e.name.as_str() {
@@ -867,7 +858,7 @@ impl Builder {
 
     fn sampler_desc(&mut self) -> Result<SamplerDesc> {
         let Some(e) = self.sampler.take() else {
-            return Ok(SamplerDesc { name: "halton".into(), pixel_samples: 16 });
+            return Ok(SamplerDesc::default());
         };
         let p = &e.params;
         let spp = match e.name.as_str() {
@@ -896,7 +887,7 @@ impl Builder {
 
     fn filter_desc(&mut self) -> Result<FilterDesc> {
         let Some(e) = self.filter.take() else {
-            return Ok(FilterDesc { kind: FilterKind::Box, xwidth: 0.5, ywidth: 0.5 });
+            return Ok(FilterDesc::default());
         };
         let p = &e.params;
         let (kind, w) = match e.name.as_str() {

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use bicluster::accel::{Accel, Hit, TriangleData};
-use bicluster::geometry::{Bounds3, Mat4, Ray, Rgb, Vec2, Vec3};
+use bicluster::geometry::{Bounds3, Ray, Rgb, Vec2, Vec3};
 use bicluster::scene::*;
 
 pub fn empty_scene() -> Scene {
@@ -15,19 +15,10 @@ pub fn empty_scene() -> Scene {
         spectrum_textures: Vec::new(),
         area_lights: Vec::new(),
         lights: Vec::new(),
-        camera: CameraDesc {
-            projection: Projection::Perspective { fov_deg: 90.0 },
-            camera_to_world: Mat4::IDENTITY,
-            lens_radius: 0.0,
-            focal_distance: 1e6,
-            screen_window: None,
-            frame_aspect_ratio: None,
-            shutter_open: 0.0,
-            shutter_close: 1.0,
-        },
-        film: FilmDesc { xres: 16, yres: 16, crop_window: [0.0, 1.0, 0.0, 1.0], filename: "out.exr".into(), scale: 1.0 },
+        camera: CameraDesc::default(),
+        film: FilmDesc { xres: 16, yres: 16, filename: "out.exr".into(), ..Default::default() },
         sampler: SamplerDesc { name: "random".into(), pixel_samples: 1 },
-        filter: FilterDesc { kind: FilterKind::Box, xwidth: 0.5, ywidth: 0.5 },
+        filter: FilterDesc::default(),
         integrator: IntegratorDesc { name: "vpl".into(), params: ParamSet::default(), loc: None },
         bounds: Bounds3::EMPTY,
         counts: SceneCounts::default(),
