@@ -8,6 +8,7 @@ pub mod geometry;
 pub mod accel;
 pub mod sampling;
 pub mod film;
+pub mod imageio;
 pub mod camera;
 pub mod lights;
 pub mod integrators;

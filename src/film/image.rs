@@ -5,7 +5,7 @@
 
 use crate::diag::{Error, Result};
 use crate::geometry::Rgb;
-use std::io::{BufWriter, Read, Write};
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// Linear RGB pixels, rows top to bottom.
@@ -151,67 +151,10 @@ pub fn linear_to_srgb(v: f32) -> f32 {
     }
 }
 
-fn pfm_error(path: &Path, m: &str) -> Error {
-    Error::new(format!("{}: bad PFM: {}", path.display(), m))
-}
-
 /// Reads a PFM (`PF` colour or `Pf` grey, either endianness), flipping rows to top first.
 pub fn read_pfm(path: &Path) -> Result<Image> {
-    let mut data = Vec::new();
-    std::fs::File::open(path)
-        .map_err(|e| Error::new(format!("{}: {}", path.display(), e)))?
-        .read_to_end(&mut data)?;
-    // Header: three whitespace-separated tokens after the magic, then one whitespace byte.
-    let mut pos = 0usize;
-    let mut tokens = Vec::new();
-    while tokens.len() < 4 {
-        while pos < data.len() && data[pos].is_ascii_whitespace() {
-            pos += 1;
-        }
-        let start = pos;
-        while pos < data.len() && !data[pos].is_ascii_whitespace() {
-            pos += 1;
-        }
-        if start == pos {
-            return Err(pfm_error(path, "truncated header"));
-        }
-        tokens.push(String::from_utf8_lossy(&data[start..pos]).to_string());
-        if pos - start > 32 {
-            return Err(pfm_error(path, "header token too long"));
-        }
-    }
-    pos += 1; // the single whitespace byte after the scale
-    let channels = match tokens[0].as_str() {
-        "PF" => 3,
-        "Pf" => 1,
-        _ => return Err(pfm_error(path, "magic is not PF or Pf")),
-    };
-    let w: usize = tokens[1].parse().map_err(|_| pfm_error(path, "bad width"))?;
-    let h: usize = tokens[2].parse().map_err(|_| pfm_error(path, "bad height"))?;
-    let scale: f32 = tokens[3].parse().map_err(|_| pfm_error(path, "bad scale"))?;
-    let n = w.checked_mul(h).and_then(|n| n.checked_mul(channels * 4)).ok_or_else(|| pfm_error(path, "size overflows"))?;
-    if data.len() < pos + n {
-        return Err(pfm_error(path, &format!("{} bytes of pixels, expected {}", data.len().saturating_sub(pos), n)));
-    }
-    let little = scale < 0.0;
-    let mut img = Image::new(w, h);
-    let px = &data[pos..pos + n];
-    for row in 0..h {
-        let y = h - 1 - row;
-        for x in 0..w {
-            let mut c = [0.0f32; 3];
-            for (k, v) in c.iter_mut().enumerate().take(channels) {
-                let o = ((row * w + x) * channels + k) * 4;
-                let b = [px[o], px[o + 1], px[o + 2], px[o + 3]];
-                *v = if little { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) };
-            }
-            if channels == 1 {
-                c = [c[0]; 3];
-            }
-            img.pixels[y * w + x] = Rgb::from(c);
-        }
-    }
-    Ok(img)
+    let im = crate::imageio::read_pfm(path).map_err(|m| Error::new(format!("{}: {}", path.display(), m)))?;
+    Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
 }
 
 /// Reads the first RGB(A) layer of an EXR file.

@@ -144,58 +144,12 @@ impl TexImage {
     }
 }
 
-/// PFM: "PF"/"Pf" header, width height, scale (negative = little endian), float rows bottom up.
 fn read_pfm(path: &Path) -> std::result::Result<TexImage, String> {
-    let data = std::fs::read(path).map_err(|e| e.to_string())?;
-    let mut pos = 0usize;
-    let mut token = || -> std::result::Result<String, String> {
-        while pos < data.len() && data[pos].is_ascii_whitespace() {
-            pos += 1;
-        }
-        let start = pos;
-        while pos < data.len() && !data[pos].is_ascii_whitespace() {
-            pos += 1;
-        }
-        if start == pos {
-            return Err("truncated PFM header".into());
-        }
-        Ok(String::from_utf8_lossy(&data[start..pos]).into_owned())
-    };
-    let magic = token()?;
-    let channels = match magic.as_str() {
-        "PF" => 3,
-        "Pf" => 1,
-        _ => return Err("not a PFM file".into()),
-    };
-    let w: u64 = token()?.parse().map_err(|_| "bad PFM width")?;
-    let h: u64 = token()?.parse().map_err(|_| "bad PFM height")?;
-    let scale: f32 = token()?.parse().map_err(|_| "bad PFM scale")?;
-    pos += 1; // the single white-space byte after the scale
-    if w == 0 || h == 0 || w * h > MAX_TEXELS {
-        return Err(format!("PFM size {}x{} out of range", w, h));
+    let im = crate::imageio::read_pfm(path)?;
+    if im.width as u64 * im.height as u64 > MAX_TEXELS || im.width > u32::MAX as usize || im.height > u32::MAX as usize {
+        return Err(format!("PFM size {}x{} out of range", im.width, im.height));
     }
-    let n = (w * h) as usize * channels;
-    let body = data.get(pos..pos + 4 * n).ok_or("truncated PFM data")?;
-    let le = scale < 0.0;
-    let vals: Vec<f32> = body
-        .chunks_exact(4)
-        .map(|b| {
-            let b = [b[0], b[1], b[2], b[3]];
-            if le { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) }
-        })
-        .collect();
-    let (w, h) = (w as usize, h as usize);
-    let mut texels = vec![Rgb::ZERO; w * h];
-    for y in 0..h {
-        // Stored bottom to top.
-        let dst_row = h - 1 - y;
-        for x in 0..w {
-            let i = (y * w + x) * channels;
-            texels[dst_row * w + x] =
-                if channels == 3 { Rgb::new(vals[i], vals[i + 1], vals[i + 2]) } else { Rgb::splat(vals[i]) };
-        }
-    }
-    Ok(TexImage { width: w as u32, height: h as u32, texels })
+    Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
 }
 
 fn read_exr(path: &Path) -> std::result::Result<TexImage, String> {
