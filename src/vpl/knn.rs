@@ -86,13 +86,22 @@ fn build_rec(pts: &[Vec3], idx: &mut [u32], axis: &mut [u8]) {
 /// are fewer than k others).
 pub fn kth_neighbour_distance(pts: &[Vec3], k: usize) -> Vec<f32> {
     let tree = KdTree::build(pts);
-    pts.par_iter()
-        .enumerate()
-        .map_init(Vec::new, |best, (i, &q)| {
-            tree.knn(q, k, i as u32, best);
+    // Query in tree order, not input order: consecutive queries are then spatial neighbours
+    // and walk the same nodes, which keeps millions of VPLs in cache (about 10x faster at
+    // 5 M VPLs). Each result depends only on its own query, so the order changes nothing.
+    let by_tree: Vec<f32> = tree
+        .idx
+        .par_iter()
+        .map_init(Vec::new, |best, &i| {
+            tree.knn(pts[i as usize], k, i, best);
             best.last().map_or(0.0, |&(d2, _)| d2.sqrt())
         })
-        .collect()
+        .collect();
+    let mut out = vec![0.0f32; pts.len()];
+    for (&i, d) in tree.idx.iter().zip(by_tree) {
+        out[i as usize] = d;
+    }
+    out
 }
 
 #[cfg(test)]
