@@ -80,6 +80,17 @@ struct Pixel {
     weight: f64,
 }
 
+impl Pixel {
+    /// Accumulates `w * l` and `w` (in f64, so that millions of samples keep their share).
+    #[inline]
+    fn add(&mut self, l: Rgb, w: f64) {
+        self.sum[0] += l.x as f64 * w;
+        self.sum[1] += l.y as f64 * w;
+        self.sum[2] += l.z as f64 * w;
+        self.weight += w;
+    }
+}
+
 /// One sample handed to the film by an integrator that finishes per shading point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FilmSample {
@@ -127,12 +138,7 @@ impl FilmTile {
                 if fw == 0.0 {
                     continue;
                 }
-                let px = &mut self.pixels[((y - self.bounds.min[1]) * w + (x - self.bounds.min[0])) as usize];
-                let fw = fw as f64;
-                px.sum[0] += lw.x as f64 * fw;
-                px.sum[1] += lw.y as f64 * fw;
-                px.sum[2] += lw.z as f64 * fw;
-                px.weight += fw;
+                self.pixels[((y - self.bounds.min[1]) * w + (x - self.bounds.min[0])) as usize].add(lw, fw as f64);
             }
         }
     }
@@ -228,12 +234,7 @@ impl Film {
             return;
         }
         let fw = self.pixel_bounds.width();
-        let d = &mut self.pixels[((y - self.pixel_bounds.min[1]) * fw + (x - self.pixel_bounds.min[0])) as usize];
-        let w = filter_weight as f64;
-        d.sum[0] += l.x as f64 * w;
-        d.sum[1] += l.y as f64 * w;
-        d.sum[2] += l.z as f64 * w;
-        d.weight += w;
+        self.pixels[((y - self.pixel_bounds.min[1]) * fw + (x - self.pixel_bounds.min[0])) as usize].add(l, filter_weight as f64);
     }
 
     /// The image of the crop window: Σ w·L / Σ w, clamped at 0 (negative lobes of Mitchell

@@ -330,29 +330,12 @@ fn fast_decimal(b: &[u8]) -> Option<(f64, usize)> {
         _ => false,
     };
     let mut mant: u64 = 0;
-    let mut ndig = 0u32;
-    while let Some(&c) = b.get(i) {
-        let d = c.wrapping_sub(b'0');
-        if d > 9 {
-            break;
-        }
-        mant = mant.wrapping_mul(10).wrapping_add(d as u64);
-        ndig += 1;
-        i += 1;
-    }
+    let mut ndig = accumulate_digits(b, &mut i, &mut mant);
     let mut frac = 0u32;
     if b.get(i) == Some(&b'.') {
         i += 1;
-        while let Some(&c) = b.get(i) {
-            let d = c.wrapping_sub(b'0');
-            if d > 9 {
-                break;
-            }
-            mant = mant.wrapping_mul(10).wrapping_add(d as u64);
-            ndig += 1;
-            frac += 1;
-            i += 1;
-        }
+        frac = accumulate_digits(b, &mut i, &mut mant);
+        ndig += frac;
     }
     if ndig == 0 || ndig > 19 || mant >= (1u64 << 53) || frac > 22 {
         return None;
@@ -360,6 +343,23 @@ fn fast_decimal(b: &[u8]) -> Option<(f64, usize)> {
     // Both operands are exact, so one correctly rounded division gives the nearest double.
     let v = mant as f64 / POW10[frac as usize];
     Some((if neg { -v } else { v }, i))
+}
+
+/// Appends the decimal digits at `b[*i..]` to `mant` (wrapping: callers reject more than 19
+/// digits), advances `*i` past them and returns how many there were.
+#[inline(always)]
+fn accumulate_digits(b: &[u8], i: &mut usize, mant: &mut u64) -> u32 {
+    let mut n = 0u32;
+    while let Some(&c) = b.get(*i) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        *mant = mant.wrapping_mul(10).wrapping_add(d as u64);
+        n += 1;
+        *i += 1;
+    }
+    n
 }
 
 /// What a bare token is.
