@@ -15,7 +15,6 @@ use glam::{UVec2, Vec3A};
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
 use obvhs::BvhBuildParams;
-use std::time::Duration;
 
 /// Build presets of obvhs, fastest to best.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -293,7 +292,7 @@ impl CwBvhAccel {
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
         } else {
-            let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, quality.params(), &mut Duration::default());
+            let bvh = super::collapse::build_cwbvh(&tris, quality.params());
             let order = bvh.primitive_indices.clone();
             (bvh, order)
         };

@@ -5,6 +5,7 @@
 
 use crate::geometry::{Ray, Vec2, Vec3};
 
+pub mod collapse;
 pub mod cwbvh;
 
 /// A closest hit with the surface data shading needs.
