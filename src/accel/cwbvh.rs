@@ -14,6 +14,7 @@ use crate::scene::{Scene, TexRef, Texture};
 use glam::{UVec2, Vec3A};
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
+use rayon::prelude::*;
 use obvhs::BvhBuildParams;
 
 /// Build presets of obvhs, fastest to best.
@@ -264,21 +265,29 @@ impl CwBvhAccel {
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
         let start = std::time::Instant::now();
-        let mut tris = Vec::new();
-        let mut refs = Vec::new();
-        let mut meshes = Vec::with_capacity(scene.meshes.len());
-        for (mi, m) in scene.meshes.iter().enumerate() {
-            for (ti, idx) in m.indices.iter().enumerate() {
-                let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
-                // Defensive: shapes drop degenerates already, but a NaN box would poison the build.
-                let cr = (v[1] - v[0]).cross(v[2] - v[0]);
-                if !(cr.is_finite() && cr != Vec3::ZERO) {
-                    continue;
-                }
-                tris.push(obvhs::triangle::Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() });
-                refs.push(PrimRef { mesh: mi as u32, tri: ti as u32 });
-            }
-            meshes.push(MeshData {
+        // Gathered in parallel, in mesh order (rayon keeps the order of indexed sources).
+        let (tris, refs): (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) = scene
+            .meshes
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(mi, m)| {
+                m.indices.iter().enumerate().filter_map(move |(ti, idx)| {
+                    let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
+                    // Defensive: shapes drop degenerates already, but a NaN box would poison the build.
+                    let cr = (v[1] - v[0]).cross(v[2] - v[0]);
+                    (cr.is_finite() && cr != Vec3::ZERO).then(|| {
+                        (
+                            obvhs::triangle::Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() },
+                            PrimRef { mesh: mi as u32, tri: ti as u32 },
+                        )
+                    })
+                })
+            })
+            .unzip();
+        let meshes: Vec<MeshData> = scene
+            .meshes
+            .par_iter()
+            .map(|m| MeshData {
                 material: m.material,
                 area_light: m.area_light,
                 flip_normal: m.flip_normal,
@@ -286,8 +295,8 @@ impl CwBvhAccel {
                 indices: m.indices.clone(),
                 n: m.n.clone(),
                 uv: m.uv.clone(),
-            });
-        }
+            })
+            .collect();
         let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
@@ -296,12 +305,14 @@ impl CwBvhAccel {
             let order = bvh.primitive_indices.clone();
             (bvh, order)
         };
-        let bvh_tris = order.iter().map(|&i| {
-            let t = &tris[i as usize];
-            [Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2)]
-        });
-        let tris_out: Vec<[Vec3; 3]> = bvh_tris.collect();
-        let prims = order.iter().map(|&i| refs[i as usize]).collect();
+        let tris_out: Vec<[Vec3; 3]> = order
+            .par_iter()
+            .map(|&i| {
+                let t = &tris[i as usize];
+                [Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2)]
+            })
+            .collect();
+        let prims = order.par_iter().map(|&i| refs[i as usize]).collect();
         CwBvhAccel {
             bvh,
             tris: tris_out,
