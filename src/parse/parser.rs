@@ -9,9 +9,11 @@
 
 use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
 use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam};
-use crate::diag::{Diagnostics, Error, FileLoc, Result};
+use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
+use rayon::prelude::*;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 /// Options of the reader.
@@ -23,16 +25,24 @@ pub struct ParseOptions {
     /// followed: a file that includes another many times over, nested, would otherwise
     /// expand without bound.
     pub max_total_bytes: u64,
+    /// Parse the Included files of a file on several threads (rayon). The result (directives,
+    /// warnings, the error) is the same as with `false`, which follows Includes one by one.
+    pub parallel: bool,
 }
 
 impl Default for ParseOptions {
     fn default() -> Self {
-        ParseOptions { max_include_depth: 64, max_total_bytes: 16 << 30 }
+        ParseOptions { max_include_depth: 64, max_total_bytes: 16 << 30, parallel: true }
     }
 }
 
 /// Largest single (decompressed) source file accepted by [`read_source`].
 pub const MAX_SOURCE_BYTES: u64 = 4 << 30;
+
+/// Files nested deeper than this (the main file is level 1) follow their Includes in line
+/// on the current thread: the big files of real scenes hang off the first levels, and
+/// deferring deeper would only add splicing work.
+const PARALLEL_LEVELS: usize = 3;
 
 /// Parses a scene file and everything it includes, in order. Relative Include paths resolve
 /// like pbrt-v3 (against the main file's directory), falling back to the including file's.
@@ -40,23 +50,33 @@ pub fn parse_file(path: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> 
     let text = read_source(path)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let name: Arc<str> = Arc::from(path.to_string_lossy().as_ref());
-    let mut ctx = Ctx::new(opts, diags, dir.clone());
-    ctx.total_bytes = text.len() as u64;
-    ctx.check_total(None)?;
-    ctx.stack.push((identity(path), name.clone()));
-    ctx.parse_text(&text, name, &dir)?;
-    Ok(ctx.out)
+    parse_main(&text, name, identity(path), &dir, opts, diags)
 }
 
 /// Parses text that claims to come from `file_name`; Includes resolve against `base_dir`.
 pub fn parse_str(text: &str, file_name: &str, base_dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
     let name: Arc<str> = Arc::from(file_name);
-    let mut ctx = Ctx::new(opts, diags, base_dir.to_path_buf());
-    ctx.total_bytes = text.len() as u64;
-    ctx.check_total(None)?;
-    ctx.stack.push((identity(&base_dir.join(file_name)), name.clone()));
-    ctx.parse_text(text, name, base_dir)?;
-    Ok(ctx.out)
+    parse_main(text, name, identity(&base_dir.join(file_name)), base_dir, opts, diags)
+}
+
+/// Parses the main file's text, in parallel when asked, and appends the warnings to `diags`
+/// in document order (also those before an error, as a sequential reader would have left them).
+fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
+    let run = |parallel: bool| {
+        let shared = Shared::new(opts, diags.strict, dir.to_path_buf(), parallel);
+        let mut ctx = Ctx::new(&shared, vec![(id.clone(), name.clone())]);
+        let r = shared.add_bytes(text.len(), None).and_then(|()| ctx.parse_text(text, name.clone(), dir));
+        (r, ctx.out, ctx.diags.warnings, shared.exceeded.load(Ordering::Relaxed))
+    };
+    let (mut r, mut out, mut warnings, exceeded) = run(opts.parallel);
+    if opts.parallel && exceeded {
+        // Which parallel branch crossed the byte limit depends on timing (and branches after
+        // the first error in document order may have been read): redo it in order, so the
+        // error and its location are those of the sequential reader.
+        (r, out, warnings, _) = run(false);
+    }
+    diags.warnings.append(&mut warnings);
+    r.map(|()| out)
 }
 
 /// Reads a file as UTF-8 text, decompressing gzip (detected by its magic bytes).
@@ -106,15 +126,74 @@ fn identity(p: &Path) -> PathBuf {
     std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-struct Ctx<'o> {
+/// What every file of one parse shares, across threads.
+struct Shared<'o> {
     opts: &'o ParseOptions,
-    diags: &'o mut Diagnostics,
+    strict: bool,
     /// Directory of the main file: where pbrt-v3 resolves every relative path.
     main_dir: PathBuf,
-    /// Files being parsed, outermost first (identity, name as shown).
+    /// Follow Includes on several threads (at the first [`PARALLEL_LEVELS`] levels).
+    parallel: bool,
+    /// Bytes of scene text read so far, over all threads.
+    total_bytes: AtomicU64,
+    /// Set once `total_bytes` went over the limit: every context then stops at its next
+    /// directive, so parallel branches do not go on reading.
+    exceeded: AtomicBool,
+}
+
+impl<'o> Shared<'o> {
+    fn new(opts: &'o ParseOptions, strict: bool, main_dir: PathBuf, parallel: bool) -> Self {
+        Shared { opts, strict, main_dir, parallel, total_bytes: AtomicU64::new(0), exceeded: AtomicBool::new(false) }
+    }
+
+    /// Counts `n` more bytes read; fails (at the Include at `at`) once over the limit.
+    fn add_bytes(&self, n: usize, at: Option<&FileLoc>) -> Result<()> {
+        let total = self.total_bytes.fetch_add(n as u64, Ordering::Relaxed).saturating_add(n as u64);
+        if total > self.opts.max_total_bytes {
+            self.exceeded.store(true, Ordering::Relaxed);
+            let msg = format!("scene text exceeds {} bytes over all Included files", self.opts.max_total_bytes);
+            return Err(match at {
+                Some(l) => Error::at(l, msg),
+                None => Error::new(msg),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// An Include whose file was found and checked (cycle, depth) where it was met, but whose
+/// content is parsed after the rest of the including file, in parallel with its siblings.
+struct Pending {
+    path: PathBuf,
+    id: PathBuf,
+    name: Arc<str>,
+    loc: FileLoc,
+    pos: Pos,
+    /// Lengths of the includer's directive and warning lists when the Include was met:
+    /// where the child's directives and warnings are spliced in.
+    out_at: usize,
+    warn_at: usize,
+}
+
+/// A file found for an Include.
+struct Resolved {
+    path: PathBuf,
+    id: PathBuf,
+    name: Arc<str>,
+}
+
+/// The state of reading one file (and, when not deferring, the files it includes in line).
+struct Ctx<'s, 'o> {
+    shared: &'s Shared<'o>,
+    /// Files being parsed, outermost first (identity, name as shown): this file's ancestors.
     stack: Vec<(PathBuf, Arc<str>)>,
-    total_bytes: u64,
+    /// Defer this file's Includes (see [`Pending`]) instead of following them in line.
+    defer: bool,
+    pending: Vec<Pending>,
+    /// Directives so far, in document order (after an error: those before it).
     out: Vec<Directive>,
+    /// Warnings so far, in document order; its own, so that parallel files do not interleave.
+    diags: Diagnostics,
 }
 
 /// The directive names of `Name "type" params...`.
@@ -194,27 +273,72 @@ enum Acc {
     Bool(Vec<bool>),
 }
 
-impl<'o> Ctx<'o> {
-    fn new(opts: &'o ParseOptions, diags: &'o mut Diagnostics, main_dir: PathBuf) -> Self {
-        Ctx { opts, diags, main_dir, stack: Vec::new(), total_bytes: 0, out: Vec::new() }
+impl<'s, 'o> Ctx<'s, 'o> {
+    fn new(shared: &'s Shared<'o>, stack: Vec<(PathBuf, Arc<str>)>) -> Self {
+        let defer = shared.parallel && stack.len() <= PARALLEL_LEVELS;
+        Ctx { shared, stack, defer, pending: Vec::new(), out: Vec::new(), diags: Diagnostics::new(shared.strict) }
     }
 
-    fn check_total(&self, at: Option<&FileLoc>) -> Result<()> {
-        if self.total_bytes > self.opts.max_total_bytes {
-            let msg = format!("scene text exceeds {} bytes over all Included files", self.opts.max_total_bytes);
-            return Err(match at {
-                Some(l) => Error::at(l, msg),
-                None => Error::new(msg),
-            });
-        }
-        Ok(())
-    }
-
+    /// Parses one file's text (the top of `stack`). When deferring, its Includes are parsed
+    /// after its own text, and `out`/`diags` end up as if they had been followed in line.
     fn parse_text(&mut self, text: &str, file: Arc<str>, file_dir: &Path) -> Result<()> {
+        let r = self.parse_body(text, file, file_dir);
+        if self.pending.is_empty() {
+            return r;
+        }
+        self.finish_pending(text, r)
+    }
+
+    /// Parses the deferred Includes, in parallel where there are several, and splices their
+    /// directives and warnings in at the places they were met. The error reported is the
+    /// first in document order: one inside an Include wins over `own` (this file's error, if
+    /// any), which can only lie after every pending Include since parsing stopped there.
+    fn finish_pending(&mut self, text: &str, own: Result<()>) -> Result<()> {
+        let pending = std::mem::take(&mut self.pending);
+        let (shared, stack) = (self.shared, &self.stack);
+        let run = |p: &Pending| parse_pending(shared, stack, p, text);
+        let children: Vec<Parsed> = if pending.len() >= 2 {
+            pending.par_iter().map(run).collect()
+        } else {
+            pending.iter().map(run).collect()
+        };
+        let own_out = std::mem::take(&mut self.out);
+        let own_warn = std::mem::take(&mut self.diags.warnings);
+        let mut out = Vec::with_capacity(own_out.len() + children.iter().map(|c| c.out.len()).sum::<usize>());
+        let mut warnings = Vec::with_capacity(own_warn.len() + children.iter().map(|c| c.warnings.len()).sum::<usize>());
+        let (mut own_out, mut own_warn) = (own_out.into_iter(), own_warn.into_iter());
+        let (mut done_out, mut done_warn) = (0, 0);
+        for (p, child) in pending.iter().zip(children) {
+            out.extend(own_out.by_ref().take(p.out_at - done_out));
+            warnings.extend(own_warn.by_ref().take(p.warn_at - done_warn));
+            (done_out, done_warn) = (p.out_at, p.warn_at);
+            out.extend(child.out);
+            warnings.extend(child.warnings);
+            if let Some(e) = child.err {
+                // Nothing after a failed Include counts: the sequential reader stops there.
+                self.out = out;
+                self.diags.warnings = warnings;
+                return Err(e);
+            }
+        }
+        out.extend(own_out);
+        warnings.extend(own_warn);
+        self.out = out;
+        self.diags.warnings = warnings;
+        own
+    }
+
+    /// This file's own directives; Includes are followed in line or deferred.
+    fn parse_body(&mut self, text: &str, file: Arc<str>, file_dir: &Path) -> Result<()> {
         let mut s = Src { tk: Tokenizer::new(text, file), peeked: None };
         // The last fixed-arity numeric directive, to explain a stray number after it.
         let mut last_fixed: Option<(&'static str, usize)> = None;
         while let Some(tok) = s.next()? {
+            if self.shared.exceeded.load(Ordering::Relaxed) {
+                // Another branch crossed the byte limit: the parse is redone in order, so this
+                // error is never reported.
+                return Err(Error::new("parse stopped: scene text over the byte limit"));
+            }
             let pos = tok.pos;
             match tok.kind {
                 TokenKind::Bare => {}
@@ -340,59 +464,104 @@ impl<'o> Ctx<'o> {
         Ok(())
     }
 
-    /// Follows an Include: pbrt-v3 resolves against the main file's directory; where no such
-    /// file exists, the including file's directory is tried (pbrt-v4's rule).
+    /// Follows an Include in line, or defers it (see [`Pending`]) after checking it as the
+    /// sequential reader does: the file is found, is not an ancestor, is not too deep.
     fn include(&mut self, file: &str, pos: Pos, loc: &FileLoc, file_dir: &Path, s: &Src) -> Result<()> {
-        let at = |msg: String| {
-            let e = Error::at(loc, msg);
-            match s.tk.excerpt(pos) {
-                Some(ex) => e.with_excerpt(ex),
-                None => e,
-            }
-        };
+        let at = |msg: String| located(loc, pos, s.tk.text(), msg);
+        let r = self.resolve(file, file_dir).map_err(at)?;
+        if self.defer {
+            self.pending.push(Pending {
+                path: r.path,
+                id: r.id,
+                name: r.name,
+                loc: loc.clone(),
+                pos,
+                out_at: self.out.len(),
+                warn_at: self.diags.warnings.len(),
+            });
+            return Ok(());
+        }
+        let (text, dir) = read_include(self.shared, &r.path, loc, pos, s.tk.text())?;
+        self.stack.push((r.id, r.name.clone()));
+        let res = self.parse_text(&text, r.name, &dir);
+        self.stack.pop();
+        res
+    }
+
+    /// Finds an Include's file: pbrt-v3 resolves against the main file's directory; where no
+    /// such file exists, the including file's directory is tried (pbrt-v4's rule). The error
+    /// message is placed at the Include by the caller.
+    fn resolve(&self, file: &str, file_dir: &Path) -> Result<Resolved, String> {
         let p = Path::new(file);
         let path = if p.is_absolute() {
             // Regular files only: a device such as /dev/zero would read without end.
             if !p.is_file() {
-                return Err(at(format!("cannot find Include file \"{}\" (or it is not a regular file)", file)));
+                return Err(format!("cannot find Include file \"{}\" (or it is not a regular file)", file));
             }
             p.to_path_buf()
         } else {
-            let main = self.main_dir.join(p);
+            let main = self.shared.main_dir.join(p);
             let local = file_dir.join(p);
             if main.is_file() {
                 main
             } else if local.is_file() {
                 local
             } else if main == local {
-                return Err(at(format!("cannot find Include file \"{}\" (looked for {})", file, main.display())));
+                return Err(format!("cannot find Include file \"{}\" (looked for {})", file, main.display()));
             } else {
-                return Err(at(format!(
-                    "cannot find Include file \"{}\" (looked for {} and {})",
-                    file,
-                    main.display(),
-                    local.display()
-                )));
+                return Err(format!("cannot find Include file \"{}\" (looked for {} and {})", file, main.display(), local.display()));
             }
         };
         let id = identity(&path);
         let name: Arc<str> = Arc::from(path.to_string_lossy().as_ref());
         if self.stack.iter().any(|(i, _)| *i == id) {
             let chain: Vec<&str> = self.stack.iter().map(|(_, n)| &**n).chain(std::iter::once(&*name)).collect();
-            return Err(at(format!("Include cycle: {}", chain.join(" -> "))));
+            return Err(format!("Include cycle: {}", chain.join(" -> ")));
         }
-        if self.stack.len() > self.opts.max_include_depth {
-            return Err(at(format!("Includes nested deeper than {} files", self.opts.max_include_depth)));
+        if self.stack.len() > self.shared.opts.max_include_depth {
+            return Err(format!("Includes nested deeper than {} files", self.shared.opts.max_include_depth));
         }
-        let text = read_source(&path).map_err(|e| at(format!("cannot read Include file: {}", e.message)))?;
-        self.total_bytes += text.len() as u64;
-        self.check_total(Some(loc))?;
-        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        self.stack.push((id, name.clone()));
-        let r = self.parse_text(&text, name, &dir);
-        self.stack.pop();
-        r
+        Ok(Resolved { path, id, name })
     }
+}
+
+/// An error at the Include at `pos` of `text`, with its excerpt.
+fn located(loc: &FileLoc, pos: Pos, text: &str, msg: String) -> Error {
+    let e = Error::at(loc, msg);
+    match excerpt_window(text, pos.line_start, pos.offset) {
+        Some(ex) => e.with_excerpt(ex),
+        None => e,
+    }
+}
+
+/// Reads an Include's file (the Include at `pos` of `includer`) and counts its bytes.
+fn read_include(shared: &Shared, path: &Path, loc: &FileLoc, pos: Pos, includer: &str) -> Result<(String, PathBuf)> {
+    let text = read_source(path).map_err(|e| located(loc, pos, includer, format!("cannot read Include file: {}", e.message)))?;
+    shared.add_bytes(text.len(), Some(loc))?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    Ok((text, dir))
+}
+
+/// One deferred Include, parsed: its directives and warnings up to its first error, if any.
+struct Parsed {
+    out: Vec<Directive>,
+    warnings: Vec<Warning>,
+    err: Option<Error>,
+}
+
+/// Parses a deferred Include of the file whose ancestors-and-self are `stack` and whose text
+/// is `includer`, in a context of its own (it may run on any thread).
+fn parse_pending(shared: &Shared, stack: &[(PathBuf, Arc<str>)], p: &Pending, includer: &str) -> Parsed {
+    let (text, dir) = match read_include(shared, &p.path, &p.loc, p.pos, includer) {
+        Ok(t) => t,
+        Err(e) => return Parsed { out: Vec::new(), warnings: Vec::new(), err: Some(e) },
+    };
+    let mut chain = Vec::with_capacity(stack.len() + 1);
+    chain.extend_from_slice(stack);
+    chain.push((p.id.clone(), p.name.clone()));
+    let mut ctx = Ctx::new(shared, chain);
+    let r = ctx.parse_text(&text, p.name.clone(), &dir);
+    Parsed { out: ctx.out, warnings: ctx.diags.warnings, err: r.err() }
 }
 
 /// Exactly `N` bare numbers after the directive at `at`.
