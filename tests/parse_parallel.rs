@@ -270,3 +270,16 @@ fn byte_limit_crossed_only_after_the_first_error_reports_the_error() {
     let o = parse_all_ways(&dir.path().join("main.pbrt"), &opts, false);
     assert!(o.err().contains("bad.pbrt") && o.err().contains("unterminated"), "{}", o.summary());
 }
+
+#[test]
+fn includes_after_a_failed_one_stop_early() {
+    // bad.pbrt fails at once; l0.pbrt would expand to 10^9 shapes (~35 GB, over the default
+    // 16 GB limit only after minutes of work). The sequential reader never opens l0.pbrt; the
+    // parallel one must stop it as soon as bad.pbrt failed, not run it to the byte limit
+    // (this test would then take minutes instead of milliseconds).
+    let dir = expanding_scene(9);
+    std::fs::write(dir.path().join("main.pbrt"), "Include \"bad.pbrt\"\nInclude \"l0.pbrt\"\n").unwrap();
+    std::fs::write(dir.path().join("bad.pbrt"), "Shape \"sphere\" \"float radius\" [1 \"s\"]\n").unwrap();
+    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    assert!(o.err().contains("bad.pbrt") && o.err().contains("mixed value kinds"), "{}", o.summary());
+}

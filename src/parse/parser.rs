@@ -13,7 +13,7 @@ use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
 use rayon::prelude::*;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 
 /// Options of the reader.
@@ -64,7 +64,7 @@ pub fn parse_str(text: &str, file_name: &str, base_dir: &Path, opts: &ParseOptio
 fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
     let run = |parallel: bool| {
         let shared = Shared::new(opts, diags.strict, dir.to_path_buf(), parallel);
-        let mut ctx = Ctx::new(&shared, vec![(id.clone(), name.clone())]);
+        let mut ctx = Ctx::new(&shared, vec![(id.clone(), name.clone())], Vec::new());
         let r = shared.add_bytes(text.len(), None).and_then(|()| ctx.parse_text(text, name.clone(), dir));
         (r, ctx.out, ctx.diags.warnings, shared.exceeded.load(Ordering::Relaxed))
     };
@@ -175,6 +175,14 @@ struct Pending {
     warn_at: usize,
 }
 
+/// The deferred Includes of one file, parsed together: once one fails, those after it are
+/// not needed (the sequential reader never gets to them), so they stop early. Without this an
+/// error in the first Include would leave a huge later one running to the byte limit.
+struct Siblings {
+    /// Index of the first failed sibling so far (`usize::MAX`: none).
+    first_failed: AtomicUsize,
+}
+
 /// A file found for an Include.
 struct Resolved {
     path: PathBuf,
@@ -187,6 +195,9 @@ struct Ctx<'s, 'o> {
     shared: &'s Shared<'o>,
     /// Files being parsed, outermost first (identity, name as shown): this file's ancestors.
     stack: Vec<(PathBuf, Arc<str>)>,
+    /// The sibling groups this file is in (its own and its ancestors'), with its (or that
+    /// ancestor's) index in each: it stops once an earlier sibling in any of them failed.
+    groups: Vec<(&'s Siblings, usize)>,
     /// Defer this file's Includes (see [`Pending`]) instead of following them in line.
     defer: bool,
     pending: Vec<Pending>,
@@ -274,9 +285,9 @@ enum Acc {
 }
 
 impl<'s, 'o> Ctx<'s, 'o> {
-    fn new(shared: &'s Shared<'o>, stack: Vec<(PathBuf, Arc<str>)>) -> Self {
+    fn new(shared: &'s Shared<'o>, stack: Vec<(PathBuf, Arc<str>)>, groups: Vec<(&'s Siblings, usize)>) -> Self {
         let defer = shared.parallel && stack.len() <= PARALLEL_LEVELS;
-        Ctx { shared, stack, defer, pending: Vec::new(), out: Vec::new(), diags: Diagnostics::new(shared.strict) }
+        Ctx { shared, stack, groups, defer, pending: Vec::new(), out: Vec::new(), diags: Diagnostics::new(shared.strict) }
     }
 
     /// Parses one file's text (the top of `stack`). When deferring, its Includes are parsed
@@ -295,12 +306,22 @@ impl<'s, 'o> Ctx<'s, 'o> {
     /// any), which can only lie after every pending Include since parsing stopped there.
     fn finish_pending(&mut self, text: &str, own: Result<()>) -> Result<()> {
         let pending = std::mem::take(&mut self.pending);
-        let (shared, stack) = (self.shared, &self.stack);
-        let run = |p: &Pending| parse_pending(shared, stack, p, text);
+        let siblings = Siblings { first_failed: AtomicUsize::new(usize::MAX) };
+        let (shared, stack, groups) = (self.shared, &self.stack, &self.groups);
+        let run = |(i, p): (usize, &Pending)| {
+            let mut child_groups = Vec::with_capacity(groups.len() + 1);
+            child_groups.extend_from_slice(groups);
+            child_groups.push((&siblings, i));
+            let parsed = parse_pending(shared, stack, child_groups, p, text);
+            if parsed.err.is_some() {
+                siblings.first_failed.fetch_min(i, Ordering::Relaxed);
+            }
+            parsed
+        };
         let children: Vec<Parsed> = if pending.len() >= 2 {
-            pending.par_iter().map(run).collect()
+            pending.par_iter().enumerate().map(run).collect()
         } else {
-            pending.iter().map(run).collect()
+            pending.iter().enumerate().map(run).collect()
         };
         let own_out = std::mem::take(&mut self.out);
         let own_warn = std::mem::take(&mut self.diags.warnings);
@@ -334,10 +355,8 @@ impl<'s, 'o> Ctx<'s, 'o> {
         // The last fixed-arity numeric directive, to explain a stray number after it.
         let mut last_fixed: Option<(&'static str, usize)> = None;
         while let Some(tok) = s.next()? {
-            if self.shared.exceeded.load(Ordering::Relaxed) {
-                // Another branch crossed the byte limit: the parse is redone in order, so this
-                // error is never reported.
-                return Err(Error::new("parse stopped: scene text over the byte limit"));
+            if let Some(e) = self.stopped() {
+                return Err(e);
             }
             let pos = tok.pos;
             match tok.kind {
@@ -464,6 +483,19 @@ impl<'s, 'o> Ctx<'s, 'o> {
         Ok(())
     }
 
+    /// Whether to stop: another branch crossed the byte limit (the parse is then redone in
+    /// order), or an earlier sibling failed (its error comes first). The error returned here
+    /// is never the one reported.
+    fn stopped(&self) -> Option<Error> {
+        if self.shared.exceeded.load(Ordering::Relaxed) {
+            return Some(Error::new("parse stopped: scene text over the byte limit"));
+        }
+        if self.groups.iter().any(|(g, i)| g.first_failed.load(Ordering::Relaxed) < *i) {
+            return Some(Error::new("parse stopped: an earlier Include failed"));
+        }
+        None
+    }
+
     /// Follows an Include in line, or defers it (see [`Pending`]) after checking it as the
     /// sequential reader does: the file is found, is not an ancestor, is not too deep.
     fn include(&mut self, file: &str, pos: Pos, loc: &FileLoc, file_dir: &Path, s: &Src) -> Result<()> {
@@ -551,15 +583,24 @@ struct Parsed {
 
 /// Parses a deferred Include of the file whose ancestors-and-self are `stack` and whose text
 /// is `includer`, in a context of its own (it may run on any thread).
-fn parse_pending(shared: &Shared, stack: &[(PathBuf, Arc<str>)], p: &Pending, includer: &str) -> Parsed {
+fn parse_pending<'s>(
+    shared: &'s Shared,
+    stack: &[(PathBuf, Arc<str>)],
+    groups: Vec<(&'s Siblings, usize)>,
+    p: &Pending,
+    includer: &str,
+) -> Parsed {
+    let mut chain = Vec::with_capacity(stack.len() + 1);
+    chain.extend_from_slice(stack);
+    chain.push((p.id.clone(), p.name.clone()));
+    let mut ctx = Ctx::new(shared, chain, groups);
+    if let Some(e) = ctx.stopped() {
+        return Parsed { out: Vec::new(), warnings: Vec::new(), err: Some(e) };
+    }
     let (text, dir) = match read_include(shared, &p.path, &p.loc, p.pos, includer) {
         Ok(t) => t,
         Err(e) => return Parsed { out: Vec::new(), warnings: Vec::new(), err: Some(e) },
     };
-    let mut chain = Vec::with_capacity(stack.len() + 1);
-    chain.extend_from_slice(stack);
-    chain.push((p.id.clone(), p.name.clone()));
-    let mut ctx = Ctx::new(shared, chain);
     let r = ctx.parse_text(&text, p.name.clone(), &dir);
     Parsed { out: ctx.out, warnings: ctx.diags.warnings, err: r.err() }
 }
