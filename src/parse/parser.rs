@@ -323,30 +323,32 @@ impl<'s, 'o> Ctx<'s, 'o> {
         } else {
             pending.iter().enumerate().map(run).collect()
         };
+        // Nothing after a failed Include counts: the sequential reader stops there.
+        let failed = children.iter().position(|c| c.err.is_some());
+        let used = failed.map_or(children.len(), |f| f + 1);
+        let pending = &pending[..used];
         let own_out = std::mem::take(&mut self.out);
         let own_warn = std::mem::take(&mut self.diags.warnings);
-        let mut out = Vec::with_capacity(own_out.len() + children.iter().map(|c| c.out.len()).sum::<usize>());
-        let mut warnings = Vec::with_capacity(own_warn.len() + children.iter().map(|c| c.warnings.len()).sum::<usize>());
-        let (mut own_out, mut own_warn) = (own_out.into_iter(), own_warn.into_iter());
-        let (mut done_out, mut done_warn) = (0, 0);
-        for (p, child) in pending.iter().zip(children) {
-            out.extend(own_out.by_ref().take(p.out_at - done_out));
-            warnings.extend(own_warn.by_ref().take(p.warn_at - done_warn));
-            (done_out, done_warn) = (p.out_at, p.warn_at);
-            out.extend(child.out);
-            warnings.extend(child.warnings);
-            if let Some(e) = child.err {
-                // Nothing after a failed Include counts: the sequential reader stops there.
-                self.out = out;
-                self.diags.warnings = warnings;
-                return Err(e);
-            }
+        let (own_out_end, own_warn_end) = match failed {
+            Some(f) => (pending[f].out_at, pending[f].warn_at),
+            None => (own_out.len(), own_warn.len()),
+        };
+        let mut child_out = Vec::with_capacity(used);
+        let mut child_warn = Vec::with_capacity(used);
+        let mut err = None;
+        for c in children.into_iter().take(used) {
+            child_out.push(c.out);
+            child_warn.push(c.warnings);
+            err = err.or(c.err);
         }
-        out.extend(own_out);
-        warnings.extend(own_warn);
-        self.out = out;
-        self.diags.warnings = warnings;
-        own
+        let out_at: Vec<usize> = pending.iter().map(|p| p.out_at).collect();
+        let warn_at: Vec<usize> = pending.iter().map(|p| p.warn_at).collect();
+        self.out = splice(own_out, own_out_end, &out_at, child_out);
+        self.diags.warnings = splice(own_warn, own_warn_end, &warn_at, child_warn);
+        match err {
+            Some(e) => Err(e),
+            None => own,
+        }
     }
 
     /// This file's own directives; Includes are followed in line or deferred.
@@ -555,6 +557,51 @@ impl<'s, 'o> Ctx<'s, 'o> {
         }
         Ok(Resolved { path, id, name })
     }
+}
+
+/// `own[..own_end]` with `children[i]` inserted before `own[at[i]]`, in one vector.
+///
+/// Filling the fresh memory of the result (page faults, copying) costs about as much as
+/// parsing a fraction of it, so the children's items are moved on the rayon threads, each
+/// child into its own disjoint slice of the result.
+fn splice<T: Send>(own: Vec<T>, own_end: usize, at: &[usize], children: Vec<Vec<T>>) -> Vec<T> {
+    assert!(own_end <= own.len());
+    let total = own_end + children.iter().map(Vec::len).sum::<usize>();
+    let mut out: Vec<T> = Vec::with_capacity(total);
+    let mut own = own.into_iter();
+    let mut jobs = Vec::with_capacity(children.len());
+    let mut free = &mut out.spare_capacity_mut()[..total];
+    let mut done = 0;
+    for (&at, child) in at.iter().zip(children) {
+        let (mine, rest) = free.split_at_mut(at - done);
+        // Zip asks `mine` first, so `own` gives up exactly `mine.len()` items.
+        mine.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
+            slot.write(x);
+        });
+        let (theirs, rest) = rest.split_at_mut(child.len());
+        jobs.push((theirs, child));
+        (free, done) = (rest, at);
+    }
+    assert_eq!(free.len(), own_end - done);
+    free.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
+        slot.write(x);
+    });
+    let fill = |(slots, child): (&mut [std::mem::MaybeUninit<T>], Vec<T>)| {
+        slots.iter_mut().zip(child).for_each(|(slot, x)| {
+            slot.write(x);
+        });
+    };
+    if jobs.len() >= 2 {
+        jobs.into_par_iter().for_each(fill);
+    } else {
+        jobs.into_iter().for_each(fill);
+    }
+    // SAFETY: the slices filled above partition the first `total` slots of `out`, and each
+    // was filled completely: own segments hold `at[i] - at[i-1]` and `own_end - at[last]`
+    // items (`at` is non-decreasing and at most `own_end <= own.len()`), child slices are
+    // exactly as long as the child.
+    unsafe { out.set_len(total) };
+    out
 }
 
 /// An error at the Include at `pos` of `text`, with its excerpt.
