@@ -153,6 +153,51 @@ pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
     Some(camera_to_world.inverse())
 }
 
+/// One world-space mesh holding `instances` (all of one handedness, `flip`) of the
+/// object-space `src`, instance after instance. Each instance's vertices are transformed
+/// independently, in parallel chunks, with the same arithmetic as a serial loop, so the
+/// result does not depend on the thread count.
+fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
+    let (np, nt) = (src.p.len(), src.indices.len());
+    // Enough vertices per rayon task that tiny objects (4-vertex leaves) are not one task each.
+    let min_len = (4096 / np.max(1)).max(1);
+    let mut p = vec![Vec3::ZERO; np * instances.len()];
+    p.par_chunks_mut(np.max(1)).zip(instances.par_iter()).with_min_len(min_len).for_each(|(dst, m)| {
+        for (d, &q) in dst.iter_mut().zip(&src.p) {
+            *d = m.transform_point3(q);
+        }
+    });
+    let n = src.n.as_ref().map(|sn| {
+        let mut n = vec![Vec3::ZERO; sn.len() * instances.len()];
+        n.par_chunks_mut(sn.len().max(1)).zip(instances.par_iter()).with_min_len(min_len).for_each(|(dst, m)| {
+            let nm = Mat3::from_mat4(*m).inverse().transpose();
+            for (d, &v) in dst.iter_mut().zip(sn) {
+                *d = (nm * v).normalize_or_zero();
+            }
+        });
+        n
+    });
+    let uv = src.uv.as_ref().map(|su| su.repeat(instances.len()));
+    let mut indices = vec![[0u32; 3]; nt * instances.len()];
+    indices.par_chunks_mut(nt.max(1)).enumerate().with_min_len(min_len).for_each(|(k, dst)| {
+        let base = (k * np) as u32;
+        for (d, t) in dst.iter_mut().zip(&src.indices) {
+            *d = [t[0] + base, t[1] + base, t[2] + base];
+        }
+    });
+    Mesh {
+        p,
+        n,
+        uv,
+        indices,
+        material: src.material,
+        alpha: src.alpha,
+        flip_normal: src.flip_normal ^ flip,
+        loc: src.loc.clone(),
+        ..Default::default()
+    }
+}
+
 fn swaps_handedness(m: &Mat4) -> bool {
     Mat3::from_mat4(*m).determinant() < 0.0
 }
@@ -692,34 +737,22 @@ impl Builder {
         // Expand instances: one world-space mesh per (object shape, handedness of the instance).
         counts.objects = self.objects.len() as u64;
         counts.instances = self.instances.len() as u64;
+        // The instances of each object by handedness, in file order (computed once, not
+        // once per object shape).
+        let mut by_object: Vec<[Vec<Mat4>; 2]> = vec![[Vec::new(), Vec::new()]; self.objects.len()];
+        for (o, m) in &self.instances {
+            by_object[*o][swaps_handedness(m) as usize].push(*m);
+        }
         for (obj, shape_jobs) in self.objects.iter().enumerate() {
             for &j in shape_jobs {
                 let Some(sm) = &object_meshes[j] else { continue };
                 for flip in [false, true] {
-                    let mut out = Mesh { flip_normal: sm.mesh.flip_normal ^ flip, ..Default::default() };
-                    out.material = sm.mesh.material;
-                    out.alpha = sm.mesh.alpha;
-                    out.loc = sm.mesh.loc.clone();
-                    let mut normals = sm.mesh.n.as_ref().map(|_| Vec::new());
-                    let mut uvs = sm.mesh.uv.as_ref().map(|_| Vec::new());
-                    for (_, m) in self.instances.iter().filter(|(o, m)| *o == obj && swaps_handedness(m) == flip) {
-                        let base = out.p.len() as u32;
-                        out.p.extend(sm.mesh.p.iter().map(|&p| m.transform_point3(p)));
-                        if let (Some(dst), Some(src)) = (normals.as_mut(), sm.mesh.n.as_ref()) {
-                            let nm = Mat3::from_mat4(*m).inverse().transpose();
-                            dst.extend(src.iter().map(|&n| (nm * n).normalize_or_zero()));
-                        }
-                        if let (Some(dst), Some(src)) = (uvs.as_mut(), sm.mesh.uv.as_ref()) {
-                            dst.extend_from_slice(src);
-                        }
-                        out.indices.extend(sm.mesh.indices.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
-                    }
-                    if out.indices.is_empty() {
+                    let instances = &by_object[obj][flip as usize];
+                    // Kept object meshes have triangles, so no instances is the only empty case.
+                    if instances.is_empty() {
                         continue;
                     }
-                    out.n = normals;
-                    out.uv = uvs;
-                    meshes.push(out);
+                    meshes.push(expand_instances(&sm.mesh, instances, flip));
                 }
             }
         }
