@@ -85,6 +85,11 @@ impl Collapser<'_> {
         &self.bvh2.nodes[i as usize]
     }
 
+    fn costs(&self, n: u32) -> [f32; 7] {
+        let row = &self.cost[n as usize];
+        std::array::from_fn(|i| f32::from_bits(row[i].load(Relaxed)))
+    }
+
     fn cost(&self, n: u32, i: usize) -> f32 {
         f32::from_bits(self.cost[n as usize][i - 1].load(Relaxed))
     }
@@ -120,11 +125,13 @@ impl Collapser<'_> {
                 (self.fill_cost(l, depth + 1), self.fill_cost(l + 1, depth + 1))
             };
             let prims = a + b;
+            // The children's rows, read once: this is the hot loop of the pass.
+            let (cl, cr) = (self.costs(l), self.costs(l + 1));
+            let distribute = |j: usize| (1..j).map(|k| cl[k - 1] + cr[j - k - 1]).fold(f32::INFINITY, f32::min);
             let leaf = if prims <= MAX_LEAF { area * PRIM_COST * prims as f32 } else { f32::INFINITY };
-            let internal = area + self.distribute(n, 8).0;
-            c[0] = leaf.min(internal);
+            c[0] = leaf.min(area + distribute(8));
             for i in 2..=7 {
-                c[i - 1] = c[i - 2].min(self.distribute(n, i).0);
+                c[i - 1] = c[i - 2].min(distribute(i));
             }
             prims
         };
