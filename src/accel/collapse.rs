@@ -72,7 +72,20 @@ const PRIM_COST: f32 = 0.3;
 /// Binary levels of the cost pass run as parallel tasks (2^10 tasks at most).
 const PAR_COST_DEPTH: u32 = 10;
 
-/// One wide node before layout: its binary children, and which of them are leaf slots.
+/// Least cost of giving `k` wide children to the left subtree (row `cl`) and `j - k` to the
+/// right (row `cr`), and that `k`.
+fn split_cost(cl: &[f32; 7], cr: &[f32; 7], j: usize) -> (f32, usize) {
+    let mut best = (f32::INFINITY, 1);
+    for k in 1..j {
+        let c = cl[k - 1] + cr[j - k - 1];
+        if c < best.0 {
+            best = (c, k);
+        }
+    }
+    best
+}
+
+/// One wide node before layout, and the binary nodes below it that become wide nodes.
 struct Wide {
     node: CwBvhNode,
     /// Binary nodes that become internal wide children, in slot order.
@@ -98,14 +111,7 @@ impl Collapser<'_> {
     /// (left gets k) that achieves it.
     fn distribute(&self, n: u32, j: usize) -> (f32, usize) {
         let l = self.node(n).first_index;
-        let mut best = (f32::INFINITY, 1);
-        for k in 1..j {
-            let c = self.cost(l, k) + self.cost(l + 1, j - k);
-            if c < best.0 {
-                best = (c, k);
-            }
-        }
-        best
+        split_cost(&self.costs(l), &self.costs(l + 1), j)
     }
 
     /// Primitive count of the subtree at `n`, filling the cost table below it.
@@ -127,11 +133,10 @@ impl Collapser<'_> {
             let prims = a + b;
             // The children's rows, read once: this is the hot loop of the pass.
             let (cl, cr) = (self.costs(l), self.costs(l + 1));
-            let distribute = |j: usize| (1..j).map(|k| cl[k - 1] + cr[j - k - 1]).fold(f32::INFINITY, f32::min);
             let leaf = if prims <= MAX_LEAF { area * PRIM_COST * prims as f32 } else { f32::INFINITY };
-            c[0] = leaf.min(area + distribute(8));
+            c[0] = leaf.min(area + split_cost(&cl, &cr, 8).0);
             for i in 2..=7 {
-                c[i - 1] = c[i - 2].min(distribute(i));
+                c[i - 1] = c[i - 2].min(split_cost(&cl, &cr, i).0);
             }
             prims
         };
