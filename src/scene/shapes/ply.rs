@@ -347,12 +347,7 @@ mod binary {
     }
 
     fn size(t: &ScalarType) -> usize {
-        match t {
-            ScalarType::Char | ScalarType::UChar => 1,
-            ScalarType::Short | ScalarType::UShort => 2,
-            ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
-            ScalarType::Double => 8,
-        }
+        super::scalar_size(t) as usize
     }
 
     struct Src<'a> {
