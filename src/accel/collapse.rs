@@ -13,25 +13,21 @@
 //! (A greedy collapse that opens the largest child was tried first: 5 to 10% fewer rays
 //! per second on San Miguel.)
 
-use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::node::Bvh2Node;
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::bvh2::Bvh2;
-use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ploc::PlocBuilder;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
-use rayon::prelude::*;
+use super::wide::{layout, quantise, set_internal, set_leaf, Internal, Wide, WideSource};
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// Most triangles in one leaf slot (the node format's limit).
 const MAX_LEAF: u32 = 3;
 /// Levels of wide nodes whose subtrees are collapsed on parallel tasks (up to 8^2 tasks).
 const PAR_LEVELS: u32 = 2;
-/// `1 / 255`: child boxes are quantised to 8 bits per plane.
-const DENOM: f32 = 1.0 / 255.0;
 
 /// Builds a CWBVH over `tris` (non-empty); `primitive_indices` index `tris`.
 pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
@@ -54,7 +50,7 @@ pub fn collapse(bvh2: &Bvh2) -> CwBvh {
     let cost = (0..bvh2.nodes.len()).map(|_| Default::default()).collect();
     let c = Collapser { bvh2, cost };
     c.fill_cost(0, 0);
-    let (nodes, primitive_indices) = c.subtree(0, PAR_LEVELS);
+    let (nodes, primitive_indices) = layout(&c, 0, PAR_LEVELS);
     CwBvh { nodes, primitive_indices, total_aabb: root.aabb, exact_node_aabbs: None, uses_spatial_splits: false }
 }
 
@@ -83,14 +79,6 @@ fn split_cost(cl: &[f32; 7], cr: &[f32; 7], j: usize) -> (f32, usize) {
         }
     }
     best
-}
-
-/// One wide node before layout, and the binary nodes below it that become wide nodes.
-struct Wide {
-    node: CwBvhNode,
-    /// Binary nodes that become internal wide children, in slot order.
-    internal: [u32; 8],
-    n_internal: usize,
 }
 
 impl Collapser<'_> {
@@ -184,11 +172,12 @@ impl Collapser<'_> {
             self.gather(n.first_index + 1, out);
         }
     }
+}
 
-    /// The wide node for binary node `i`, with `child_base_idx` and `primitive_base_idx` 0;
-    /// leaf-slot primitives are appended to `prims` (offsets in `child_meta` are relative to
-    /// where they start).
-    fn wide(&self, i: u32, prims: &mut Vec<u32>) -> Wide {
+impl WideSource for Collapser<'_> {
+    type Node = u32;
+
+    fn wide(&self, i: u32, prims: &mut Vec<u32>) -> Wide<u32> {
         let root = self.node(i);
         let mut kid = [0u32; 8];
         let mut n = 0usize;
@@ -202,216 +191,36 @@ impl Collapser<'_> {
             self.expand(root.first_index + 1, 8 - k, &mut kid, &mut n);
         }
         let kids = &kid[..n];
-
-        let parent = &root.aabb;
         let mut boxes = [Aabb::empty(); 8];
         for (b, &k) in boxes.iter_mut().zip(kids) {
             *b = self.node(k).aabb;
         }
-        let by_slot = order_slots(&boxes[..n], parent);
-
-        let mut node = CwBvhNode { p: parent.min.into(), ..Default::default() };
-        let e = ((parent.max - parent.min).max(Vec3A::splat(1e-20)) * DENOM).log2().ceil().exp2();
-        let rcp_e = 1.0 / e;
-        node.e = [0, 1, 2].map(|a| (e[a].to_bits() >> 23) as u8);
-        let mut internal = [0u32; 8];
-        let mut n_internal = 0;
+        let (mut node, by_slot) = quantise(&root.aabb, &boxes[..n]);
+        let mut internal = Internal::new();
         let prim_start = prims.len();
         for (s, &j) in by_slot.iter().enumerate() {
             if j == u8::MAX {
                 continue; // empty slot: child_meta stays 0
             }
-            let (k, b) = (kids[j as usize], &boxes[j as usize]);
-            let lo = ((b.min - parent.min) * rcp_e).floor().clamp(Vec3A::ZERO, Vec3A::splat(255.0));
-            let hi = ((b.max - parent.min) * rcp_e).ceil().clamp(Vec3A::ZERO, Vec3A::splat(255.0));
-            node.child_min_x[s] = lo.x as u8;
-            node.child_min_y[s] = lo.y as u8;
-            node.child_min_z[s] = lo.z as u8;
-            node.child_max_x[s] = hi.x as u8;
-            node.child_max_y[s] = hi.y as u8;
-            node.child_max_z[s] = hi.z as u8;
+            let k = kids[j as usize];
             if self.is_leaf_slot(k) {
-                // Leaf slot: low 5 bits the offset in the node's primitive range, high 3 bits
-                // the count in unary.
                 let offset = prims.len() - prim_start;
                 self.gather(k, prims);
-                let count = prims.len() - prim_start - offset;
-                node.child_meta[s] = offset as u8 | (((1u8 << count) - 1) << 5);
+                set_leaf(&mut node, s, offset, prims.len() - prim_start - offset);
             } else {
-                node.imask |= 1 << s;
-                node.child_meta[s] = (24 + s as u8) | 0b0010_0000;
-                internal[n_internal] = k;
-                n_internal += 1;
+                set_internal(&mut node, s);
+                internal.push(k);
             }
         }
-        Wide { node, internal, n_internal }
+        Wide { node, internal }
     }
-
-    /// Nodes and primitives of the wide subtree at binary node `i`, root first, indices
-    /// local to the returned vectors. `par` levels below here run on parallel tasks.
-    fn subtree(&self, i: u32, par: u32) -> (Vec<CwBvhNode>, Vec<u32>) {
-        if par == 0 {
-            let mut nodes = vec![CwBvhNode::default()];
-            let mut prims = Vec::new();
-            self.emit(i, 0, &mut nodes, &mut prims);
-            return (nodes, prims);
-        }
-        let mut prims = Vec::new();
-        let Wide { mut node, internal, n_internal } = self.wide(i, &mut prims);
-        let parts: Vec<(Vec<CwBvhNode>, Vec<u32>)> = internal[..n_internal].par_iter().map(|&k| self.subtree(k, par - 1)).collect();
-        // Layout: this node, its children's roots (consecutive, as the format requires), then
-        // each child's remaining nodes.
-        let m = parts.len();
-        let mut nodes = Vec::with_capacity(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
-        node.child_base_idx = 1;
-        node.primitive_base_idx = 0;
-        nodes.push(node);
-        let mut bases = Vec::with_capacity(m);
-        let mut prim_bases = Vec::with_capacity(m);
-        let mut base = 1 + m;
-        for (pn, pp) in &parts {
-            bases.push(base);
-            base += pn.len() - 1;
-            prim_bases.push(prims.len() as u32);
-            prims.extend_from_slice(pp);
-        }
-        let remap = |c: usize, n: &CwBvhNode| {
-            let mut n = *n;
-            // Local index j >= 1 of child c moves to bases[c] + j - 1 (0 is its root).
-            n.child_base_idx = (bases[c] + (n.child_base_idx as usize).max(1) - 1) as u32;
-            n.primitive_base_idx += prim_bases[c];
-            n
-        };
-        for (c, (pn, _)) in parts.iter().enumerate() {
-            nodes.push(remap(c, &pn[0]));
-        }
-        for (c, (pn, _)) in parts.iter().enumerate() {
-            nodes.extend(pn[1..].iter().map(|n| remap(c, n)));
-        }
-        (nodes, prims)
-    }
-
-    /// Sequential collapse of binary node `i` into `nodes[at]` and what lies below it.
-    fn emit(&self, i: u32, at: usize, nodes: &mut Vec<CwBvhNode>, prims: &mut Vec<u32>) {
-        let start = prims.len() as u32;
-        let Wide { mut node, internal, n_internal } = self.wide(i, prims);
-        node.primitive_base_idx = start;
-        let base = nodes.len();
-        node.child_base_idx = base as u32;
-        nodes[at] = node;
-        nodes.resize(base + n_internal, CwBvhNode::default());
-        for (o, &k) in internal[..n_internal].iter().enumerate() {
-            self.emit(k, base + o, nodes, prims);
-        }
-    }
-}
-
-/// Which child takes each slot (`u8::MAX`: empty). The traversal visits slot `s ^ octant`
-/// first, so a child lying towards the corner direction of slot s should take it (bit 2:
-/// -x, bit 1: -y, bit 0: -z). Greedy matching on the child centres' offsets, as in Ylitie
-/// et al. 2017.
-fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
-    let p = parent.center();
-    let mut cost = [[0.0f32; 8]; 8];
-    for (c, b) in boxes.iter().enumerate() {
-        let v = b.center() - p;
-        for (s, x) in cost[c].iter_mut().enumerate() {
-            let sx = if s & 4 != 0 { -v.x } else { v.x };
-            let sy = if s & 2 != 0 { -v.y } else { v.y };
-            let sz = if s & 1 != 0 { -v.z } else { v.z };
-            *x = sx + sy + sz;
-        }
-    }
-    let mut by_slot = [u8::MAX; 8];
-    let mut placed = [false; 8];
-    for _ in 0..boxes.len() {
-        let mut best = (f32::INFINITY, usize::MAX, usize::MAX);
-        for (c, row) in cost.iter().enumerate().take(boxes.len()) {
-            if placed[c] {
-                continue;
-            }
-            for (s, &x) in row.iter().enumerate() {
-                // `best.1 == MAX` also takes NaN costs (degenerate boxes): every child gets a slot.
-                if by_slot[s] == u8::MAX && (x < best.0 || best.1 == usize::MAX) {
-                    best = (x, c, s);
-                }
-            }
-        }
-        placed[best.1] = true;
-        by_slot[best.2] = best.1 as u8;
-    }
-    by_slot
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::wide::testing::{check, grid};
     use super::*;
-
-    /// Small triangles on a few wavy layers: enough for several parallel levels.
-    fn grid(n: usize) -> Vec<Triangle> {
-        (0..n)
-            .map(|i| {
-                let x = (i % 300) as f32 * 0.1;
-                let y = ((i / 300) % 300) as f32 * 0.1;
-                let z = (i / 90_000) as f32 * 0.37 + (x * 3.1).sin() * 0.05;
-                let v0 = Vec3A::new(x, y, z);
-                Triangle { v0, v1: v0 + Vec3A::new(0.08, 0.0, 0.01), v2: v0 + Vec3A::new(0.0, 0.08, 0.02) }
-            })
-            .collect()
-    }
-
-    /// Walks the wide BVH: every triangle is reached exactly once, every leaf triangle lies
-    /// inside its slot's decoded box, every internal child's box lies inside its slot's box,
-    /// and internal children sit at `child_base_idx` in slot order.
-    fn check(tris: &[Triangle], bvh: &CwBvh, obvhs_validate: bool) {
-        let mut seen = vec![0u32; tris.len()];
-        // Slack: the decode below rounds in f32; one part in 1e5 of the scene box covers it.
-        let eps = Vec3A::splat(1e-5 * (bvh.total_aabb.max - bvh.total_aabb.min).max_element().max(1e-30));
-        let mut stack = vec![0usize];
-        while let Some(ni) = stack.pop() {
-            let n = &bvh.nodes[ni];
-            let e = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((n.e[a] as u32) << 23)));
-            let p = Vec3A::from(n.p);
-            let mut internal = 0;
-            for s in 0..8 {
-                let meta = n.child_meta[s];
-                if meta == 0 {
-                    continue;
-                }
-                let lo = p + Vec3A::new(n.child_min_x[s] as f32, n.child_min_y[s] as f32, n.child_min_z[s] as f32) * e - eps;
-                let hi = p + Vec3A::new(n.child_max_x[s] as f32, n.child_max_y[s] as f32, n.child_max_z[s] as f32) * e + eps;
-                if n.imask & (1 << s) != 0 {
-                    assert_eq!(meta, (24 + s as u8) | 0b0010_0000);
-                    let ci = n.child_base_idx as usize + internal;
-                    internal += 1;
-                    let c = &bvh.nodes[ci];
-                    let ce = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((c.e[a] as u32) << 23)));
-                    let cmax = Vec3A::from(c.p) + ce * 255.0;
-                    // The child's own box (origin, and at least its quantised children) inside ours.
-                    assert!(Vec3A::from(c.p).cmpge(lo).all() && Vec3A::from(c.p).cmple(hi).all());
-                    assert!(cmax.cmpge(lo).all());
-                    stack.push(ci);
-                } else {
-                    let count = (meta >> 5).count_ones() as usize;
-                    assert!((1..=3).contains(&count) && (meta >> 5).trailing_ones() as usize == count);
-                    let first = n.primitive_base_idx as usize + (meta & 0x1f) as usize;
-                    for j in first..first + count {
-                        let id = bvh.primitive_indices[j] as usize;
-                        seen[id] += 1;
-                        for v in [tris[id].v0, tris[id].v1, tris[id].v2] {
-                            assert!(v.cmpge(lo).all() && v.cmple(hi).all(), "vertex {v} outside {lo}..{hi}");
-                        }
-                    }
-                }
-            }
-        }
-        assert!(seen.iter().all(|&c| c == 1), "each triangle reached exactly once");
-        assert_eq!(bvh.primitive_indices.len(), tris.len());
-        if obvhs_validate {
-            // obvhs' own structural validation (it asserts on what it finds wrong).
-            bvh.validate(tris, false);
-        }
-    }
+    use glam::Vec3A;
 
     /// Same node count and a SAH cost within 0.1% of obvhs' own conversion of the same
     /// binary BVH: both compute Ylitie et al.'s optimal collapse; only ties may differ.

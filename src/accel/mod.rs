@@ -6,6 +6,7 @@
 use crate::geometry::{Ray, Vec2, Vec3};
 
 pub mod collapse;
+mod wide;
 pub mod cwbvh;
 
 /// A closest hit with the surface data shading needs.

@@ -1,0 +1,268 @@
+//! What every CWBVH builder shares: encoding one wide node in obvhs' compressed format
+//! (quantised child boxes, slot order, child metadata) and laying the nodes out in memory.
+//!
+//! A builder says how to turn one of its nodes into a wide node ([`WideSource::wide`]); the
+//! layout puts a node's internal children next to each other (the format addresses them as
+//! `child_base_idx + rank`), each child's own subtree after them, and runs the top levels'
+//! subtrees on parallel tasks in a fixed order, so the result does not depend on the thread
+//! count.
+
+use glam::{Vec3A, Vec4};
+use obvhs::aabb::Aabb;
+use obvhs::cwbvh::node::CwBvhNode;
+use rayon::prelude::*;
+
+/// `1 / 255`: child boxes are quantised to 8 bits per plane.
+const DENOM: f32 = 1.0 / 255.0;
+
+/// One wide node before layout (`child_base_idx` and `primitive_base_idx` still 0; leaf
+/// offsets relative to where its primitives start), and the builder nodes of its internal
+/// children in slot order.
+pub(super) struct Wide<N> {
+    pub node: CwBvhNode,
+    pub internal: Internal<N>,
+}
+
+/// Up to eight internal children, without a heap allocation per wide node.
+pub(super) struct Internal<N> {
+    items: [Option<N>; 8],
+    len: usize,
+}
+
+impl<N> Internal<N> {
+    pub fn new() -> Self {
+        Internal { items: std::array::from_fn(|_| None), len: 0 }
+    }
+    pub fn push(&mut self, n: N) {
+        self.items[self.len] = Some(n);
+        self.len += 1;
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    fn into_iter(self) -> impl Iterator<Item = N> {
+        self.items.into_iter().flatten()
+    }
+}
+
+/// A builder whose nodes can be turned into wide nodes one at a time.
+pub(super) trait WideSource: Sync {
+    type Node: Send;
+    /// The wide node for `n`; its leaf slots' primitive ids are appended to `prims`.
+    fn wide(&self, n: Self::Node, prims: &mut Vec<u32>) -> Wide<Self::Node>;
+}
+
+/// Nodes and primitive ids of the wide tree rooted at `root`, root first. The subtrees of
+/// the first `par` wide levels are built on parallel tasks.
+pub(super) fn layout<S: WideSource>(src: &S, root: S::Node, par: u32) -> (Vec<CwBvhNode>, Vec<u32>) {
+    if par == 0 {
+        let mut nodes = vec![CwBvhNode::default()];
+        let mut prims = Vec::new();
+        emit(src, root, 0, &mut nodes, &mut prims);
+        return (nodes, prims);
+    }
+    let mut prims = Vec::new();
+    let Wide { mut node, internal } = src.wide(root, &mut prims);
+    let internal: Vec<S::Node> = internal.into_iter().collect();
+    let parts: Vec<(Vec<CwBvhNode>, Vec<u32>)> = internal.into_par_iter().map(|k| layout(src, k, par - 1)).collect();
+    // This node, its children's roots (consecutive, as the format requires), then each
+    // child's remaining nodes.
+    let m = parts.len();
+    let mut nodes = Vec::with_capacity(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
+    node.child_base_idx = 1;
+    node.primitive_base_idx = 0;
+    nodes.push(node);
+    let mut bases = Vec::with_capacity(m);
+    let mut prim_bases = Vec::with_capacity(m);
+    let mut base = 1 + m;
+    for (pn, pp) in &parts {
+        bases.push(base);
+        base += pn.len() - 1;
+        prim_bases.push(prims.len() as u32);
+        prims.extend_from_slice(pp);
+    }
+    let remap = |c: usize, n: &CwBvhNode| {
+        let mut n = *n;
+        // Local index j >= 1 of child c moves to bases[c] + j - 1 (0 is its root).
+        n.child_base_idx = (bases[c] + (n.child_base_idx as usize).max(1) - 1) as u32;
+        n.primitive_base_idx += prim_bases[c];
+        n
+    };
+    for (c, (pn, _)) in parts.iter().enumerate() {
+        nodes.push(remap(c, &pn[0]));
+    }
+    for (c, (pn, _)) in parts.iter().enumerate() {
+        nodes.extend(pn[1..].iter().map(|n| remap(c, n)));
+    }
+    (nodes, prims)
+}
+
+/// Sequential layout of builder node `n` into `nodes[at]` and what lies below it.
+fn emit<S: WideSource>(src: &S, n: S::Node, at: usize, nodes: &mut Vec<CwBvhNode>, prims: &mut Vec<u32>) {
+    let start = prims.len() as u32;
+    let Wide { mut node, internal } = src.wide(n, prims);
+    node.primitive_base_idx = start;
+    let base = nodes.len();
+    node.child_base_idx = base as u32;
+    nodes[at] = node;
+    nodes.resize(base + internal.len(), CwBvhNode::default());
+    for (o, k) in internal.into_iter().enumerate() {
+        emit(src, k, base + o, nodes, prims);
+    }
+}
+
+/// A wide node over `parent` with the (at most 8) child `boxes` quantised into it, and which
+/// child takes each slot (`u8::MAX`: empty). Metadata is left to [`set_leaf`] and
+/// [`set_internal`], which the caller applies in slot order.
+pub(super) fn quantise(parent: &Aabb, boxes: &[Aabb]) -> (CwBvhNode, [u8; 8]) {
+    let by_slot = order_slots(boxes, parent);
+    let mut node = CwBvhNode { p: parent.min.into(), ..Default::default() };
+    let e = ((parent.max - parent.min).max(Vec3A::splat(1e-20)) * DENOM).log2().ceil().exp2();
+    let rcp_e = 1.0 / e;
+    node.e = [0, 1, 2].map(|a| (e[a].to_bits() >> 23) as u8);
+    for (s, &j) in by_slot.iter().enumerate() {
+        if j == u8::MAX {
+            continue;
+        }
+        let b = &boxes[j as usize];
+        let lo = ((b.min - parent.min) * rcp_e).floor().clamp(Vec3A::ZERO, Vec3A::splat(255.0));
+        let hi = ((b.max - parent.min) * rcp_e).ceil().clamp(Vec3A::ZERO, Vec3A::splat(255.0));
+        node.child_min_x[s] = lo.x as u8;
+        node.child_min_y[s] = lo.y as u8;
+        node.child_min_z[s] = lo.z as u8;
+        node.child_max_x[s] = hi.x as u8;
+        node.child_max_y[s] = hi.y as u8;
+        node.child_max_z[s] = hi.z as u8;
+    }
+    (node, by_slot)
+}
+
+/// Slot `s` holds `count` (1..=3) primitives starting `offset` (< 32) after the node's first.
+pub(super) fn set_leaf(node: &mut CwBvhNode, s: usize, offset: usize, count: usize) {
+    debug_assert!(offset < 32 && (1..=3).contains(&count));
+    // Low 5 bits the offset, high 3 bits the count in unary.
+    node.child_meta[s] = offset as u8 | (((1u8 << count) - 1) << 5);
+}
+
+/// Slot `s` holds an internal child (the next one after those of lower slots).
+pub(super) fn set_internal(node: &mut CwBvhNode, s: usize) {
+    node.imask |= 1 << s;
+    node.child_meta[s] = (24 + s as u8) | 0b0010_0000;
+}
+
+/// Which child takes each slot (`u8::MAX`: empty). The traversal visits slot `s ^ octant`
+/// first, so a child lying towards the corner direction of slot s should take it (bit 2:
+/// -x, bit 1: -y, bit 0: -z). Greedy matching on the child centres' offsets, as in Ylitie
+/// et al. 2017.
+fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
+    // cost[c][s] as 16 lanes of four (row c: vectors 2c and 2c + 1). Taken rows and columns
+    // become +inf, and NaN costs (degenerate boxes) f32::MAX, so that every child still gets
+    // a free slot. The argmin is vectorised: this runs once per wide node.
+    let p = parent.center();
+    let mut cost = [Vec4::INFINITY; 16];
+    for (c, b) in boxes.iter().enumerate() {
+        let v = b.center() - p;
+        let (x, y, z) = (Vec4::splat(v.x), Vec4::splat(v.y), Vec4::splat(v.z));
+        // Slots 0..3 have +x; slot bits 1 and 0 flip y and z.
+        let yz = y * Vec4::new(1.0, 1.0, -1.0, -1.0) + z * Vec4::new(1.0, -1.0, 1.0, -1.0);
+        for (h, sx) in [(0, x), (1, -x)] {
+            let row = sx + yz;
+            cost[2 * c + h] = Vec4::select(row.is_nan_mask(), Vec4::splat(f32::MAX), row);
+        }
+    }
+    let mut by_slot = [u8::MAX; 8];
+    for _ in 0..boxes.len() {
+        // The cheapest free pair, the first of equals.
+        let m = cost.iter().fold(Vec4::INFINITY, |m, v| m.min(*v)).min_element();
+        let mut best = 0;
+        for (i, v) in cost.iter().enumerate() {
+            let mask = v.cmpeq(Vec4::splat(m)).bitmask();
+            if mask != 0 {
+                best = 4 * i + mask.trailing_zeros() as usize;
+                break;
+            }
+        }
+        let (c, s) = (best / 8, best % 8);
+        by_slot[s] = c as u8;
+        cost[2 * c] = Vec4::INFINITY;
+        cost[2 * c + 1] = Vec4::INFINITY;
+        for row in 0..8 {
+            cost[2 * row + s / 4][s % 4] = f32::INFINITY;
+        }
+    }
+    by_slot
+}
+
+/// Test helpers shared by the builders' tests.
+#[cfg(test)]
+pub(super) mod testing {
+    use glam::Vec3A;
+    use obvhs::cwbvh::CwBvh;
+    use obvhs::triangle::Triangle;
+
+    /// Small triangles on a few wavy layers: enough for several parallel levels.
+    pub fn grid(n: usize) -> Vec<Triangle> {
+        (0..n)
+            .map(|i| {
+                let x = (i % 300) as f32 * 0.1;
+                let y = ((i / 300) % 300) as f32 * 0.1;
+                let z = (i / 90_000) as f32 * 0.37 + (x * 3.1).sin() * 0.05;
+                let v0 = Vec3A::new(x, y, z);
+                Triangle { v0, v1: v0 + Vec3A::new(0.08, 0.0, 0.01), v2: v0 + Vec3A::new(0.0, 0.08, 0.02) }
+            })
+            .collect()
+    }
+
+    /// Walks the wide BVH: every triangle is reached exactly once, every leaf triangle lies
+    /// inside its slot's decoded box, every internal child's box lies inside its slot's box,
+    /// and internal children sit at `child_base_idx` in slot order.
+    pub fn check(tris: &[Triangle], bvh: &CwBvh, obvhs_validate: bool) {
+        let mut seen = vec![0u32; tris.len()];
+        // Slack: the decode below rounds in f32; one part in 1e5 of the scene box covers it.
+        let eps = Vec3A::splat(1e-5 * (bvh.total_aabb.max - bvh.total_aabb.min).max_element().max(1e-30));
+        let mut stack = vec![0usize];
+        while let Some(ni) = stack.pop() {
+            let n = &bvh.nodes[ni];
+            let e = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((n.e[a] as u32) << 23)));
+            let p = Vec3A::from(n.p);
+            let mut internal = 0;
+            for s in 0..8 {
+                let meta = n.child_meta[s];
+                if meta == 0 {
+                    continue;
+                }
+                let lo = p + Vec3A::new(n.child_min_x[s] as f32, n.child_min_y[s] as f32, n.child_min_z[s] as f32) * e - eps;
+                let hi = p + Vec3A::new(n.child_max_x[s] as f32, n.child_max_y[s] as f32, n.child_max_z[s] as f32) * e + eps;
+                if n.imask & (1 << s) != 0 {
+                    assert_eq!(meta, (24 + s as u8) | 0b0010_0000);
+                    let ci = n.child_base_idx as usize + internal;
+                    internal += 1;
+                    let c = &bvh.nodes[ci];
+                    let ce = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((c.e[a] as u32) << 23)));
+                    let cmax = Vec3A::from(c.p) + ce * 255.0;
+                    // The child's own box (origin, and at least its quantised children) inside ours.
+                    assert!(Vec3A::from(c.p).cmpge(lo).all() && Vec3A::from(c.p).cmple(hi).all());
+                    assert!(cmax.cmpge(lo).all());
+                    stack.push(ci);
+                } else {
+                    let count = (meta >> 5).count_ones() as usize;
+                    assert!((1..=3).contains(&count) && (meta >> 5).trailing_ones() as usize == count);
+                    let first = n.primitive_base_idx as usize + (meta & 0x1f) as usize;
+                    for j in first..first + count {
+                        let id = bvh.primitive_indices[j] as usize;
+                        seen[id] += 1;
+                        for v in [tris[id].v0, tris[id].v1, tris[id].v2] {
+                            assert!(v.cmpge(lo).all() && v.cmple(hi).all(), "vertex {v} outside {lo}..{hi}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1), "each triangle reached exactly once");
+        assert_eq!(bvh.primitive_indices.len(), tris.len());
+        if obvhs_validate {
+            // obvhs' own structural validation (it asserts on what it finds wrong).
+            bvh.validate(tris, false);
+        }
+    }
+}
