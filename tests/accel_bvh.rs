@@ -103,7 +103,7 @@ fn check_against_brute(scene: &Scene, accel: &CwBvhAccel, rays: &[Ray]) {
 #[test]
 fn closest_hit_matches_brute_force_on_bunny() {
     let scene = bunny_scene(1.0);
-    for q in [BuildQuality::Fast, BuildQuality::Medium] {
+    for q in [BuildQuality::Binned, BuildQuality::Fast, BuildQuality::Medium] {
         let accel = CwBvhAccel::build_with(&scene, q);
         assert_eq!(accel.triangle_count(), scene.meshes.iter().map(|m| m.indices.len()).sum::<usize>());
         check_against_brute(&scene, &accel, &random_rays(&scene, 3000, 7));
@@ -114,8 +114,10 @@ fn closest_hit_matches_brute_force_on_bunny() {
 fn extreme_scales_match_brute_force() {
     for scale in [1e-6f32, 1e6] {
         let scene = bunny_scene(scale);
-        let accel = CwBvhAccel::build(&scene);
-        check_against_brute(&scene, &accel, &random_rays(&scene, 800, 11));
+        for q in [BuildQuality::Binned, BuildQuality::Medium] {
+            let accel = CwBvhAccel::build_with(&scene, q);
+            check_against_brute(&scene, &accel, &random_rays(&scene, 800, 11));
+        }
     }
 }
 

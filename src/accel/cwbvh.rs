@@ -17,22 +17,28 @@ use obvhs::cwbvh::CwBvh;
 use rayon::prelude::*;
 use obvhs::BvhBuildParams;
 
-/// Build presets of obvhs, fastest to best.
+/// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by
+/// [`super::collapse`], or the binned-SAH wide builder of [`super::binned`] (the quickest
+/// to build; its trees are as good as `Medium`'s on some scenes and up to 30% slower to
+/// traverse on others, see that module).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BuildQuality {
+    Binned,
     Fast,
     Medium,
     Slow,
 }
 
 impl BuildQuality {
-    fn params(self) -> BvhBuildParams {
+    /// obvhs' settings for a PLOC build; `None` for the binned builder.
+    fn ploc_params(self) -> Option<BvhBuildParams> {
         match self {
-            BuildQuality::Fast => BvhBuildParams::fast_build(),
-            BuildQuality::Medium => BvhBuildParams::medium_build(),
+            BuildQuality::Binned => None,
+            BuildQuality::Fast => Some(BvhBuildParams::fast_build()),
+            BuildQuality::Medium => Some(BvhBuildParams::medium_build()),
             // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
             // rest of its settings.
-            BuildQuality::Slow => BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() },
+            BuildQuality::Slow => Some(BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
         }
     }
 }
@@ -301,7 +307,10 @@ impl CwBvhAccel {
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
         } else {
-            let bvh = super::collapse::build_cwbvh(&tris, quality.params());
+            let bvh = match quality.ploc_params() {
+                None => super::binned::build_cwbvh(&tris),
+                Some(p) => super::collapse::build_cwbvh(&tris, p),
+            };
             let order = bvh.primitive_indices.clone();
             (bvh, order)
         };
@@ -322,6 +331,11 @@ impl CwBvhAccel {
             any_alpha,
             build_seconds: start.elapsed().as_secs_f64(),
         }
+    }
+
+    /// Wide nodes in the tree.
+    pub fn node_count(&self) -> usize {
+        self.bvh.nodes.len()
     }
 
     /// Wall time of the build, gathering included.

@@ -5,6 +5,7 @@
 
 use crate::geometry::{Ray, Vec2, Vec3};
 
+pub mod binned;
 pub mod collapse;
 mod wide;
 pub mod cwbvh;

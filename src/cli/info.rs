@@ -18,7 +18,8 @@ pub struct InfoArgs {
     /// Turn warnings into errors.
     #[arg(long)]
     pub strict: bool,
-    /// BVH build preset for the bvh stage: fast, medium (what `render` uses) or slow.
+    /// BVH build for the bvh stage: binned (quickest to build), fast, medium (what `render`
+    /// uses) or slow.
     #[arg(long, default_value = "medium")]
     pub bvh: String,
 }
@@ -34,10 +35,11 @@ struct InfoJson<'a> {
 
 pub fn run(args: InfoArgs) -> Result<i32> {
     let quality = match args.bvh.as_str() {
+        "binned" => BuildQuality::Binned,
         "fast" => BuildQuality::Fast,
         "medium" => BuildQuality::Medium,
         "slow" => BuildQuality::Slow,
-        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected fast, medium or slow", other))),
+        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected binned, fast, medium or slow", other))),
     };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
