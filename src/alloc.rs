@@ -1,0 +1,89 @@
+//! The process's allocator: the system's, with large blocks marked for transparent huge
+//! pages (`madvise(MADV_HUGEPAGE)`) on Linux.
+//!
+//! Why: loading a large scene first-touches a few hundred MiB (directives, meshes, BVH
+//! build buffers), and with 4 KiB pages the kernel's page-fault path was about a tenth of
+//! the San Miguel load's samples. Kernels set to `madvise` (Debian's default) only back
+//! memory with 2 MiB pages when asked. Smaller blocks are left alone: most come from the
+//! heap that malloc reuses. (glibc's `glibc.malloc.hugetlb=1` tunable, which also advises
+//! that heap, was about 5% faster still on San Miguel, but it can only be set in the
+//! environment before the process starts.)
+//! The advice is only advice: if the kernel declines, nothing changes.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+
+const HUGE_PAGE: usize = 2 << 20;
+/// Blocks at least this large are advised (smaller ones cannot hold a whole huge page).
+const HUGE_MIN: usize = HUGE_PAGE;
+
+/// `System`, plus huge-page advice for large blocks; install it in a binary with
+/// `#[global_allocator]`.
+pub struct HugePageAlloc;
+
+// SAFETY: every call forwards to `System` with the same arguments; `advise` only passes
+// whole huge pages that lie inside the block just returned.
+unsafe impl GlobalAlloc for HugePageAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc_zeroed(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let p = unsafe { System.realloc(ptr, layout, new_size) };
+        advise(p, new_size);
+        p
+    }
+}
+
+/// Advises the 2 MiB-aligned pages inside `[p, p + size)`.
+#[inline]
+fn advise(p: *mut u8, size: usize) {
+    if p.is_null() || size < HUGE_MIN {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        let start = (p as usize).next_multiple_of(HUGE_PAGE);
+        let end = (p as usize + size) / HUGE_PAGE * HUGE_PAGE;
+        if end > start {
+            // SAFETY: the range lies inside a live allocation of ours; MADV_HUGEPAGE
+            // changes how it is backed, never its contents.
+            unsafe { libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE) };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn large_and_small_blocks_round_trip() {
+        // The allocator must behave as System does: contents kept across realloc, zeroed
+        // blocks zero.
+        let a = HugePageAlloc;
+        for size in [16, HUGE_MIN - 1, HUGE_MIN, 3 * HUGE_MIN + 12345] {
+            let l = Layout::from_size_align(size, 64).unwrap();
+            unsafe {
+                let p = a.alloc_zeroed(l);
+                assert!(!p.is_null());
+                assert!(std::slice::from_raw_parts(p, size).iter().all(|&b| b == 0));
+                p.write_bytes(0xab, size);
+                let q = a.realloc(p, l, size * 2);
+                assert!(std::slice::from_raw_parts(q, size).iter().all(|&b| b == 0xab));
+                a.dealloc(q, Layout::from_size_align(size * 2, 64).unwrap());
+            }
+        }
+    }
+}
