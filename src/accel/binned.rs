@@ -9,10 +9,11 @@
 //! It is not the default because its trees are not always as good. Traversal work per ray
 //! (wide nodes tested + 0.3 x triangles tested, the same 2^17 rays, closest hit /
 //! occlusion) relative to the PLOC build: San Miguel 1.00 / 1.00, bunny 0.99 / 0.96,
-//! Sibenik 1.05 / 1.10, conference room 1.30 / 1.24. Agglomerative clustering copes better
-//! with the conference room's mix of large and small triangles than centroid binning; the
-//! child-selection rule was not the cause (splitting the child of largest area x count
-//! first was worse).
+//! Sibenik 1.05 / 1.10, conference room 1.30 / 1.24. On the conference room about half of
+//! the gap is the greedy growth of wide nodes (the same splits made into a binary tree and
+//! collapsed SAH-optimally need 1.18 / 1.14) and half the splits themselves: agglomerative
+//! clustering copes better with its mix of large and small triangles. Other growth rules
+//! (largest area x count first; children above the leaf size first) were no better.
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
