@@ -11,7 +11,7 @@ use std::path::Path;
 pub mod tokenizer;
 pub mod parser;
 
-pub use parser::{parse_file, parse_str, ParseOptions};
+pub use parser::{parse_file, parse_file_runs, parse_str, Directives, ParseOptions};
 
 /// Values of one parameter as written; the builder checks them against the declared type.
 #[derive(Clone, Debug, PartialEq)]

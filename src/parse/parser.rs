@@ -44,9 +44,59 @@ pub const MAX_SOURCE_BYTES: u64 = 4 << 30;
 /// deferring deeper would only add splicing work.
 const PARALLEL_LEVELS: usize = 3;
 
+/// Most directives in one run of a [`Directives`]: a full run is closed and a new one begun,
+/// so a big file never reallocates (and copies) its directives as it grows.
+const RUN_CAPACITY: usize = 4096;
+
+/// Directives in document order, held as the runs they were parsed in. The directives of an
+/// Include parsed on another thread are handed over as runs and put in place without copying
+/// them (one contiguous vector would cost a copy of every directive, and the page faults of
+/// the fresh memory, about a third of the parse on San Miguel).
+#[derive(Debug, Default)]
+pub struct Directives {
+    runs: Vec<Vec<Directive>>,
+}
+
+impl Directives {
+    pub fn len(&self) -> usize {
+        self.runs.iter().map(Vec::len).sum()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.runs.iter().all(Vec::is_empty)
+    }
+    /// The runs, in order; none is empty.
+    pub fn runs(&self) -> &[Vec<Directive>] {
+        &self.runs
+    }
+    /// One vector (copies the directives unless there is a single run).
+    pub fn into_vec(mut self) -> Vec<Directive> {
+        if self.runs.len() <= 1 {
+            return self.runs.pop().unwrap_or_default();
+        }
+        let mut v = Vec::with_capacity(self.len());
+        for r in self.runs {
+            v.extend(r);
+        }
+        v
+    }
+}
+
+impl IntoIterator for Directives {
+    type Item = Directive;
+    type IntoIter = std::iter::Flatten<std::vec::IntoIter<Vec<Directive>>>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.runs.into_iter().flatten()
+    }
+}
+
 /// Parses a scene file and everything it includes, in order. Relative Include paths resolve
 /// like pbrt-v3 (against the main file's directory), falling back to the including file's.
 pub fn parse_file(path: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
+    parse_file_runs(path, opts, diags).map(Directives::into_vec)
+}
+
+/// [`parse_file`] without gathering the directives into one vector.
+pub fn parse_file_runs(path: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Directives> {
     let text = read_source(path)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let name: Arc<str> = Arc::from(path.to_string_lossy().as_ref());
@@ -56,17 +106,17 @@ pub fn parse_file(path: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> 
 /// Parses text that claims to come from `file_name`; Includes resolve against `base_dir`.
 pub fn parse_str(text: &str, file_name: &str, base_dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
     let name: Arc<str> = Arc::from(file_name);
-    parse_main(text, name, identity(&base_dir.join(file_name)), base_dir, opts, diags)
+    parse_main(text, name, identity(&base_dir.join(file_name)), base_dir, opts, diags).map(Directives::into_vec)
 }
 
 /// Parses the main file's text, in parallel when asked, and appends the warnings to `diags`
 /// in document order (also those before an error, as a sequential reader would have left them).
-fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Vec<Directive>> {
+fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseOptions, diags: &mut Diagnostics) -> Result<Directives> {
     let run = |parallel: bool| {
         let shared = Shared::new(opts, diags.strict, dir.to_path_buf(), parallel);
         let mut ctx = Ctx::new(&shared, vec![(id.clone(), name.clone())], Vec::new());
         let r = shared.add_bytes(text.len(), None).and_then(|()| ctx.parse_text(text, name.clone(), dir));
-        (r, ctx.out, ctx.diags.warnings, shared.exceeded.load(Ordering::Relaxed))
+        (r, ctx.take_runs(), ctx.diags.warnings, shared.exceeded.load(Ordering::Relaxed))
     };
     let (mut r, mut out, mut warnings, exceeded) = run(opts.parallel);
     if opts.parallel && exceeded {
@@ -76,7 +126,7 @@ fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseO
         (r, out, warnings, _) = run(false);
     }
     diags.warnings.append(&mut warnings);
-    r.map(|()| out)
+    r.map(|()| Directives { runs: out })
 }
 
 /// Reads a file as UTF-8 text, decompressing gzip (detected by its magic bytes).
@@ -169,8 +219,8 @@ struct Pending {
     name: Arc<str>,
     loc: FileLoc,
     pos: Pos,
-    /// Lengths of the includer's directive and warning lists when the Include was met:
-    /// where the child's directives and warnings are spliced in.
+    /// The number of the includer's closed directive runs and the length of its warning
+    /// list when the Include was met: where the child's runs and warnings are put.
     out_at: usize,
     warn_at: usize,
 }
@@ -201,7 +251,9 @@ struct Ctx<'s, 'o> {
     /// Defer this file's Includes (see [`Pending`]) instead of following them in line.
     defer: bool,
     pending: Vec<Pending>,
-    /// Directives so far, in document order (after an error: those before it).
+    /// Directives so far, in document order (after an error: those before it): the closed
+    /// runs, then the one being filled.
+    runs: Vec<Vec<Directive>>,
     out: Vec<Directive>,
     /// Warnings so far, in document order; its own, so that parallel files do not interleave.
     diags: Diagnostics,
@@ -287,7 +339,28 @@ enum Acc {
 impl<'s, 'o> Ctx<'s, 'o> {
     fn new(shared: &'s Shared<'o>, stack: Vec<(PathBuf, Arc<str>)>, groups: Vec<(&'s Siblings, usize)>) -> Self {
         let defer = shared.parallel && stack.len() <= PARALLEL_LEVELS;
-        Ctx { shared, stack, groups, defer, pending: Vec::new(), out: Vec::new(), diags: Diagnostics::new(shared.strict) }
+        Ctx { shared, stack, groups, defer, pending: Vec::new(), runs: Vec::new(), out: Vec::new(), diags: Diagnostics::new(shared.strict) }
+    }
+
+    fn push(&mut self, d: Directive) {
+        if self.out.len() == RUN_CAPACITY {
+            self.close_run();
+            self.out = Vec::with_capacity(RUN_CAPACITY);
+        }
+        self.out.push(d);
+    }
+
+    /// Ends the run being filled (if it has any directive).
+    fn close_run(&mut self) {
+        if !self.out.is_empty() {
+            self.runs.push(std::mem::take(&mut self.out));
+        }
+    }
+
+    /// Every directive so far, as runs.
+    fn take_runs(&mut self) -> Vec<Vec<Directive>> {
+        self.close_run();
+        std::mem::take(&mut self.runs)
     }
 
     /// Parses one file's text (the top of `stack`). When deferring, its Includes are parsed
@@ -327,7 +400,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
         let failed = children.iter().position(|c| c.err.is_some());
         let used = failed.map_or(children.len(), |f| f + 1);
         let pending = &pending[..used];
-        let own_out = std::mem::take(&mut self.out);
+        let own_out = self.take_runs();
         let own_warn = std::mem::take(&mut self.diags.warnings);
         let (own_out_end, own_warn_end) = match failed {
             Some(f) => (pending[f].out_at, pending[f].warn_at),
@@ -337,13 +410,14 @@ impl<'s, 'o> Ctx<'s, 'o> {
         let mut child_warn = Vec::with_capacity(used);
         let mut err = None;
         for c in children.into_iter().take(used) {
-            child_out.push(c.out);
+            child_out.push(c.runs);
             child_warn.push(c.warnings);
             err = err.or(c.err);
         }
         let out_at: Vec<usize> = pending.iter().map(|p| p.out_at).collect();
         let warn_at: Vec<usize> = pending.iter().map(|p| p.warn_at).collect();
-        self.out = splice(own_out, own_out_end, &out_at, child_out);
+        // Runs are moved, not their directives: a child's runs go between its includer's.
+        self.runs = interleave(own_out, own_out_end, &out_at, child_out);
         self.diags.warnings = splice(own_warn, own_warn_end, &warn_at, child_warn);
         match err {
             Some(e) => Err(e),
@@ -480,7 +554,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
                     }
                 },
             };
-            self.out.push(Directive { kind, loc });
+            self.push(Directive { kind, loc });
         }
         Ok(())
     }
@@ -504,13 +578,14 @@ impl<'s, 'o> Ctx<'s, 'o> {
         let at = |msg: String| located(loc, pos, s.tk.text(), msg);
         let r = self.resolve(file, file_dir).map_err(at)?;
         if self.defer {
+            self.close_run();
             self.pending.push(Pending {
                 path: r.path,
                 id: r.id,
                 name: r.name,
                 loc: loc.clone(),
                 pos,
-                out_at: self.out.len(),
+                out_at: self.runs.len(),
                 warn_at: self.diags.warnings.len(),
             });
             return Ok(());
@@ -557,6 +632,21 @@ impl<'s, 'o> Ctx<'s, 'o> {
         }
         Ok(Resolved { path, id, name })
     }
+}
+
+/// The runs `own[..own_end]` with the runs of `children[i]` inserted before `own[at[i]]`.
+fn interleave<T>(own: Vec<Vec<T>>, own_end: usize, at: &[usize], children: Vec<Vec<Vec<T>>>) -> Vec<Vec<T>> {
+    assert!(own_end <= own.len());
+    let mut out = Vec::with_capacity(own_end + children.iter().map(Vec::len).sum::<usize>());
+    let mut own = own.into_iter();
+    let mut done = 0;
+    for (&at, child) in at.iter().zip(children) {
+        out.extend(own.by_ref().take(at - done));
+        out.extend(child);
+        done = at;
+    }
+    out.extend(own.take(own_end - done));
+    out
 }
 
 /// `own[..own_end]` with `children[i]` inserted before `own[at[i]]`, in one vector.
@@ -623,7 +713,7 @@ fn read_include(shared: &Shared, path: &Path, loc: &FileLoc, pos: Pos, includer:
 
 /// One deferred Include, parsed: its directives and warnings up to its first error, if any.
 struct Parsed {
-    out: Vec<Directive>,
+    runs: Vec<Vec<Directive>>,
     warnings: Vec<Warning>,
     err: Option<Error>,
 }
@@ -642,14 +732,14 @@ fn parse_pending<'s>(
     chain.push((p.id.clone(), p.name.clone()));
     let mut ctx = Ctx::new(shared, chain, groups);
     if let Some(e) = ctx.stopped() {
-        return Parsed { out: Vec::new(), warnings: Vec::new(), err: Some(e) };
+        return Parsed { runs: Vec::new(), warnings: Vec::new(), err: Some(e) };
     }
     let (text, dir) = match read_include(shared, &p.path, &p.loc, p.pos, includer) {
         Ok(t) => t,
-        Err(e) => return Parsed { out: Vec::new(), warnings: Vec::new(), err: Some(e) },
+        Err(e) => return Parsed { runs: Vec::new(), warnings: Vec::new(), err: Some(e) },
     };
     let r = ctx.parse_text(&text, p.name.clone(), &dir);
-    Parsed { out: ctx.out, warnings: ctx.diags.warnings, err: r.err() }
+    Parsed { runs: ctx.take_runs(), warnings: ctx.diags.warnings, err: r.err() }
 }
 
 /// Exactly `N` bare numbers after the directive at `at`.
@@ -877,6 +967,21 @@ mod tests {
         assert_eq!(ds[0].kind, DirectiveKind::MediumInterface { inside: "a".into(), outside: "b".into() });
         assert_eq!(ds[1].kind, DirectiveKind::MediumInterface { inside: "c".into(), outside: "c".into() });
         assert_eq!(ds[2].kind, DirectiveKind::ActiveTransform("EndTime".into()));
+    }
+
+    #[test]
+    fn runs_fill_up_in_order_and_are_never_empty() {
+        let n = 2 * RUN_CAPACITY + 5;
+        let text = "Identity\n".repeat(n);
+        let mut d = Diagnostics::new(false);
+        let ds = parse_main(&text, Arc::from("t"), PathBuf::from("t"), Path::new("."), &ParseOptions::default(), &mut d).unwrap();
+        let lens: Vec<usize> = ds.runs().iter().map(Vec::len).collect();
+        assert_eq!(lens, [RUN_CAPACITY, RUN_CAPACITY, 5]);
+        assert_eq!(ds.len(), n);
+        let lines: Vec<u32> = ds.into_iter().map(|d| d.loc.line).collect();
+        assert_eq!(lines, (1..=n as u32).collect::<Vec<_>>());
+        let empty = parse_main("", Arc::from("t"), PathBuf::from("t"), Path::new("."), &ParseOptions::default(), &mut d).unwrap();
+        assert!(empty.is_empty() && empty.runs().is_empty());
     }
 
     #[test]

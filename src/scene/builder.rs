@@ -31,7 +31,7 @@ pub struct LoadOptions {
 pub fn load_scene(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     let mut diags = Diagnostics::new(opts.strict);
     let t = StageTimer::start("parse");
-    let directives = crate::parse::parse_file(path, &ParseOptions::default(), &mut diags)?;
+    let directives = crate::parse::parse_file_runs(path, &ParseOptions::default(), &mut diags)?;
     let parse_timing = t.finish();
     let t = StageTimer::start("build");
     let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -44,7 +44,7 @@ pub fn load_scene(path: &Path, opts: &LoadOptions) -> Result<Scene> {
 
 /// Builds a scene from directives (already parsed); `base_dir` is the main file's directory,
 /// against which relative file names resolve first (pbrt-v3's rule).
-pub fn build_scene(directives: Vec<Directive>, base_dir: &Path, diags: Diagnostics) -> Result<Scene> {
+pub fn build_scene(directives: impl IntoIterator<Item = Directive>, base_dir: &Path, diags: Diagnostics) -> Result<Scene> {
     let mut b = Builder::new(base_dir, diags);
     for d in directives {
         b.directive(d)?;
