@@ -91,11 +91,11 @@ fn fmt_kind(k: &DirectiveKind) -> String {
         Translate(v) => format!("Translate{}", nums(v)),
         Scale(v) => format!("Scale{}", nums(v)),
         Rotate(v) => format!("Rotate{}", nums(v)),
-        LookAt(v) => format!("LookAt{}", nums(v)),
+        LookAt(v) => format!("LookAt{}", nums(&v[..])),
         CoordinateSystem(s) => format!("CoordinateSystem {:?}", s),
         CoordSysTransform(s) => format!("CoordSysTransform {:?}", s),
-        Transform(v) => format!("Transform{}", nums(v)),
-        ConcatTransform(v) => format!("ConcatTransform{}", nums(v)),
+        Transform(v) => format!("Transform{}", nums(&v[..])),
+        ConcatTransform(v) => format!("ConcatTransform{}", nums(&v[..])),
         ActiveTransform(s) => format!("ActiveTransform {}", s),
         TransformTimes(a, b) => format!("TransformTimes {} {}", fmt_num(*a), fmt_num(*b)),
         ReverseOrientation => "ReverseOrientation".into(),
@@ -107,8 +107,8 @@ fn fmt_kind(k: &DirectiveKind) -> String {
         Entity { directive, type_name, params } => format!("{} {:?}{}", directive.name(), type_name, fmt_params(params)),
         MakeNamedMaterial { name, params } => format!("MakeNamedMaterial {:?}{}", name, fmt_params(params)),
         NamedMaterial(s) => format!("NamedMaterial {:?}", s),
-        Texture { name, value_type, class, params } => {
-            format!("Texture {:?} {:?} {:?}{}", name, value_type, class, fmt_params(params))
+        Texture(t) => {
+            format!("Texture {:?} {:?} {:?}{}", t.name, t.value_type, t.class, fmt_params(&t.params))
         }
         MediumInterface { inside, outside } => format!("MediumInterface {:?} {:?}", inside, outside),
     }

@@ -50,6 +50,10 @@ pub struct RawParam {
 }
 
 /// A directive with its parameters. Transform arguments are given as written.
+///
+/// The payloads of more than 48 bytes are boxed (they are rare, or, for the matrices, the
+/// box costs less than carrying them inline in every directive): San Miguel has 220,000
+/// directives, and their size is memory written by the parser and read by the builder.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DirectiveKind {
     AttributeBegin,
@@ -62,12 +66,12 @@ pub enum DirectiveKind {
     /// angle in degrees, then axis.
     Rotate([f64; 4]),
     /// eye, look, up.
-    LookAt([f64; 9]),
+    LookAt(Box<[f64; 9]>),
     CoordinateSystem(String),
     CoordSysTransform(String),
     /// 16 numbers in pbrt's order (the transpose of a row-major matrix).
-    Transform([f64; 16]),
-    ConcatTransform([f64; 16]),
+    Transform(Box<[f64; 16]>),
+    ConcatTransform(Box<[f64; 16]>),
     /// `"StartTime"`, `"EndTime"` or `"All"`.
     ActiveTransform(String),
     TransformTimes(f64, f64),
@@ -82,9 +86,17 @@ pub enum DirectiveKind {
     Entity { directive: EntityDirective, type_name: String, params: Vec<RawParam> },
     MakeNamedMaterial { name: String, params: Vec<RawParam> },
     NamedMaterial(String),
-    /// `Texture "name" "float|spectrum|color" "class" params`.
-    Texture { name: String, value_type: String, class: String, params: Vec<RawParam> },
+    Texture(Box<TextureDirective>),
     MediumInterface { inside: String, outside: String },
+}
+
+/// `Texture "name" "float|spectrum|color" "class" params`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TextureDirective {
+    pub name: String,
+    pub value_type: String,
+    pub class: String,
+    pub params: Vec<RawParam>,
 }
 
 /// The directives of the form `Name "type" params...`.

@@ -8,7 +8,7 @@
 //! prefixes and lets `inf`/`nan` through).
 
 use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
-use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam};
+use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam, TextureDirective};
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
 use rayon::prelude::*;
 use std::io::Read;
@@ -471,7 +471,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
                 }
                 "LookAt" => {
                     last_fixed = Some(("LookAt", 9));
-                    DirectiveKind::LookAt(fixed(&mut s, pos, "LookAt")?)
+                    DirectiveKind::LookAt(Box::new(fixed(&mut s, pos, "LookAt")?))
                 }
                 "TransformTimes" => {
                     last_fixed = Some(("TransformTimes", 2));
@@ -480,11 +480,11 @@ impl<'s, 'o> Ctx<'s, 'o> {
                 }
                 "Transform" => {
                     last_fixed = Some(("Transform", 16));
-                    DirectiveKind::Transform(matrix(&mut s, pos, "Transform")?)
+                    DirectiveKind::Transform(Box::new(matrix(&mut s, pos, "Transform")?))
                 }
                 "ConcatTransform" => {
                     last_fixed = Some(("ConcatTransform", 16));
-                    DirectiveKind::ConcatTransform(matrix(&mut s, pos, "ConcatTransform")?)
+                    DirectiveKind::ConcatTransform(Box::new(matrix(&mut s, pos, "ConcatTransform")?))
                 }
                 "CoordinateSystem" => DirectiveKind::CoordinateSystem(string_arg(&mut s, pos, name, "name")?),
                 "CoordSysTransform" => DirectiveKind::CoordSysTransform(string_arg(&mut s, pos, name, "name")?),
@@ -522,7 +522,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
                     let tname = string_arg(&mut s, pos, name, "texture name")?;
                     let value_type = string_arg(&mut s, pos, name, "texture type (\"float\" or \"spectrum\")")?;
                     let class = string_arg(&mut s, pos, name, "texture class")?;
-                    DirectiveKind::Texture { name: tname, value_type, class, params: params(&mut s)? }
+                    DirectiveKind::Texture(Box::new(TextureDirective { name: tname, value_type, class, params: params(&mut s)? }))
                 }
                 "Include" => {
                     let file = string_arg(&mut s, pos, name, "file name")?;
@@ -955,8 +955,8 @@ mod tests {
         let b = parse(&format!("Transform [{}]", m.join(" "))).unwrap();
         let u = parse(&format!("ConcatTransform {}", m.join(" "))).unwrap();
         let want: [f64; 16] = std::array::from_fn(|i| i as f64);
-        assert_eq!(b[0].kind, DirectiveKind::Transform(want));
-        assert_eq!(u[0].kind, DirectiveKind::ConcatTransform(want));
+        assert_eq!(b[0].kind, DirectiveKind::Transform(Box::new(want)));
+        assert_eq!(u[0].kind, DirectiveKind::ConcatTransform(Box::new(want)));
         assert!(parse(&format!("Transform [{}]", m[..15].join(" "))).is_err());
         assert!(parse("Translate 1 2 3 4").unwrap_err().message.contains("exactly 3"));
     }

@@ -208,7 +208,7 @@ fn world_only(k: &DirectiveKind) -> bool {
     use DirectiveKind::*;
     match k {
         AttributeBegin | AttributeEnd | TransformBegin | TransformEnd | ReverseOrientation | WorldEnd | ObjectBegin(_)
-        | ObjectEnd | ObjectInstance(_) | MakeNamedMaterial { .. } | NamedMaterial(_) | Texture { .. } => true,
+        | ObjectEnd | ObjectInstance(_) | MakeNamedMaterial { .. } | NamedMaterial(_) | Texture(_) => true,
         Entity { directive, .. } => matches!(
             directive,
             EntityDirective::Shape | EntityDirective::Material | EntityDirective::LightSource | EntityDirective::AreaLightSource
@@ -239,7 +239,7 @@ fn directive_name(k: &DirectiveKind) -> String {
     match k {
         Entity { directive, .. } => directive.name().to_string(),
         MakeNamedMaterial { .. } => "MakeNamedMaterial".into(),
-        Texture { .. } => "Texture".into(),
+        Texture(_) => "Texture".into(),
         MediumInterface { .. } => "MediumInterface".into(),
         other => {
             let s = format!("{:?}", other);
@@ -464,7 +464,8 @@ impl Builder {
                 Some(m) => self.gs.material = *m,
                 None => return self.warn(&loc, format!("named material \"{}\" unknown: the current material stays", name)),
             },
-            K::Texture { name, value_type, class, params } => {
+            K::Texture(t) => {
+                let crate::parse::TextureDirective { name, value_type, class, params } = *t;
                 let params = self.params(params, &loc)?;
                 self.texture(name, &value_type, &class, &params, &loc)?;
             }
