@@ -223,6 +223,8 @@ struct Pending {
     /// list when the Include was met: where the child's runs and warnings are put.
     out_at: usize,
     warn_at: usize,
+    /// The file's size in bytes: the biggest files are parsed first.
+    bytes: u64,
 }
 
 /// The deferred Includes of one file, parsed together: once one fails, those after it are
@@ -392,7 +394,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
             parsed
         };
         let children: Vec<Parsed> = if pending.len() >= 2 {
-            pending.par_iter().enumerate().map(run).collect()
+            largest_first(&pending, run)
         } else {
             pending.iter().enumerate().map(run).collect()
         };
@@ -578,6 +580,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
         let at = |msg: String| located(loc, pos, s.tk.text(), msg);
         let r = self.resolve(file, file_dir).map_err(at)?;
         if self.defer {
+            let bytes = std::fs::metadata(&r.path).map_or(0, |m| m.len());
             self.close_run();
             self.pending.push(Pending {
                 path: r.path,
@@ -587,6 +590,7 @@ impl<'s, 'o> Ctx<'s, 'o> {
                 pos,
                 out_at: self.runs.len(),
                 warn_at: self.diags.warnings.len(),
+                bytes,
             });
             return Ok(());
         }
@@ -632,6 +636,45 @@ impl<'s, 'o> Ctx<'s, 'o> {
         }
         Ok(Resolved { path, id, name })
     }
+}
+
+/// `run` over every pending Include, its results in document order.
+///
+/// One worker (this thread) takes the files in document order, as the sequential reader
+/// would: the first unfinished Include is then always being parsed, so an error in it stops
+/// the later ones early (see [`Siblings`]) even on one thread. The workers on the other rayon
+/// threads take the biggest file not yet taken: rayon's halving of the list put the three
+/// biggest San Miguel files on one thread, which then parsed 7 MB while the other parsed 3.
+fn largest_first<F>(pending: &[Pending], run: F) -> Vec<Parsed>
+where
+    F: Fn((usize, &Pending)) -> Parsed + Sync,
+{
+    let n = pending.len();
+    let mut by_size: Vec<usize> = (0..n).collect();
+    // Stable: equal sizes keep document order.
+    by_size.sort_by_key(|&i| std::cmp::Reverse(pending[i].bytes));
+    let taken: Vec<AtomicBool> = (0..n).map(|_| AtomicBool::new(false)).collect();
+    let slots: Vec<std::sync::Mutex<Option<Parsed>>> = (0..n).map(|_| std::sync::Mutex::new(None)).collect();
+    // Claimed files stay claimed, so each worker's cursor only moves forward.
+    let work = |order: &[usize]| {
+        for &i in order {
+            if !taken[i].swap(true, Ordering::Relaxed) {
+                let parsed = run((i, &pending[i]));
+                *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(parsed);
+            }
+        }
+    };
+    let in_order: Vec<usize> = (0..n).collect();
+    rayon::scope(|sc| {
+        for _ in 1..rayon::current_num_threads().min(n) {
+            sc.spawn(|_| work(&by_size));
+        }
+        work(&in_order);
+    });
+    slots
+        .into_iter()
+        .map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).expect("every pending Include was parsed"))
+        .collect()
 }
 
 /// The runs `own[..own_end]` with the runs of `children[i]` inserted before `own[at[i]]`.
