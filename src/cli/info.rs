@@ -44,11 +44,14 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     let accel = CwBvhAccel::build_with(&scene, quality);
     let bvh_tris = accel.triangle_count();
     scene.timings.push(t.finish());
-    drop(accel);
+    // Neither the BVH nor the scene is dropped: the process exits right after printing, and
+    // the OS takes the memory back at once, while freeing it buffer by buffer costs wall time.
+    std::mem::forget(accel);
     let warnings: Vec<String> = scene.warnings.iter().map(|w| w.to_string()).collect();
     if args.json {
         let j = InfoJson { scene: args.scene.display().to_string(), counts: &scene.counts, warnings, timings: &scene.timings };
         println!("{}", serde_json::to_string(&j).map_err(|e| crate::diag::Error::new(e.to_string()))?);
+        std::mem::forget(scene);
         return Ok(0);
     }
     for w in &warnings {
@@ -70,5 +73,6 @@ pub fn run(args: InfoArgs) -> Result<i32> {
         println!("stage {:<8} {:>8.3} s   peak {:>8.1} MiB", t.stage, t.seconds, t.peak_rss_bytes as f64 / (1024.0 * 1024.0));
     }
     println!("total          {:>8.3} s", total);
+    std::mem::forget(scene);
     Ok(0)
 }
