@@ -214,3 +214,34 @@ fn axis_aligned_rays_in_a_box() {
         }
     }
 }
+
+/// Invalid triangles that reach the accelerator (a degenerate one, a NaN vertex, an index
+/// past the vertex array) are left out of the BVH; the valid ones around them, in meshes
+/// before and after, are all still hit, and each hit names its own mesh and triangle.
+#[test]
+fn invalid_triangles_are_left_out() {
+    let quad = |z: f32| vec![Vec3::new(-1.0, -1.0, z), Vec3::new(1.0, -1.0, z), Vec3::new(1.0, 1.0, z), Vec3::new(-1.0, 1.0, z)];
+    let mut bad = quad(1.0);
+    bad.push(Vec3::new(f32::NAN, 0.0, 1.0));
+    let meshes = vec![
+        Mesh { p: quad(0.0), indices: vec![[0, 1, 2], [2, 3, 0]], ..Default::default() },
+        // Degenerate (repeated vertex), NaN vertex, out-of-range index, then one valid.
+        Mesh { p: bad, indices: vec![[0, 0, 1], [0, 1, 4], [0, 1, 9], [0, 1, 2]], ..Default::default() },
+        Mesh { p: quad(2.0), indices: vec![[0, 1, 2], [2, 3, 0]], ..Default::default() },
+    ];
+    let scene = scene_from_meshes(meshes);
+    for q in [BuildQuality::Binned, BuildQuality::Medium] {
+        let accel = CwBvhAccel::build_with(&scene, q);
+        assert_eq!(accel.triangle_count(), 5, "{q:?}");
+        // Down the z axis from above: z = 2 first; from below: z = 0 first.
+        for (o, d, z) in [(Vec3::new(0.5, -0.2, 3.0), -Vec3::Z, 2.0), (Vec3::new(0.5, -0.2, -1.0), Vec3::Z, 0.0)] {
+            let h = accel.intersect(&Ray::new(o, d)).expect("hit");
+            assert!((h.p.z - z).abs() < 1e-6, "{q:?}: hit at {}", h.p);
+        }
+        // The valid triangle of the middle mesh (x > y half of the quad at z = 1).
+        let h = accel.intersect(&Ray::segment(Vec3::new(0.5, -0.2, 1.5), Vec3::new(0.0, 0.0, -1.0), 0.9)).expect("middle mesh");
+        assert!((h.p.z - 1.0).abs() < 1e-6);
+        let t = accel.triangle(h.prim);
+        assert_eq!((t.mesh, t.p[2]), (1, Vec3::new(1.0, 1.0, 1.0)));
+    }
+}

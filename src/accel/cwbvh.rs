@@ -262,6 +262,48 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
     out
 }
 
+/// Every valid triangle of the scene, in mesh order, and where it came from. Written in
+/// parallel into slices of one array per mesh (rayon's `flat_map_iter` + `unzip` over San
+/// Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
+fn gather(scene: &Scene) -> (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) {
+    use obvhs::triangle::Triangle;
+    let total: usize = scene.meshes.iter().map(|m| m.indices.len()).sum();
+    let mut tris = vec![Triangle::default(); total];
+    let mut refs = vec![PrimRef { mesh: 0, tri: 0 }; total];
+    let mut parts = Vec::with_capacity(scene.meshes.len());
+    let (mut t, mut r) = (&mut tris[..], &mut refs[..]);
+    for (mi, m) in scene.meshes.iter().enumerate() {
+        let (a, rest_t) = t.split_at_mut(m.indices.len());
+        let (b, rest_r) = r.split_at_mut(m.indices.len());
+        parts.push((mi, m, a, b));
+        (t, r) = (rest_t, rest_r);
+    }
+    let invalid: usize = parts
+        .into_par_iter()
+        .map(|(mi, m, tris, refs)| {
+            let mut invalid = 0;
+            for (ti, ((idx, t), r)) in m.indices.iter().zip(tris).zip(refs).enumerate() {
+                let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
+                // Defensive: shapes drop degenerates already, but a NaN box would poison the
+                // build. Such triangles are marked by `tri == u32::MAX` and removed below.
+                let cr = (v[1] - v[0]).cross(v[2] - v[0]);
+                let ok = cr.is_finite() && cr != Vec3::ZERO;
+                *t = Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() };
+                *r = PrimRef { mesh: mi as u32, tri: if ok { ti as u32 } else { u32::MAX } };
+                invalid += !ok as usize;
+            }
+            invalid
+        })
+        .sum();
+    if invalid > 0 {
+        let keep: Vec<bool> = refs.iter().map(|r| r.tri != u32::MAX).collect();
+        let mut k = keep.iter();
+        tris.retain(|_| *k.next().unwrap_or(&false));
+        refs.retain(|r| r.tri != u32::MAX);
+    }
+    (tris, refs)
+}
+
 impl CwBvhAccel {
     /// Builds with the default preset (see [`BuildQuality`]; `Medium` was measured to pay
     /// for its build time within the first million rays on the conference room).
@@ -271,25 +313,7 @@ impl CwBvhAccel {
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
         let start = std::time::Instant::now();
-        // Gathered in parallel, in mesh order (rayon keeps the order of indexed sources).
-        let (tris, refs): (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) = scene
-            .meshes
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(mi, m)| {
-                m.indices.iter().enumerate().filter_map(move |(ti, idx)| {
-                    let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
-                    // Defensive: shapes drop degenerates already, but a NaN box would poison the build.
-                    let cr = (v[1] - v[0]).cross(v[2] - v[0]);
-                    (cr.is_finite() && cr != Vec3::ZERO).then(|| {
-                        (
-                            obvhs::triangle::Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() },
-                            PrimRef { mesh: mi as u32, tri: ti as u32 },
-                        )
-                    })
-                })
-            })
-            .unzip();
+        let (tris, refs) = gather(scene);
         let meshes: Vec<MeshData> = scene
             .meshes
             .par_iter()
