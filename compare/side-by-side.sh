@@ -7,6 +7,7 @@
 #
 # usage: compare/side-by-side.sh PBRT_BINARY [RUNS=5] [CASE ...]
 #   e.g. compare/side-by-side.sh ~/pbrt-v3/build/pbrt 5 load:sanmiguel path:cornell
+# BIC_INFO_ARGS adds options to bicluster's `info` in load cases, e.g. BIC_INFO_ARGS="--bvh binned".
 # Needs /usr/bin/time and a release build (cargo build --release). Writes only to a temp dir.
 set -euo pipefail
 top=$(cd "$(dirname "$0")/.." && pwd)
@@ -43,7 +44,8 @@ for c in "${cases[@]}"; do
       cp -r "$scenes/$name" "$tmp/$name"; chmod -R u+w "$tmp/$name"
       sed -i -E 's/("integer (x|y)resolution" *)\[? *[0-9]+ *\]?/\1[ 1 ]/; s/("integer pixelsamples" *)\[? *[0-9]+ *\]?/\1[ 1 ]/' "$tmp/$name/$f"
       dir="$tmp/$name"
-      a=(env -C "$dir" "$bic" info "$f")
+      read -r -a extra <<< "${BIC_INFO_ARGS:-}"
+      a=(env -C "$dir" "$bic" info "${extra[@]}" "$f")
       b=(env -C "$dir" "$pbrt" --nthreads 2 --quiet --outfile "$tmp/out.pfm" "$f") ;;
     path)
       dir="$scenes/cornell-box"
