@@ -6,9 +6,9 @@
 //! triangles). This one computes the same thing, the SAH-optimal collapse of Ylitie, Karras
 //! and Laine (2017, section 3: per binary node, the cost of the subtree spread over 1..7 wide
 //! children, a leaf slot holding at most three triangles), bottom-up on parallel tasks; then
-//! lays the wide nodes out top-down, the top levels' subtrees again on parallel tasks, in a
-//! fixed order, so the result does not depend on the thread count. Children go into the
-//! slots that make front-to-back order cheap for obvhs' traversal. The test
+//! [`super::wide::layout`] lays the wide nodes out top-down, the top levels' subtrees again
+//! on parallel tasks, in a fixed order, so the result does not depend on the thread count.
+//! Children go into the slots that make front-to-back order cheap for obvhs' traversal. The test
 //! `matches_obvhs_conversion` checks that both give the same node count and node areas.
 //! (A greedy collapse that opens the largest child was tried first: 5 to 10% fewer rays
 //! per second on San Miguel.)

@@ -296,10 +296,7 @@ fn gather(scene: &Scene) -> (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) {
         })
         .sum();
     if invalid > 0 {
-        let keep: Vec<bool> = refs.iter().map(|r| r.tri != u32::MAX).collect();
-        let mut k = keep.iter();
-        tris.retain(|_| *k.next().unwrap_or(&false));
-        refs.retain(|r| r.tri != u32::MAX);
+        return tris.into_iter().zip(refs).filter(|(_, r)| r.tri != u32::MAX).unzip();
     }
     (tris, refs)
 }
