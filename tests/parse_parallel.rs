@@ -68,6 +68,11 @@ fn parse_all_ways(main: &Path, opts: &ParseOptions, strict: bool) -> Outcome {
 }
 
 /// Writes `files` (name, text) into a fresh temp dir; returns it (kept alive by the caller).
+/// `parse_all_ways` on a `scene`'s main.pbrt with the default options, not strict.
+fn parse_main(dir: &tempfile::TempDir) -> Outcome {
+    parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false)
+}
+
 fn scene(files: &[(&str, &str)]) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     for (name, text) in files {
@@ -144,7 +149,7 @@ fn warnings_before_inside_and_after_includes_keep_document_order() {
         ("sub/e.pbrt", "Include \"a.pbrt\"\nWe\n"),
         ("c.pbrt", "Wc\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.result.is_ok(), "{}", o.summary());
     let want = [
         "main.pbrt:1", "a.pbrt:2", "main.pbrt:3", "b.pbrt:1", "d.pbrt:1", "b.pbrt:3", "a.pbrt:2", "e.pbrt:2",
@@ -169,7 +174,7 @@ fn strict_error_in_second_include_wins_over_later_parent_error() {
     let e = o.err();
     assert!(e.contains("b.pbrt") && e.contains("line: 3") && e.contains("unknown directive `Bogus`"), "{}", e);
     // Not strict: the warnings of b and c, then the parent's syntax error.
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("main.pbrt") && o.err().contains("line: 4"), "{}", o.summary());
     assert_eq!(warning_places(&o), ["b.pbrt:3", "c.pbrt:1"]);
 }
@@ -182,7 +187,7 @@ fn parent_error_before_an_include_hides_it() {
         ("main.pbrt", "Include \"a.pbrt\"\nTranslate 1 2\nInclude \"missing.pbrt\"\n"),
         ("a.pbrt", "Wa\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("Translate takes 3 numbers"), "{}", o.summary());
     assert_eq!(warning_places(&o), ["a.pbrt:1"]);
 }
@@ -195,7 +200,7 @@ fn missing_file_and_errors_in_includes_report_the_first_in_document_order() {
         ("a.pbrt", "Shape \"sphere\"\n"),
         ("c.pbrt", "Shape 5\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("cannot find Include file \\\"missing.pbrt\\\"") && o.err().contains("line: 2"), "{}", o.summary());
     // Errors in two nested branches: the one in the first branch wins.
     let dir = scene(&[
@@ -205,7 +210,7 @@ fn missing_file_and_errors_in_includes_report_the_first_in_document_order() {
         ("x.pbrt", "Shape \"sphere\"\n"),
         ("y.pbrt", "Shape \"sphere\" \"float radius\" [1 \"s\"]\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("y.pbrt") && o.err().contains("mixed value kinds"), "{}", o.summary());
 }
 
@@ -217,7 +222,7 @@ fn include_cycle_and_repeated_includes() {
         ("b.pbrt", "Include \"a.pbrt\"\nInclude \"c.pbrt\"\n"),
         ("c.pbrt", "Include \"a.pbrt\"\nInclude \"b.pbrt\"\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("Include cycle") && o.err().contains("c.pbrt -> "), "{}", o.summary());
     // A file included by siblings (not an ancestor) is no cycle.
     let dir = scene(&[
@@ -225,7 +230,7 @@ fn include_cycle_and_repeated_includes() {
         ("a.pbrt", "Shape \"sphere\"\n"),
         ("b.pbrt", "Include \"a.pbrt\"\nInclude \"a.pbrt\"\n"),
     ]);
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert_eq!(o.result.as_ref().map(Vec::len), Ok(4), "{}", o.summary());
 }
 
@@ -280,6 +285,6 @@ fn includes_after_a_failed_one_stop_early() {
     let dir = expanding_scene(9);
     std::fs::write(dir.path().join("main.pbrt"), "Include \"bad.pbrt\"\nInclude \"l0.pbrt\"\n").unwrap();
     std::fs::write(dir.path().join("bad.pbrt"), "Shape \"sphere\" \"float radius\" [1 \"s\"]\n").unwrap();
-    let o = parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false);
+    let o = parse_main(&dir);
     assert!(o.err().contains("bad.pbrt") && o.err().contains("mixed value kinds"), "{}", o.summary());
 }
