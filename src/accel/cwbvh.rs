@@ -20,9 +20,11 @@ use obvhs::BvhBuildParams;
 /// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by
 /// [`super::collapse`], or the binned-SAH wide builder of [`super::binned`] (the quickest
 /// to build; its trees are as good as `Medium`'s on some scenes and up to 30% slower to
-/// traverse on others, see that module).
+/// traverse on others, see that module). `Auto` (the default) picks one of those two per
+/// scene, see [`choose_builder`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BuildQuality {
+    Auto,
     Binned,
     Fast,
     Medium,
@@ -33,13 +35,63 @@ impl BuildQuality {
     /// obvhs' settings for a PLOC build; `None` for the binned builder.
     fn ploc_params(self) -> Option<BvhBuildParams> {
         match self {
-            BuildQuality::Binned => None,
+            BuildQuality::Auto | BuildQuality::Binned => None,
             BuildQuality::Fast => Some(BvhBuildParams::fast_build()),
             BuildQuality::Medium => Some(BvhBuildParams::medium_build()),
             // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
             // rest of its settings.
             BuildQuality::Slow => Some(BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
         }
+    }
+}
+
+/// A triangle is large when its box's diagonal exceeds this share of the scene box's.
+const LARGE_TRIANGLE: f32 = 0.01;
+/// `Auto` builds binned when at most this share of the triangles is large.
+const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
+
+/// What `Auto` builds for these triangles: `Binned` unless more than 1% of them are large
+/// (box diagonal above 1% of the scene's), else `Medium`.
+///
+/// Why: the binned builder places each triangle by its centroid and splits top-down, which
+/// goes wrong where large triangles straddle the splits; PLOC merges boxes bottom-up and
+/// does not suffer from them. Measured as traversal work per ray (wide nodes tested + 0.3 x
+/// triangles tested, 2^17 closest-hit and occlusion rays from surface points), binned
+/// against PLOC medium, with the share of large triangles:
+///
+/// | scene | large | work, binned ÷ medium (closest hit / occlusion) |
+/// |---|---|---|
+/// | San Miguel | 0.0005% | 1.00 / 1.00 |
+/// | bunny | 0.13% | 0.99 / 0.96 |
+/// | Sponza | 6.6% | 1.13 / 1.13 |
+/// | conference | 7.2% | 1.30 / 1.24 |
+/// | Sibenik | 28% | 1.05 / 1.10 |
+/// | small room | 35% | 1.15 / 1.24 |
+/// | Cornell box | 100% | 1.03 / 1.05 |
+///
+/// The 1% threshold sits between the scenes where binned trees are as good (up to 0.13%)
+/// and those where they are not (from 6.6%).
+pub fn choose_builder(tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
+    if tris.is_empty() {
+        return BuildQuality::Binned;
+    }
+    let bounds = |t: &obvhs::triangle::Triangle| (t.v0.min(t.v1).min(t.v2), t.v0.max(t.v1).max(t.v2));
+    let (lo, hi) = tris
+        .par_iter()
+        .map(bounds)
+        .reduce(|| (Vec3A::INFINITY, Vec3A::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
+    let limit = (hi - lo).length() * LARGE_TRIANGLE;
+    let large = tris
+        .par_iter()
+        .filter(|t| {
+            let (a, b) = bounds(t);
+            (b - a).length() > limit
+        })
+        .count();
+    if large as f64 <= AUTO_BINNED_MAX_LARGE * tris.len() as f64 {
+        BuildQuality::Binned
+    } else {
+        BuildQuality::Medium
     }
 }
 
@@ -73,6 +125,8 @@ pub struct CwBvhAccel {
     meshes: Vec<MeshData>,
     float_textures: Vec<Texture<f32>>,
     any_alpha: bool,
+    /// The builder used (never `Auto`).
+    builder: BuildQuality,
     build_seconds: f64,
 }
 
@@ -302,10 +356,9 @@ fn gather(scene: &Scene) -> (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) {
 }
 
 impl CwBvhAccel {
-    /// Builds with the default preset (see [`BuildQuality`]; `Medium` was measured to pay
-    /// for its build time within the first million rays on the conference room).
+    /// Builds with the default, [`BuildQuality::Auto`].
     pub fn build(scene: &Scene) -> CwBvhAccel {
-        Self::build_with(scene, BuildQuality::Medium)
+        Self::build_with(scene, BuildQuality::Auto)
     }
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
@@ -325,10 +378,11 @@ impl CwBvhAccel {
             })
             .collect();
         let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
+        let builder = if quality == BuildQuality::Auto { choose_builder(&tris) } else { quality };
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
         } else {
-            let bvh = match quality.ploc_params() {
+            let bvh = match builder.ploc_params() {
                 None => super::binned::build_cwbvh(&tris),
                 Some(p) => super::collapse::build_cwbvh(&tris, p),
             };
@@ -350,6 +404,7 @@ impl CwBvhAccel {
             meshes,
             float_textures: scene.float_textures.clone(),
             any_alpha,
+            builder,
             build_seconds: start.elapsed().as_secs_f64(),
         }
     }
@@ -357,6 +412,11 @@ impl CwBvhAccel {
     /// Wide nodes in the tree.
     pub fn node_count(&self) -> usize {
         self.bvh.nodes.len()
+    }
+
+    /// The builder that made the tree (`Auto` resolved).
+    pub fn builder(&self) -> BuildQuality {
+        self.builder
     }
 
     /// Wall time of the build, gathering included.
@@ -553,5 +613,33 @@ impl Accel for CwBvhAccel {
             area_light: m.area_light,
             mesh: r.mesh,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::wide::testing::grid;
+    use super::*;
+    use obvhs::triangle::Triangle;
+
+    /// A triangle spanning the whole 30 x 30 grid (diagonal about 42, far above 1% of it).
+    fn spanning(i: usize) -> Triangle {
+        let z = i as f32 * 1e-3;
+        Triangle { v0: Vec3A::new(0.0, 0.0, z), v1: Vec3A::new(30.0, 0.0, z), v2: Vec3A::new(0.0, 30.0, z) }
+    }
+
+    /// `Auto`'s rule at its threshold: up to 1% of large triangles builds binned, one more
+    /// builds PLOC; the grid's own triangles (diagonal 0.11 of about 42) are all small.
+    #[test]
+    fn auto_builder_follows_the_share_of_large_triangles() {
+        let mut tris = grid(9_900);
+        assert_eq!(choose_builder(&tris), BuildQuality::Binned);
+        tris.extend((0..100).map(spanning));
+        assert_eq!(choose_builder(&tris), BuildQuality::Binned, "100 of 10,000 is 1%");
+        tris.push(spanning(100));
+        assert_eq!(choose_builder(&tris), BuildQuality::Medium, "101 of 10,001 is above 1%");
+        assert_eq!(choose_builder(&[]), BuildQuality::Binned);
+        // One triangle is its own scene box: large, so PLOC (which handles it as well).
+        assert_eq!(choose_builder(&tris[..1]), BuildQuality::Medium);
     }
 }

@@ -18,9 +18,9 @@ pub struct InfoArgs {
     /// Turn warnings into errors.
     #[arg(long)]
     pub strict: bool,
-    /// BVH build for the bvh stage: binned (quickest to build), fast, medium (what `render`
-    /// uses) or slow.
-    #[arg(long, default_value = "medium")]
+    /// BVH build for the bvh stage: auto (what `render` uses: binned or medium, chosen by the
+    /// share of large triangles), binned (quickest to build), fast, medium or slow.
+    #[arg(long, default_value = "auto")]
     pub bvh: String,
 }
 
@@ -29,29 +29,41 @@ struct InfoJson<'a> {
     scene: String,
     #[serde(flatten)]
     counts: &'a SceneCounts,
+    /// The BVH builder used (`auto` resolved): "binned", "fast", "medium" or "slow".
+    bvh_builder: String,
+    bvh_nodes: usize,
     warnings: Vec<String>,
     timings: &'a [StageTiming],
 }
 
 pub fn run(args: InfoArgs) -> Result<i32> {
     let quality = match args.bvh.as_str() {
+        "auto" => BuildQuality::Auto,
         "binned" => BuildQuality::Binned,
         "fast" => BuildQuality::Fast,
         "medium" => BuildQuality::Medium,
         "slow" => BuildQuality::Slow,
-        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected binned, fast, medium or slow", other))),
+        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected auto, binned, fast, medium or slow", other))),
     };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
     let accel = CwBvhAccel::build_with(&scene, quality);
     let bvh_tris = accel.triangle_count();
+    let (builder, nodes) = (format!("{:?}", accel.builder()).to_lowercase(), accel.node_count());
     scene.timings.push(t.finish());
     // Neither the BVH nor the scene is dropped: the process exits right after printing, and
     // the OS takes the memory back at once, while freeing it buffer by buffer costs wall time.
     std::mem::forget(accel);
     let warnings: Vec<String> = scene.warnings.iter().map(|w| w.to_string()).collect();
     if args.json {
-        let j = InfoJson { scene: args.scene.display().to_string(), counts: &scene.counts, warnings, timings: &scene.timings };
+        let j = InfoJson {
+            scene: args.scene.display().to_string(),
+            counts: &scene.counts,
+            bvh_builder: builder,
+            bvh_nodes: nodes,
+            warnings,
+            timings: &scene.timings,
+        };
         println!("{}", serde_json::to_string(&j).map_err(|e| crate::diag::Error::new(e.to_string()))?);
         std::mem::forget(scene);
         return Ok(0);
@@ -63,6 +75,8 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     println!("scene          {}", args.scene.display());
     println!("mesh triangles {} (pbrt-v3's \"Triangles per triangle mesh\")", c.mesh_triangles);
     println!("triangles      {} in the BVH ({} degenerate dropped)", bvh_tris, c.degenerate_triangles);
+    let auto = if args.bvh == "auto" { " (auto)" } else { "" };
+    println!("bvh            {}{}, {} wide nodes", builder, auto, nodes);
     println!("meshes         {}", c.meshes);
     println!("objects        {} ({} instances)", c.objects, c.instances);
     println!("lights         {} ({} area lights)", c.lights, scene.area_lights.len());
