@@ -7,7 +7,7 @@
 //! subtrees on parallel tasks in a fixed order, so the result does not depend on the thread
 //! count.
 
-use glam::{Vec3A, Vec4};
+use glam::{BVec4A, Vec3A, Vec4};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::node::CwBvhNode;
 use rayon::prelude::*;
@@ -117,8 +117,8 @@ fn emit<S: WideSource>(src: &S, n: S::Node, at: usize, nodes: &mut Vec<CwBvhNode
 pub(super) fn quantise(parent: &Aabb, boxes: &[Aabb]) -> (CwBvhNode, [u8; 8]) {
     let by_slot = order_slots(boxes, parent);
     let mut node = CwBvhNode { p: parent.min.into(), ..Default::default() };
-    let e = ((parent.max - parent.min).max(Vec3A::splat(1e-20)) * DENOM).log2().ceil().exp2();
-    let rcp_e = 1.0 / e;
+    let e = pow2_ceil(((parent.max - parent.min).max(Vec3A::splat(1e-20)) * DENOM).into());
+    let rcp_e = Vec3A::from(e.map(|x| 1.0 / x));
     node.e = [0, 1, 2].map(|a| (e[a].to_bits() >> 23) as u8);
     for (s, &j) in by_slot.iter().enumerate() {
         if j == u8::MAX {
@@ -137,6 +137,17 @@ pub(super) fn quantise(parent: &Aabb, boxes: &[Aabb]) -> (CwBvhNode, [u8; 8]) {
     (node, by_slot)
 }
 
+/// The least power of two at or above each (positive, normal) value: the quantisation step,
+/// so that 255 steps cover the parent's extent. Exact from the bits (`log2().ceil().exp2()`
+/// rounds just above a power of two down to it at large exponents, and cost six libm calls
+/// per node).
+fn pow2_ceil(x: [f32; 3]) -> [f32; 3] {
+    x.map(|v| {
+        let b = v.to_bits();
+        f32::from_bits(if b & 0x007f_ffff == 0 { b } else { (b & 0x7f80_0000) + 0x0080_0000 })
+    })
+}
+
 /// Slot `s` holds `count` (1..=3) primitives starting `offset` (< 32) after the node's first.
 pub(super) fn set_leaf(node: &mut CwBvhNode, s: usize, offset: usize, count: usize) {
     debug_assert!(offset < 32 && (1..=3).contains(&count));
@@ -153,11 +164,15 @@ pub(super) fn set_internal(node: &mut CwBvhNode, s: usize) {
 /// Which child takes each slot (`u8::MAX`: empty). The traversal visits slot `s ^ octant`
 /// first, so a child lying towards the corner direction of slot s should take it (bit 2:
 /// -x, bit 1: -y, bit 0: -z). Greedy matching on the child centres' offsets, as in Ylitie
-/// et al. 2017.
+/// et al. 2017: the cheapest free (child, slot) pair first, the first of equals in (child,
+/// slot) order.
 fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
-    // cost[c][s] as 16 lanes of four (row c: vectors 2c and 2c + 1). Taken rows and columns
-    // become +inf, and NaN costs (degenerate boxes) f32::MAX, so that every child still gets
-    // a free slot. The argmin is vectorised: this runs once per wide node.
+    // cost[2c + h]: child c's costs for slots 4h..4h + 3. Non-finite costs (degenerate
+    // boxes) become f32::MAX, so that every child still gets a free slot; taken children and
+    // slots become +inf. This runs once per wide node, so it is vectorised and written for
+    // latency: minima and masks are reduced as trees, and taken slots are cleared with whole
+    // vector selects (clearing single lanes stalled every reload on store forwarding: 600 ns
+    // per node, against about 200 now).
     let p = parent.center();
     let mut cost = [Vec4::INFINITY; 16];
     for (c, b) in boxes.iter().enumerate() {
@@ -167,27 +182,32 @@ fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
         let yz = y * Vec4::new(1.0, 1.0, -1.0, -1.0) + z * Vec4::new(1.0, -1.0, 1.0, -1.0);
         for (h, sx) in [(0, x), (1, -x)] {
             let row = sx + yz;
-            cost[2 * c + h] = Vec4::select(row.is_nan_mask(), Vec4::splat(f32::MAX), row);
+            cost[2 * c + h] = Vec4::select(row.is_finite_mask(), row, Vec4::splat(f32::MAX));
         }
     }
+    const LANE: [BVec4A; 4] = [
+        BVec4A::new(true, false, false, false),
+        BVec4A::new(false, true, false, false),
+        BVec4A::new(false, false, true, false),
+        BVec4A::new(false, false, false, true),
+    ];
     let mut by_slot = [u8::MAX; 8];
     for _ in 0..boxes.len() {
-        // The cheapest free pair, the first of equals.
-        let m = cost.iter().fold(Vec4::INFINITY, |m, v| m.min(*v)).min_element();
-        let mut best = 0;
-        for (i, v) in cost.iter().enumerate() {
-            let mask = v.cmpeq(Vec4::splat(m)).bitmask();
-            if mask != 0 {
-                best = 4 * i + mask.trailing_zeros() as usize;
-                break;
-            }
-        }
+        let v: [Vec4; 8] = std::array::from_fn(|i| cost[i].min(cost[i + 8]));
+        let v: [Vec4; 4] = std::array::from_fn(|i| v[i].min(v[i + 4]));
+        let m = Vec4::splat(v[0].min(v[2]).min(v[1].min(v[3])).min_element());
+        // Bit 8c + s of the mask: child c in slot s costs the minimum; the lowest wins.
+        let bits: [u64; 16] = std::array::from_fn(|i| (cost[i].cmpeq(m).bitmask() as u64) << (4 * i));
+        let bits: [u64; 4] = std::array::from_fn(|i| bits[4 * i] | bits[4 * i + 1] | bits[4 * i + 2] | bits[4 * i + 3]);
+        let bits = (bits[0] | bits[1]) | (bits[2] | bits[3]);
+        let best = bits.trailing_zeros() as usize;
         let (c, s) = (best / 8, best % 8);
         by_slot[s] = c as u8;
         cost[2 * c] = Vec4::INFINITY;
         cost[2 * c + 1] = Vec4::INFINITY;
         for row in 0..8 {
-            cost[2 * row + s / 4][s % 4] = f32::INFINITY;
+            let v = &mut cost[2 * row + s / 4];
+            *v = Vec4::select(LANE[s % 4], Vec4::INFINITY, *v);
         }
     }
     by_slot
@@ -264,5 +284,68 @@ pub(super) mod testing {
             // obvhs' own structural validation (it asserts on what it finds wrong).
             bvh.validate(tris, false);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The greedy matching, written plainly: the cheapest free (child, slot) pair, the first
+    /// in (child, slot) order among equals; NaN costs count as f32::MAX.
+    fn order_slots_plain(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
+        let p = parent.center();
+        let cost = |c: usize, s: usize| {
+            let v = boxes[c].center() - p;
+            let sign = |bit: usize| if s & bit != 0 { -1.0 } else { 1.0 };
+            let x = sign(4) * v.x + sign(2) * v.y + sign(1) * v.z;
+            if x.is_finite() { x } else { f32::MAX }
+        };
+        let mut by_slot = [u8::MAX; 8];
+        let mut taken = [false; 8];
+        for _ in 0..boxes.len() {
+            let mut best = (f32::INFINITY, 0, 0);
+            for (c, _) in taken.iter().enumerate().take(boxes.len()).filter(|(_, t)| !**t) {
+                for s in (0..8).filter(|&s| by_slot[s] == u8::MAX) {
+                    if cost(c, s) < best.0 {
+                        best = (cost(c, s), c, s);
+                    }
+                }
+            }
+            by_slot[best.2] = best.1 as u8;
+            taken[best.1] = true;
+        }
+        by_slot
+    }
+
+    /// The vectorised matching gives the plain one's slots, ties and degenerate boxes
+    /// included (coordinates on a coarse grid make equal costs common).
+    #[test]
+    fn order_slots_matches_plain_greedy() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        for case in 0..3000 {
+            let n = 1 + case % 8;
+            let mut boxes: Vec<Aabb> = (0..n)
+                .map(|_| {
+                    let c = Vec3A::new(rng.random_range(0..4) as f32, rng.random_range(0..4) as f32, rng.random_range(0..4) as f32);
+                    Aabb { min: c - 0.5, max: c + 0.5 }
+                })
+                .collect();
+            if case % 7 == 0 {
+                boxes[0].min.x = f32::NAN;
+            }
+            let parent = Aabb { min: Vec3A::splat(-0.5), max: Vec3A::splat(3.5) };
+            assert_eq!(order_slots(&boxes, &parent), order_slots_plain(&boxes, &parent), "case {}: {:?}", case, boxes);
+        }
+    }
+
+    #[test]
+    fn quantisation_step_is_the_least_power_of_two_above() {
+        let up = |x: f32| f32::from_bits(x.to_bits() + 1);
+        assert_eq!(pow2_ceil([1.0, 0.75, 3.0e-23]), [1.0, 1.0, 2f32.powi(-74)]);
+        // One ulp above 2^100: log2 would round to exactly 100, and 2^100 would not cover it.
+        let big = 2f32.powi(100);
+        assert_eq!(pow2_ceil([up(big), big, up(2f32.powi(-60))]), [2f32.powi(101), big, 2f32.powi(-59)]);
     }
 }
