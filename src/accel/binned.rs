@@ -18,9 +18,9 @@
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
-//! (fewer for small children), until there are 8 children or none can be split. Children
-//! of at most three triangles become leaf slots, the others wide nodes of their own. The
-//! partition is in place on one array of references. Large ranges are binned on parallel
+//! (8 below 1,024 triangles, 4 below 32), until there are 8 children or none can be
+//! split. Children of at most three triangles become leaf slots, the others wide nodes of
+//! their own. The partition is in place on one array of references. Large ranges are binned on parallel
 //! tasks (bin bounds and counts are min/max/sums, exact in any order), and the top wide
 //! levels' subtrees are built on parallel tasks laid out in a fixed order
 //! ([`super::wide::layout`]), so the tree is the same at any thread count.
@@ -210,6 +210,9 @@ const SWEEP_MAX: usize = 4;
 /// Ranges below this are binned into `BINS / 4` bins: the bins' set-up and sweep cost
 /// more than the binning itself on small ranges, and the trees were no worse.
 const FEW_BINS_BELOW: usize = 1024;
+/// Ranges below this are binned into `BINS / 8` bins. On San Miguel: 8% fewer instructions
+/// in the build (callgrind), traversal work per ray 0.2% more.
+const FEWEST_BINS_BELOW: usize = 32;
 
 /// Bins of one range along the three axes.
 struct Bins<const N: usize> {
@@ -297,6 +300,8 @@ fn split(refs: &mut [Ref], cent: &Aabb, median: bool) -> Split {
     if !median && ext.max_element() > 0.0 {
         let s = if n <= SWEEP_MAX {
             Some(sweep_split(refs))
+        } else if n < FEWEST_BINS_BELOW {
+            binned_split::<{ BINS / 8 }>(refs, cent)
         } else if n < FEW_BINS_BELOW {
             binned_split::<{ BINS / 4 }>(refs, cent)
         } else {
