@@ -20,9 +20,9 @@
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
 //! (8 below 1,024 triangles, 4 below 32), until there are 8 children or none can be
 //! split. Children of at most three triangles become leaf slots, the others wide nodes of
-//! their own. The partition is in place on one array of references. Large ranges are binned on parallel
-//! tasks (bin bounds and counts are min/max/sums, exact in any order), and the top wide
-//! levels' subtrees are built on parallel tasks laid out in a fixed order
+//! their own. The partition is in place on one array of references. Large ranges are
+//! binned on parallel tasks (bin bounds and counts are min/max/sums, exact in any order),
+//! and the top wide levels' subtrees are built on parallel tasks laid out in a fixed order
 //! ([`super::wide::layout`]), so the tree is the same at any thread count.
 //!
 //! Coincident or nearly coincident triangles have no useful SAH split; they (and anything

@@ -171,8 +171,8 @@ fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
     // boxes) become f32::MAX, so that every child still gets a free slot; taken children and
     // slots become +inf. This runs once per wide node, so it is vectorised and written for
     // latency: minima and masks are reduced as trees, and taken slots are cleared with whole
-    // vector selects (clearing single lanes stalled every reload on store forwarding: 600 ns
-    // per node, against about 200 now).
+    // vector selects (clearing single lanes stalled every reload on store forwarding, and a
+    // copied array became a memcpy call: 620 ns per node of 8 children, against 340 now).
     let p = parent.center();
     let mut cost = [Vec4::INFINITY; 16];
     for (c, b) in boxes.iter().enumerate() {
@@ -299,7 +299,7 @@ mod tests {
         let cost = |c: usize, s: usize| {
             let v = boxes[c].center() - p;
             let sign = |bit: usize| if s & bit != 0 { -1.0 } else { 1.0 };
-            let x = sign(4) * v.x + sign(2) * v.y + sign(1) * v.z;
+            let x = sign(4) * v.x + (sign(2) * v.y + sign(1) * v.z);
             if x.is_finite() { x } else { f32::MAX }
         };
         let mut by_slot = [u8::MAX; 8];
