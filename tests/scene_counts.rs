@@ -31,8 +31,15 @@ fn mesh_triangles_match_pbrt_v3() {
         assert!(j["timings"][2]["peak_rss_bytes"].as_u64().unwrap() > 0);
         // `--bvh auto` builds binned only where at most 1% of the triangles are large: San
         // Miguel (0.0005%) and the bunny (0.13%); the next lowest share is Sponza's 6.6%.
-        let binned = file.contains("sanmiguel") || file.contains("bunny");
-        assert_eq!(j["bvh_builder"].as_str(), Some(if binned { "binned" } else { "medium" }), "{}", file);
+        // Elsewhere PLOC, over pairs from 100 k triangles on (the conference room).
+        let want = if file.contains("sanmiguel") || file.contains("bunny") {
+            "binned"
+        } else if file.contains("conference") {
+            "paired"
+        } else {
+            "medium"
+        };
+        assert_eq!(j["bvh_builder"].as_str(), Some(want), "{}", file);
         assert!(j["bvh_nodes"].as_u64().unwrap() > 0, "{}", file);
         // The pack's scenes load in pbrt-v3 without any warning; ours only name the
         // documented material reductions (San Miguel's translucent and plastic).

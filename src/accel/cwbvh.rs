@@ -18,14 +18,16 @@ use rayon::prelude::*;
 use obvhs::BvhBuildParams;
 
 /// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by
-/// [`super::collapse`], or the binned-SAH wide builder of [`super::binned`] (the quickest
-/// to build; its trees are as good as `Medium`'s on some scenes and up to 30% slower to
-/// traverse on others, see that module). `Auto` (the default) picks one of those two per
-/// scene, see [`choose_builder`].
+/// [`super::collapse`]; `Paired`, the `Medium` preset over pairs of neighbouring small
+/// triangles ([`super::paired`], as good and quicker); or the binned-SAH wide builder of
+/// [`super::binned`] (the quickest to build; its trees are as good as `Medium`'s on some
+/// scenes and up to 30% slower to traverse on others, see that module). `Auto` (the
+/// default) picks `Binned` or `Paired` per scene, see [`choose_builder`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BuildQuality {
     Auto,
     Binned,
+    Paired,
     Fast,
     Medium,
     Slow,
@@ -37,7 +39,7 @@ impl BuildQuality {
         match self {
             BuildQuality::Auto | BuildQuality::Binned => None,
             BuildQuality::Fast => Some(BvhBuildParams::fast_build()),
-            BuildQuality::Medium => Some(BvhBuildParams::medium_build()),
+            BuildQuality::Medium | BuildQuality::Paired => Some(BvhBuildParams::medium_build()),
             // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
             // rest of its settings.
             BuildQuality::Slow => Some(BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
@@ -46,12 +48,13 @@ impl BuildQuality {
 }
 
 /// A triangle is large when its box's diagonal exceeds this share of the scene box's.
-const LARGE_TRIANGLE: f32 = 0.01;
+pub(super) const LARGE_TRIANGLE: f32 = 0.01;
 /// `Auto` builds binned when at most this share of the triangles is large.
 const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 
 /// What `Auto` builds for these triangles: `Binned` unless more than 1% of them are large
-/// (box diagonal above 1% of the scene's), else `Medium`.
+/// (box diagonal above 1% of the scene's), else `Paired` (PLOC, as good as `Medium`; plain
+/// `Medium` below [`super::paired::MIN_PAIRED`] triangles).
 ///
 /// Why: the binned builder places each triangle by its centroid and splits top-down, which
 /// goes wrong where large triangles straddle the splits; PLOC merges boxes bottom-up and
@@ -91,7 +94,7 @@ pub fn choose_builder(tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
     if large as f64 <= AUTO_BINNED_MAX_LARGE * tris.len() as f64 {
         BuildQuality::Binned
     } else {
-        BuildQuality::Medium
+        BuildQuality::Paired
     }
 }
 
@@ -378,13 +381,22 @@ impl CwBvhAccel {
             })
             .collect();
         let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
-        let builder = if quality == BuildQuality::Auto { choose_builder(&tris) } else { quality };
+        let builder = match quality {
+            BuildQuality::Auto => choose_builder(&tris),
+            q => q,
+        };
+        // Too few triangles to pair: say what is built.
+        let builder = match builder {
+            BuildQuality::Paired if tris.len() < super::paired::MIN_PAIRED => BuildQuality::Medium,
+            b => b,
+        };
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
         } else {
-            let bvh = match builder.ploc_params() {
-                None => super::binned::build_cwbvh(&tris),
-                Some(p) => super::collapse::build_cwbvh(&tris, p),
+            let bvh = match (builder, builder.ploc_params()) {
+                (_, None) => super::binned::build_cwbvh(&tris),
+                (BuildQuality::Paired, Some(p)) => super::paired::build_cwbvh(&tris, p),
+                (_, Some(p)) => super::collapse::build_cwbvh(&tris, p),
             };
             let order = bvh.primitive_indices.clone();
             (bvh, order)
@@ -637,9 +649,9 @@ mod tests {
         tris.extend((0..100).map(spanning));
         assert_eq!(choose_builder(&tris), BuildQuality::Binned, "100 of 10,000 is 1%");
         tris.push(spanning(100));
-        assert_eq!(choose_builder(&tris), BuildQuality::Medium, "101 of 10,001 is above 1%");
+        assert_eq!(choose_builder(&tris), BuildQuality::Paired, "101 of 10,001 is above 1%");
         assert_eq!(choose_builder(&[]), BuildQuality::Binned);
         // One triangle is its own scene box: large, so PLOC (which handles it as well).
-        assert_eq!(choose_builder(&tris[..1]), BuildQuality::Medium);
+        assert_eq!(choose_builder(&tris[..1]), BuildQuality::Paired);
     }
 }

@@ -7,6 +7,7 @@ use crate::geometry::{Ray, Vec2, Vec3};
 
 pub mod binned;
 pub mod collapse;
+pub mod paired;
 mod wide;
 pub mod cwbvh;
 

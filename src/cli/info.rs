@@ -18,8 +18,9 @@ pub struct InfoArgs {
     /// Turn warnings into errors.
     #[arg(long)]
     pub strict: bool,
-    /// BVH build for the bvh stage: auto (what `render` uses: binned or medium, chosen by the
-    /// share of large triangles), binned (quickest to build), fast, medium or slow.
+    /// BVH build for the bvh stage: auto (what `render` uses: binned, or PLOC where many
+    /// triangles are large), binned (quickest to build), paired (PLOC medium over pairs of
+    /// small triangles, from 100 k triangles), fast, medium or slow.
     #[arg(long, default_value = "auto")]
     pub bvh: String,
 }
@@ -29,7 +30,7 @@ struct InfoJson<'a> {
     scene: String,
     #[serde(flatten)]
     counts: &'a SceneCounts,
-    /// The BVH builder used (`auto` resolved): "binned", "fast", "medium" or "slow".
+    /// The BVH builder used (`auto` resolved): "binned", "paired", "fast", "medium" or "slow".
     bvh_builder: String,
     bvh_nodes: usize,
     warnings: Vec<String>,
@@ -40,10 +41,11 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     let quality = match args.bvh.as_str() {
         "auto" => BuildQuality::Auto,
         "binned" => BuildQuality::Binned,
+        "paired" => BuildQuality::Paired,
         "fast" => BuildQuality::Fast,
         "medium" => BuildQuality::Medium,
         "slow" => BuildQuality::Slow,
-        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected auto, binned, fast, medium or slow", other))),
+        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected auto, binned, paired, fast, medium or slow", other))),
     };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
