@@ -84,11 +84,11 @@ fn bench(c: &mut Criterion) {
         let scene = load_dir(dir);
         let mut g = c.benchmark_group(format!("build/{}", name));
         g.sample_size(10);
-        for q in [BuildQuality::Binned, BuildQuality::Fast, BuildQuality::Medium] {
+        for q in [BuildQuality::Binned, BuildQuality::Paired, BuildQuality::Fast, BuildQuality::Medium] {
             g.bench_function(format!("{:?}", q), |b| b.iter(|| pool.install(|| CwBvhAccel::build_with(&scene, q))));
         }
         g.finish();
-        for q in [BuildQuality::Binned, BuildQuality::Fast, BuildQuality::Medium] {
+        for q in [BuildQuality::Binned, BuildQuality::Paired, BuildQuality::Fast, BuildQuality::Medium] {
             let accel = pool.install(|| CwBvhAccel::build_with(&scene, q));
             let occ = occlusion_rays(&accel, 1);
             let inc = incoherent_rays(&accel, 2);
