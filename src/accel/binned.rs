@@ -442,7 +442,7 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{check, grid};
+    use super::super::wide::testing::{assert_thread_count_independent, check, grid};
     use super::*;
 
     #[test]
@@ -465,14 +465,6 @@ mod tests {
     #[test]
     fn thread_count_independent() {
         let tris = grid(120_000);
-        let build = |n| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
-            pool.install(|| build_cwbvh(&tris))
-        };
-        let a = build(1);
-        for n in [2, 3] {
-            let b = build(n);
-            assert!(a.nodes == b.nodes && a.primitive_indices == b.primitive_indices, "{n} threads");
-        }
+        assert_thread_count_independent(|| build_cwbvh(&tris));
     }
 }

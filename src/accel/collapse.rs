@@ -218,7 +218,7 @@ impl WideSource for Collapser<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{check, grid};
+    use super::super::wide::testing::{assert_thread_count_independent, check, grid};
     use super::*;
     use glam::Vec3A;
 
@@ -273,14 +273,6 @@ mod tests {
     #[test]
     fn collapse_is_thread_count_independent() {
         let tris = grid(120_000);
-        let build = |n| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
-            pool.install(|| build_cwbvh(&tris, BvhBuildParams::medium_build()))
-        };
-        let a = build(1);
-        for n in [2, 3] {
-            let b = build(n);
-            assert!(a.nodes == b.nodes && a.primitive_indices == b.primitive_indices, "{n} threads");
-        }
+        assert_thread_count_independent(|| build_cwbvh(&tris, BvhBuildParams::medium_build()));
     }
 }

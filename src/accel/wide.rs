@@ -233,6 +233,16 @@ pub(super) mod testing {
             .collect()
     }
 
+    /// Builds with `build` at 1, 2 and 3 threads and asserts that the trees are identical.
+    pub fn assert_thread_count_independent(build: impl Fn() -> CwBvh + Sync) {
+        let at = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(&build);
+        let a = at(1);
+        for n in [2, 3] {
+            let b = at(n);
+            assert!(a.nodes == b.nodes && a.primitive_indices == b.primitive_indices, "{n} threads");
+        }
+    }
+
     /// Walks the wide BVH: every triangle is reached exactly once, every leaf triangle lies
     /// inside its slot's decoded box, every internal child's box lies inside its slot's box,
     /// and internal children sit at `child_base_idx` in slot order.
