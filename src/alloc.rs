@@ -12,9 +12,8 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
-const HUGE_PAGE: usize = 2 << 20;
 /// Blocks at least this large are advised (smaller ones cannot hold a whole huge page).
-const HUGE_MIN: usize = HUGE_PAGE;
+const HUGE_PAGE: usize = 2 << 20;
 
 /// `System`, plus huge-page advice for large blocks; install it in a binary with
 /// `#[global_allocator]`.
@@ -49,7 +48,7 @@ unsafe impl GlobalAlloc for HugePageAlloc {
 /// Advises the 2 MiB-aligned pages inside `[p, p + size)`.
 #[inline]
 fn advise(p: *mut u8, size: usize) {
-    if p.is_null() || size < HUGE_MIN {
+    if p.is_null() || size < HUGE_PAGE {
         return;
     }
     #[cfg(target_os = "linux")]
@@ -73,7 +72,7 @@ mod tests {
         // The allocator must behave as System does: contents kept across realloc, zeroed
         // blocks zero.
         let a = HugePageAlloc;
-        for size in [16, HUGE_MIN - 1, HUGE_MIN, 3 * HUGE_MIN + 12345] {
+        for size in [16, HUGE_PAGE - 1, HUGE_PAGE, 3 * HUGE_PAGE + 12345] {
             let l = Layout::from_size_align(size, 64).unwrap();
             unsafe {
                 let p = a.alloc_zeroed(l);

@@ -67,12 +67,12 @@ fn parse_all_ways(main: &Path, opts: &ParseOptions, strict: bool) -> Outcome {
     seq
 }
 
-/// Writes `files` (name, text) into a fresh temp dir; returns it (kept alive by the caller).
 /// `parse_all_ways` on a `scene`'s main.pbrt with the default options, not strict.
 fn parse_main(dir: &tempfile::TempDir) -> Outcome {
     parse_all_ways(&dir.path().join("main.pbrt"), &ParseOptions::default(), false)
 }
 
+/// Writes `files` (name, text) into a fresh temp dir; returns it (kept alive by the caller).
 fn scene(files: &[(&str, &str)]) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     for (name, text) in files {

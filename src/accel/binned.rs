@@ -75,15 +75,6 @@ impl Ref {
     }
 }
 
-fn extend(b: &mut Aabb, p: Vec3A) {
-    b.min = b.min.min(p);
-    b.max = b.max.max(p);
-}
-
-fn join(a: &Aabb, b: &Aabb) -> Aabb {
-    Aabb { min: a.min.min(b.min), max: a.max.max(b.max) }
-}
-
 /// Half the surface area; 0 for an empty box (whose min exceeds its max).
 fn half_area(b: &Aabb) -> f32 {
     let d = (b.max - b.min).max(Vec3A::ZERO);
@@ -96,13 +87,14 @@ pub fn build_cwbvh(tris: &[Triangle]) -> CwBvh {
         .par_iter()
         .enumerate()
         .map(|(i, t)| {
-            Ref::new(i as u32, t.v0.min(t.v1).min(t.v2), t.v0.max(t.v1).max(t.v2))
+            let b = t.aabb();
+            Ref::new(i as u32, b.min, b.max)
         })
         .collect();
     let (bounds, cent) = refs
         .par_chunks(PAR_BIN / 4)
         .map(|c| bounds_of(c))
-        .reduce(|| (Aabb::empty(), Aabb::empty()), |a, b| (join(&a.0, &b.0), join(&a.1, &b.1)));
+        .reduce(|| (Aabb::empty(), Aabb::empty()), |a, b| (a.0.union(&b.0), a.1.union(&b.1)));
     let root = Task { refs: &mut refs, bounds, cent, depth: 0 };
     let (nodes, primitive_indices) = layout(&Builder(std::marker::PhantomData), root, PAR_LEVELS);
     CwBvh { nodes, primitive_indices, total_aabb: bounds, exact_node_aabbs: None, uses_spatial_splits: false }
@@ -112,8 +104,8 @@ pub fn build_cwbvh(tris: &[Triangle]) -> CwBvh {
 fn bounds_of(refs: &[Ref]) -> (Aabb, Aabb) {
     let (mut b, mut c) = (Aabb::empty(), Aabb::empty());
     for r in refs {
-        b = join(&b, &r.aabb());
-        extend(&mut c, r.centroid());
+        b = b.union(&r.aabb());
+        c.extend(r.centroid());
     }
     (b, c)
 }
@@ -229,7 +221,7 @@ impl<const N: usize> Bins<N> {
         for a in 0..3 {
             for i in 0..N {
                 self.n[a][i] += o.n[a][i];
-                self.b[a][i] = join(&self.b[a][i], &o.b[a][i]);
+                self.b[a][i] = self.b[a][i].union(&o.b[a][i]);
             }
         }
         self
@@ -285,7 +277,7 @@ impl Binning {
         for a in 0..3 {
             let k = k[a] as usize;
             bins.n[a][k] += 1;
-            bins.b[a][k] = join(&bins.b[a][k], &b);
+            bins.b[a][k] = bins.b[a][k].union(&b);
         }
     }
 }
@@ -351,12 +343,12 @@ fn sweep_split(refs: &mut [Ref]) -> Split {
         let mut right = [0.0f32; SWEEP_MAX];
         let mut b = Aabb::empty();
         for k in (1..n).rev() {
-            b = join(&b, &refs[order[k] as usize].aabb());
+            b = b.union(&refs[order[k] as usize].aabb());
             right[k] = half_area(&b) * (n - k) as f32;
         }
         let mut b = Aabb::empty();
         for k in 1..n {
-            b = join(&b, &refs[order[k - 1] as usize].aabb());
+            b = b.union(&refs[order[k - 1] as usize].aabb());
             let cost = half_area(&b) * k as f32 + right[k];
             if cost < best.0 {
                 best = (cost, a, k);
@@ -399,13 +391,13 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
         let mut right_cost = [0.0f32; N];
         let (mut b, mut c) = (Aabb::empty(), 0u32);
         for i in (1..N).rev() {
-            b = join(&b, &bins.b[a][i]);
+            b = b.union(&bins.b[a][i]);
             c += bins.n[a][i];
             right_cost[i] = half_area(&b) * c as f32;
         }
         let (mut b, mut c) = (Aabb::empty(), 0u32);
         for i in 1..N {
-            b = join(&b, &bins.b[a][i - 1]);
+            b = b.union(&bins.b[a][i - 1]);
             c += bins.n[a][i - 1];
             if c == 0 || c as usize == n {
                 continue;
@@ -426,17 +418,17 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
     while i < j {
         let c = refs[i].centroid();
         if binning.bins(c)[axis] < at {
-            extend(&mut lc, c);
+            lc.extend(c);
             i += 1;
         } else {
             j -= 1;
             refs.swap(i, j);
-            extend(&mut rc, c);
+            rc.extend(c);
         }
     }
     let at = at as usize;
-    let lb = bins.b[axis][..at].iter().fold(Aabb::empty(), |a, b| join(&a, b));
-    let rb = bins.b[axis][at..].iter().fold(Aabb::empty(), |a, b| join(&a, b));
+    let lb = bins.b[axis][..at].iter().fold(Aabb::empty(), |a, b| a.union(b));
+    let rb = bins.b[axis][at..].iter().fold(Aabb::empty(), |a, b| a.union(b));
     Some((i, (lb, lc), (rb, rc)))
 }
 

@@ -20,7 +20,7 @@ use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ploc::PlocBuilder;
 use obvhs::triangle::Triangle;
-use obvhs::BvhBuildParams;
+use obvhs::{Boundable, BvhBuildParams};
 use super::wide::{layout, quantise, set_internal, set_leaf, Internal, Wide, WideSource};
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
@@ -31,15 +31,21 @@ const PAR_LEVELS: u32 = 2;
 
 /// Builds a CWBVH over `tris` (non-empty); `primitive_indices` index `tris`.
 pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
-    let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+    collapse(&ploc_bvh2(tris, params))
+}
+
+/// obvhs' PLOC build over `prims` (one leaf each, ids their indices) and its reinsertion
+/// pass, with `params`' settings.
+pub fn ploc_bvh2<T: Boundable>(prims: &[T], params: BvhBuildParams) -> Bvh2 {
+    let mut bvh2 = PlocBuilder::with_capacity(prims.len()).build(
         params.ploc_search_distance,
-        tris,
-        (0..tris.len() as u32).collect(),
+        prims,
+        (0..prims.len() as u32).collect(),
         params.sort_precision,
         params.search_depth_threshold,
     );
     ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
-    collapse(&bvh2)
+    bvh2
 }
 
 /// Collapses a binary BVH into a CWBVH whose `primitive_indices` are the BVH2's primitive ids.
@@ -218,7 +224,7 @@ impl WideSource for Collapser<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{assert_thread_count_independent, check, grid};
+    use super::super::wide::testing::{assert_thread_count_independent, check, grid, step};
     use super::*;
     use glam::Vec3A;
 
@@ -227,15 +233,7 @@ mod tests {
     #[test]
     fn matches_obvhs_conversion() {
         let tris = grid(50_000);
-        let p = BvhBuildParams::medium_build();
-        let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
-            p.ploc_search_distance,
-            &tris,
-            (0..tris.len() as u32).collect(),
-            p.sort_precision,
-            p.search_depth_threshold,
-        );
-        ReinsertionOptimizer::default().run(&mut bvh2, p.reinsertion_batch_ratio, None);
+        let bvh2 = ploc_bvh2(&tris, BvhBuildParams::medium_build());
         let ours = collapse(&bvh2);
         let theirs = obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&bvh2, 3, true, false);
         assert_eq!(ours.nodes.len(), theirs.nodes.len());
@@ -243,7 +241,7 @@ mod tests {
             b.nodes
                 .iter()
                 .map(|n| {
-                    let e = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((n.e[a] as u32) << 23))) * 255.0;
+                    let e = step(n) * 255.0;
                     ((e.x * e.y + e.y * e.z + e.z * e.x) as f64).max(0.0)
                 })
                 .sum()

@@ -12,6 +12,7 @@ use crate::geometry::{Ray, Vec2, Vec3};
 use crate::scene::textures::{eval_float, TexCoord};
 use crate::scene::{Scene, TexRef, Texture};
 use glam::{UVec2, Vec3A};
+use obvhs::aabb::Aabb;
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
 use rayon::prelude::*;
@@ -34,21 +35,56 @@ pub enum BuildQuality {
 }
 
 impl BuildQuality {
-    /// obvhs' settings for a PLOC build; `None` for the binned builder.
-    fn ploc_params(self) -> Option<BvhBuildParams> {
+    /// Every builder with its name on the command line and in `info`.
+    pub const NAMES: [(&'static str, BuildQuality); 6] = [
+        ("auto", BuildQuality::Auto),
+        ("binned", BuildQuality::Binned),
+        ("paired", BuildQuality::Paired),
+        ("fast", BuildQuality::Fast),
+        ("medium", BuildQuality::Medium),
+        ("slow", BuildQuality::Slow),
+    ];
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES.iter().find(|(_, q)| *q == self).map_or("", |(n, _)| n)
+    }
+
+    pub fn from_name(name: &str) -> Option<BuildQuality> {
+        Self::NAMES.iter().find(|(n, _)| *n == name).map(|&(_, q)| q)
+    }
+
+    /// What is built for `tris`: `Auto` chosen by [`choose_builder`], and `Paired` below
+    /// [`super::paired::MIN_PAIRED`] triangles built (and reported) as plain `Medium`.
+    fn resolve(self, tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
+        match if self == BuildQuality::Auto { choose_builder(tris) } else { self } {
+            BuildQuality::Paired if tris.len() < super::paired::MIN_PAIRED => BuildQuality::Medium,
+            q => q,
+        }
+    }
+
+    /// Builds the tree over `tris` (non-empty) with this (resolved) builder.
+    fn build(self, tris: &[obvhs::triangle::Triangle]) -> CwBvh {
+        use super::{binned, collapse, paired};
         match self {
-            BuildQuality::Auto | BuildQuality::Binned => None,
-            BuildQuality::Fast => Some(BvhBuildParams::fast_build()),
-            BuildQuality::Medium | BuildQuality::Paired => Some(BvhBuildParams::medium_build()),
+            BuildQuality::Auto => self.resolve(tris).build(tris),
+            BuildQuality::Binned => binned::build_cwbvh(tris),
+            BuildQuality::Paired => paired::build_cwbvh(tris, BvhBuildParams::medium_build()),
+            BuildQuality::Fast => collapse::build_cwbvh(tris, BvhBuildParams::fast_build()),
+            BuildQuality::Medium => collapse::build_cwbvh(tris, BvhBuildParams::medium_build()),
             // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
             // rest of its settings.
-            BuildQuality::Slow => Some(BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
+            BuildQuality::Slow => collapse::build_cwbvh(tris, BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
         }
     }
 }
 
 /// A triangle is large when its box's diagonal exceeds this share of the scene box's.
-pub(super) const LARGE_TRIANGLE: f32 = 0.01;
+const LARGE_TRIANGLE: f32 = 0.01;
+
+/// The box diagonal above which a triangle of a scene with box `scene` is large.
+pub(super) fn large_triangle_limit(scene: &Aabb) -> f32 {
+    scene.diagonal().length() * LARGE_TRIANGLE
+}
 /// `Auto` builds binned when at most this share of the triangles is large.
 const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 
@@ -78,19 +114,9 @@ pub fn choose_builder(tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
     if tris.is_empty() {
         return BuildQuality::Binned;
     }
-    let bounds = |t: &obvhs::triangle::Triangle| (t.v0.min(t.v1).min(t.v2), t.v0.max(t.v1).max(t.v2));
-    let (lo, hi) = tris
-        .par_iter()
-        .map(bounds)
-        .reduce(|| (Vec3A::INFINITY, Vec3A::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-    let limit = (hi - lo).length() * LARGE_TRIANGLE;
-    let large = tris
-        .par_iter()
-        .filter(|t| {
-            let (a, b) = bounds(t);
-            (b - a).length() > limit
-        })
-        .count();
+    let scene = tris.par_iter().map(|t| t.aabb()).reduce(Aabb::empty, |a, b| a.union(&b));
+    let limit = large_triangle_limit(&scene);
+    let large = tris.par_iter().filter(|t| t.aabb().diagonal().length() > limit).count();
     if large as f64 <= AUTO_BINNED_MAX_LARGE * tris.len() as f64 {
         BuildQuality::Binned
     } else {
@@ -381,23 +407,11 @@ impl CwBvhAccel {
             })
             .collect();
         let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
-        let builder = match quality {
-            BuildQuality::Auto => choose_builder(&tris),
-            q => q,
-        };
-        // Too few triangles to pair: say what is built.
-        let builder = match builder {
-            BuildQuality::Paired if tris.len() < super::paired::MIN_PAIRED => BuildQuality::Medium,
-            b => b,
-        };
+        let builder = quality.resolve(&tris);
         let (bvh, order) = if tris.is_empty() {
             (CwBvh::default(), Vec::new())
         } else {
-            let bvh = match (builder, builder.ploc_params()) {
-                (_, None) => super::binned::build_cwbvh(&tris),
-                (BuildQuality::Paired, Some(p)) => super::paired::build_cwbvh(&tris, p),
-                (_, Some(p)) => super::collapse::build_cwbvh(&tris, p),
-            };
+            let bvh = builder.build(&tris);
             let order = bvh.primitive_indices.clone();
             (bvh, order)
         };

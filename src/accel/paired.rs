@@ -14,32 +14,28 @@
 //! instead of 0.090 s, reinsertion 0.030 instead of 0.047 s, collapse 0.053 instead of 0.062
 //! s (one run each), and the whole BVH stage 0.148 instead of 0.172 s (medians of 5, alternated).
 //!
-//! Below [`MIN_PAIRED`] triangles nothing is paired: the build takes tens of milliseconds
-//! there, and pairs cost up to 2% more work per ray on Sibenik (74 k triangles) and 4% / 8%
+//! Below [`MIN_PAIRED`] triangles the accelerator builds plain PLOC: the build takes tens of
+//! milliseconds there, and pairs cost up to 2% more work per ray on Sibenik (74 k triangles) and 4% / 8%
 //! on the small room (6,804).
 
-use super::collapse::collapse;
-use super::cwbvh::LARGE_TRIANGLE;
+use super::collapse::{collapse, ploc_bvh2};
+use super::cwbvh::large_triangle_limit;
 use glam::Vec3A;
 use obvhs::aabb::Aabb;
-use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::CwBvh;
-use obvhs::ploc::PlocBuilder;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
-/// Fewer triangles than this are built by plain PLOC.
+/// Scenes with fewer triangles than this are built by plain PLOC (the accelerator resolves
+/// `Paired` to `Medium` there; this module pairs whatever it is given).
 pub const MIN_PAIRED: usize = 100_000;
 
 /// Builds a CWBVH over `tris` (non-empty); `primitive_indices` index `tris`.
 pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
-    if tris.len() < MIN_PAIRED {
-        return super::collapse::build_cwbvh(tris, params);
-    }
-    let boxes: Vec<Aabb> = tris.par_iter().map(|t| Aabb { min: t.v0.min(t.v1).min(t.v2), max: t.v0.max(t.v1).max(t.v2) }).collect();
+    let boxes: Vec<Aabb> = tris.par_iter().map(Triangle::aabb).collect();
     let scene = boxes.par_iter().copied().reduce(Aabb::empty, |a, b| a.union(&b));
-    let limit = scene.diagonal().length() * LARGE_TRIANGLE;
+    let limit = large_triangle_limit(&scene);
     // Sort keys: the Morton code of each small triangle's centroid above its index (unique
     // keys, so the order is the same at any thread count). Large triangles stay single.
     let index_bits = u64::BITS - (tris.len() as u64).leading_zeros();
@@ -67,14 +63,7 @@ pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
             keys[start as usize..(start + len) as usize].iter().fold(Aabb::empty(), |a, &k| a.union(&boxes[tri(k) as usize]))
         })
         .collect();
-    let mut bvh2 = PlocBuilder::with_capacity(group_boxes.len()).build(
-        params.ploc_search_distance,
-        &group_boxes,
-        (0..group_boxes.len() as u32).collect(),
-        params.sort_precision,
-        params.search_depth_threshold,
-    );
-    ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    let mut bvh2 = ploc_bvh2(&group_boxes, params);
 
     // Each leaf (one group) becomes a leaf of the group's triangles, in node order.
     let mut prims = Vec::with_capacity(tris.len());

@@ -217,6 +217,7 @@ fn order_slots(boxes: &[Aabb], parent: &Aabb) -> [u8; 8] {
 #[cfg(test)]
 pub(super) mod testing {
     use glam::Vec3A;
+    use obvhs::cwbvh::node::CwBvhNode;
     use obvhs::cwbvh::CwBvh;
     use obvhs::triangle::Triangle;
 
@@ -231,6 +232,11 @@ pub(super) mod testing {
                 Triangle { v0, v1: v0 + Vec3A::new(0.08, 0.0, 0.01), v2: v0 + Vec3A::new(0.0, 0.08, 0.02) }
             })
             .collect()
+    }
+
+    /// The quantisation step of node `n` on each axis (its `e` exponents decoded).
+    pub fn step(n: &CwBvhNode) -> Vec3A {
+        Vec3A::from([0, 1, 2].map(|a| f32::from_bits((n.e[a] as u32) << 23)))
     }
 
     /// Builds with `build` at 1, 2 and 3 threads and asserts that the trees are identical.
@@ -253,7 +259,7 @@ pub(super) mod testing {
         let mut stack = vec![0usize];
         while let Some(ni) = stack.pop() {
             let n = &bvh.nodes[ni];
-            let e = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((n.e[a] as u32) << 23)));
+            let e = step(n);
             let p = Vec3A::from(n.p);
             let mut internal = 0;
             for s in 0..8 {
@@ -268,7 +274,7 @@ pub(super) mod testing {
                     let ci = n.child_base_idx as usize + internal;
                     internal += 1;
                     let c = &bvh.nodes[ci];
-                    let ce = Vec3A::from([0, 1, 2].map(|a| f32::from_bits((c.e[a] as u32) << 23)));
+                    let ce = step(c);
                     let cmax = Vec3A::from(c.p) + ce * 255.0;
                     // The child's own box (origin, and at least its quantised children) inside ours.
                     assert!(Vec3A::from(c.p).cmpge(lo).all() && Vec3A::from(c.p).cmple(hi).all());

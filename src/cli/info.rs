@@ -38,20 +38,16 @@ struct InfoJson<'a> {
 }
 
 pub fn run(args: InfoArgs) -> Result<i32> {
-    let quality = match args.bvh.as_str() {
-        "auto" => BuildQuality::Auto,
-        "binned" => BuildQuality::Binned,
-        "paired" => BuildQuality::Paired,
-        "fast" => BuildQuality::Fast,
-        "medium" => BuildQuality::Medium,
-        "slow" => BuildQuality::Slow,
-        other => return Err(crate::diag::Error::new(format!("--bvh {}: expected auto, binned, paired, fast, medium or slow", other))),
+    let Some(quality) = BuildQuality::from_name(&args.bvh) else {
+        let names: Vec<&str> = BuildQuality::NAMES.iter().map(|(n, _)| *n).collect();
+        let (last, rest) = names.split_last().expect("builders");
+        return Err(crate::diag::Error::new(format!("--bvh {}: expected {} or {}", args.bvh, rest.join(", "), last)));
     };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
     let accel = CwBvhAccel::build_with(&scene, quality);
     let bvh_tris = accel.triangle_count();
-    let (builder, nodes) = (format!("{:?}", accel.builder()).to_lowercase(), accel.node_count());
+    let (builder, nodes) = (accel.builder().name().to_string(), accel.node_count());
     scene.timings.push(t.finish());
     // Neither the BVH nor the scene is dropped: the process exits right after printing, and
     // the OS takes the memory back at once, while freeing it buffer by buffer costs wall time.
