@@ -37,7 +37,7 @@ fn brute(scene: &Scene, r: &Ray) -> Option<(f64, f64)> {
     let o = r.o.as_dvec3();
     let d = r.d.as_dvec3();
     let mut best: Option<(f64, f64)> = None;
-    for m in &scene.meshes {
+    for m in scene.meshes.iter() {
         for idx in &m.indices {
             let [a, b, c] = idx.map(|i| m.p[i as usize].as_dvec3());
             let e1 = b - a;

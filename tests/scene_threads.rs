@@ -32,7 +32,7 @@ fn same_at_any_thread_count(path: &str) {
     for threads in [2, 3] {
         let s = load_with(threads, path);
         assert_eq!(s.meshes.len(), one.meshes.len(), "{} threads", threads);
-        for (k, (a, b)) in s.meshes.iter().zip(&one.meshes).enumerate() {
+        for (k, (a, b)) in s.meshes.iter().zip(one.meshes.iter()).enumerate() {
             assert!(mesh_bits(a) == mesh_bits(b), "{} threads: mesh {} differs", threads, k);
             assert_eq!(a.loc, b.loc, "{} threads: mesh {}", threads, k);
         }
@@ -61,7 +61,7 @@ fn print_scene_digest() {
         let path = format!("{}/../shared/scenes/{}", env!("CARGO_MANIFEST_DIR"), p);
         let s = load_with(2, &path);
         let mut h: u64 = 0xcbf29ce484222325;
-        for m in &s.meshes {
+        for m in s.meshes.iter() {
             for x in mesh_bits(m) {
                 h = (h ^ x as u64).wrapping_mul(0x100000001b3);
             }

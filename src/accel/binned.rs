@@ -33,7 +33,6 @@ use super::wide::{layout, quantise, set_internal, set_leaf, Internal, Wide, Wide
 use glam::{Vec3A, Vec4};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
-use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
 /// Most triangles in one leaf slot (the node format's limit).
@@ -81,16 +80,10 @@ fn half_area(b: &Aabb) -> f32 {
     (d.x + d.y) * d.z + d.x * d.y
 }
 
-/// Builds a CWBVH over `tris` (non-empty, finite); `primitive_indices` index `tris`.
-pub fn build_cwbvh(tris: &[Triangle]) -> CwBvh {
-    let mut refs: Vec<Ref> = tris
-        .par_iter()
-        .enumerate()
-        .map(|(i, t)| {
-            let b = t.aabb();
-            Ref::new(i as u32, b.min, b.max)
-        })
-        .collect();
+/// Builds a CWBVH over the primitive `boxes` (non-empty, finite); `primitive_indices` index
+/// `boxes`.
+pub fn build_cwbvh(boxes: &[Aabb]) -> CwBvh {
+    let mut refs: Vec<Ref> = boxes.par_iter().enumerate().map(|(i, b)| Ref::new(i as u32, b.min, b.max)).collect();
     let (bounds, cent) = refs
         .par_chunks(PAR_BIN / 4)
         .map(|c| bounds_of(c))
@@ -434,14 +427,15 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{assert_thread_count_independent, check, grid};
+    use super::super::wide::testing::{assert_thread_count_independent, boxes, check, grid};
     use super::*;
+    use obvhs::triangle::Triangle;
 
     #[test]
     fn complete_and_enclosing() {
         for n in [1, 2, 3, 4, 9, 1000, 150_000] {
             let tris = grid(n);
-            check(&tris, &build_cwbvh(&tris), true);
+            check(&tris, &build_cwbvh(&boxes(&tris)), true);
         }
     }
 
@@ -451,12 +445,12 @@ mod tests {
         // shallow enough for obvhs' validation (and its traversal stack).
         let t = Triangle { v0: Vec3A::ZERO, v1: Vec3A::X, v2: Vec3A::Y };
         let tris = vec![t; 100_000];
-        check(&tris, &build_cwbvh(&tris), true);
+        check(&tris, &build_cwbvh(&boxes(&tris)), true);
     }
 
     #[test]
     fn thread_count_independent() {
-        let tris = grid(120_000);
-        assert_thread_count_independent(|| build_cwbvh(&tris));
+        let b = boxes(&grid(120_000));
+        assert_thread_count_independent(|| build_cwbvh(&b));
     }
 }

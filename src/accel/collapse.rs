@@ -19,7 +19,6 @@ use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ploc::PlocBuilder;
-use obvhs::triangle::Triangle;
 use obvhs::{Boundable, BvhBuildParams};
 use super::wide::{layout, quantise, set_internal, set_leaf, Internal, Wide, WideSource};
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
@@ -29,9 +28,9 @@ const MAX_LEAF: u32 = 3;
 /// Levels of wide nodes whose subtrees are collapsed on parallel tasks (up to 8^2 tasks).
 const PAR_LEVELS: u32 = 2;
 
-/// Builds a CWBVH over `tris` (non-empty); `primitive_indices` index `tris`.
-pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
-    collapse(&ploc_bvh2(tris, params))
+/// Builds a CWBVH over the primitive `boxes` (non-empty); `primitive_indices` index `boxes`.
+pub fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
+    collapse(&ploc_bvh2(boxes, params))
 }
 
 /// obvhs' PLOC build over `prims` (one leaf each, ids their indices) and its reinsertion
@@ -224,16 +223,16 @@ impl WideSource for Collapser<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{assert_thread_count_independent, check, grid, step};
+    use super::super::wide::testing::{assert_thread_count_independent, boxes, check, grid, step};
     use super::*;
     use glam::Vec3A;
+    use obvhs::triangle::Triangle;
 
     /// Same node count and a SAH cost within 0.1% of obvhs' own conversion of the same
     /// binary BVH: both compute Ylitie et al.'s optimal collapse; only ties may differ.
     #[test]
     fn matches_obvhs_conversion() {
-        let tris = grid(50_000);
-        let bvh2 = ploc_bvh2(&tris, BvhBuildParams::medium_build());
+        let bvh2 = ploc_bvh2(&boxes(&grid(50_000)), BvhBuildParams::medium_build());
         let ours = collapse(&bvh2);
         let theirs = obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&bvh2, 3, true, false);
         assert_eq!(ours.nodes.len(), theirs.nodes.len());
@@ -254,7 +253,7 @@ mod tests {
     fn collapse_is_complete_and_encloses() {
         for n in [1, 2, 3, 4, 9, 1000, 150_000] {
             let tris = grid(n);
-            check(&tris, &build_cwbvh(&tris, BvhBuildParams::medium_build()), true);
+            check(&tris, &build_cwbvh(&boxes(&tris), BvhBuildParams::medium_build()), true);
         }
     }
 
@@ -265,12 +264,12 @@ mod tests {
         let tris = vec![t; 5000];
         // PLOC chains identical boxes (binary depth 5,000 here), deeper than obvhs' validation
         // accepts, so only our own walk checks this tree.
-        check(&tris, &build_cwbvh(&tris, BvhBuildParams::medium_build()), false);
+        check(&tris, &build_cwbvh(&boxes(&tris), BvhBuildParams::medium_build()), false);
     }
 
     #[test]
     fn collapse_is_thread_count_independent() {
-        let tris = grid(120_000);
-        assert_thread_count_independent(|| build_cwbvh(&tris, BvhBuildParams::medium_build()));
+        let b = boxes(&grid(120_000));
+        assert_thread_count_independent(|| build_cwbvh(&b, BvhBuildParams::medium_build()));
     }
 }

@@ -10,12 +10,13 @@
 use super::{Accel, Hit, TriangleData};
 use crate::geometry::{Ray, Vec2, Vec3};
 use crate::scene::textures::{eval_float, TexCoord};
-use crate::scene::{Scene, TexRef, Texture};
+use crate::scene::{Mesh, Scene, TexRef, Texture};
 use glam::{UVec2, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
 use rayon::prelude::*;
+use std::sync::Arc;
 use obvhs::BvhBuildParams;
 
 /// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by
@@ -53,27 +54,28 @@ impl BuildQuality {
         Self::NAMES.iter().find(|(n, _)| *n == name).map(|&(_, q)| q)
     }
 
-    /// What is built for `tris`: `Auto` chosen by [`choose_builder`], and `Paired` below
-    /// [`super::paired::MIN_PAIRED`] triangles built (and reported) as plain `Medium`.
-    fn resolve(self, tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
-        match if self == BuildQuality::Auto { choose_builder(tris) } else { self } {
-            BuildQuality::Paired if tris.len() < super::paired::MIN_PAIRED => BuildQuality::Medium,
+    /// What is built for triangles with these `boxes`: `Auto` chosen by [`choose_builder`],
+    /// and `Paired` below [`super::paired::MIN_PAIRED`] triangles built (and reported) as
+    /// plain `Medium`.
+    fn resolve(self, boxes: &[Aabb]) -> BuildQuality {
+        match if self == BuildQuality::Auto { choose_builder(boxes) } else { self } {
+            BuildQuality::Paired if boxes.len() < super::paired::MIN_PAIRED => BuildQuality::Medium,
             q => q,
         }
     }
 
-    /// Builds the tree over `tris` (non-empty) with this (resolved) builder.
-    fn build(self, tris: &[obvhs::triangle::Triangle]) -> CwBvh {
+    /// Builds the tree over the triangles' `boxes` (non-empty) with this (resolved) builder.
+    fn build(self, boxes: &[Aabb]) -> CwBvh {
         use super::{binned, collapse, paired};
         match self {
-            BuildQuality::Auto => self.resolve(tris).build(tris),
-            BuildQuality::Binned => binned::build_cwbvh(tris),
-            BuildQuality::Paired => paired::build_cwbvh(tris, BvhBuildParams::medium_build()),
-            BuildQuality::Fast => collapse::build_cwbvh(tris, BvhBuildParams::fast_build()),
-            BuildQuality::Medium => collapse::build_cwbvh(tris, BvhBuildParams::medium_build()),
+            BuildQuality::Auto => self.resolve(boxes).build(boxes),
+            BuildQuality::Binned => binned::build_cwbvh(boxes),
+            BuildQuality::Paired => paired::build_cwbvh(boxes, BvhBuildParams::medium_build()),
+            BuildQuality::Fast => collapse::build_cwbvh(boxes, BvhBuildParams::fast_build()),
+            BuildQuality::Medium => collapse::build_cwbvh(boxes, BvhBuildParams::medium_build()),
             // slow_build pre-splits triangles, which would duplicate primitive ids; keep the
             // rest of its settings.
-            BuildQuality::Slow => collapse::build_cwbvh(tris, BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
+            BuildQuality::Slow => collapse::build_cwbvh(boxes, BvhBuildParams { pre_split: false, ..BvhBuildParams::slow_build() }),
         }
     }
 }
@@ -110,14 +112,14 @@ const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 ///
 /// The 1% threshold sits between the scenes where binned trees are as good (up to 0.13%)
 /// and those where they are not (from 6.6%).
-pub fn choose_builder(tris: &[obvhs::triangle::Triangle]) -> BuildQuality {
-    if tris.is_empty() {
+pub fn choose_builder(boxes: &[Aabb]) -> BuildQuality {
+    if boxes.is_empty() {
         return BuildQuality::Binned;
     }
-    let scene = tris.par_iter().map(|t| t.aabb()).reduce(Aabb::empty, |a, b| a.union(&b));
+    let scene = boxes.par_iter().copied().reduce(Aabb::empty, |a, b| a.union(&b));
     let limit = large_triangle_limit(&scene);
-    let large = tris.par_iter().filter(|t| t.aabb().diagonal().length() > limit).count();
-    if large as f64 <= AUTO_BINNED_MAX_LARGE * tris.len() as f64 {
+    let large = boxes.par_iter().filter(|b| b.diagonal().length() > limit).count();
+    if large as f64 <= AUTO_BINNED_MAX_LARGE * boxes.len() as f64 {
         BuildQuality::Binned
     } else {
         BuildQuality::Paired
@@ -131,18 +133,6 @@ struct PrimRef {
     tri: u32,
 }
 
-/// What the accelerator keeps of each mesh for shading.
-#[derive(Clone, Debug)]
-struct MeshData {
-    material: u32,
-    area_light: Option<u32>,
-    flip_normal: bool,
-    alpha: Option<u32>,
-    indices: Vec<[u32; 3]>,
-    n: Option<Vec<Vec3>>,
-    uv: Option<Vec<Vec2>>,
-}
-
 /// pbrt-v3's parameterisation of a triangle without `uv`.
 const DEFAULT_UV: [Vec2; 3] = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0)];
 
@@ -151,7 +141,8 @@ pub struct CwBvhAccel {
     /// Vertices in BVH order.
     tris: Vec<[Vec3; 3]>,
     prims: Vec<PrimRef>,
-    meshes: Vec<MeshData>,
+    /// The scene's meshes (shared, not copied): shading normals, uv, material, alpha.
+    meshes: Arc<Vec<Mesh>>,
     float_textures: Vec<Texture<f32>>,
     any_alpha: bool,
     /// The builder used (never `Auto`).
@@ -345,33 +336,34 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
     out
 }
 
-/// Every valid triangle of the scene, in mesh order, and where it came from. Written in
-/// parallel into slices of one array per mesh (rayon's `flat_map_iter` + `unzip` over San
-/// Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
-fn gather(scene: &Scene) -> (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) {
-    use obvhs::triangle::Triangle;
+/// The box of every valid triangle of the scene, in mesh order, and where it came from: the
+/// builders' input. Written in parallel into slices of one array per mesh (rayon's
+/// `flat_map_iter` + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH
+/// stage).
+fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
     let total: usize = scene.meshes.iter().map(|m| m.indices.len()).sum();
-    let mut tris = vec![Triangle::default(); total];
+    let mut boxes = vec![Aabb::empty(); total];
     let mut refs = vec![PrimRef { mesh: 0, tri: 0 }; total];
     let mut parts = Vec::with_capacity(scene.meshes.len());
-    let (mut t, mut r) = (&mut tris[..], &mut refs[..]);
+    let (mut b, mut r) = (&mut boxes[..], &mut refs[..]);
     for (mi, m) in scene.meshes.iter().enumerate() {
-        let (a, rest_t) = t.split_at_mut(m.indices.len());
-        let (b, rest_r) = r.split_at_mut(m.indices.len());
-        parts.push((mi, m, a, b));
-        (t, r) = (rest_t, rest_r);
+        let (a, rest_b) = b.split_at_mut(m.indices.len());
+        let (c, rest_r) = r.split_at_mut(m.indices.len());
+        parts.push((mi, m, a, c));
+        (b, r) = (rest_b, rest_r);
     }
     let invalid: usize = parts
         .into_par_iter()
-        .map(|(mi, m, tris, refs)| {
+        .map(|(mi, m, boxes, refs)| {
             let mut invalid = 0;
-            for (ti, ((idx, t), r)) in m.indices.iter().zip(tris).zip(refs).enumerate() {
-                let v = idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN));
+            for (ti, ((idx, b), r)) in m.indices.iter().zip(boxes).zip(refs).enumerate() {
+                let v = vertices(m, *idx);
                 // Defensive: shapes drop degenerates already, but a NaN box would poison the
                 // build. Such triangles are marked by `tri == u32::MAX` and removed below.
                 let cr = (v[1] - v[0]).cross(v[2] - v[0]);
                 let ok = cr.is_finite() && cr != Vec3::ZERO;
-                *t = Triangle { v0: v[0].into(), v1: v[1].into(), v2: v[2].into() };
+                let v = v.map(Vec3A::from);
+                *b = Aabb { min: v[0].min(v[1]).min(v[2]), max: v[0].max(v[1]).max(v[2]) };
                 *r = PrimRef { mesh: mi as u32, tri: if ok { ti as u32 } else { u32::MAX } };
                 invalid += !ok as usize;
             }
@@ -379,9 +371,16 @@ fn gather(scene: &Scene) -> (Vec<obvhs::triangle::Triangle>, Vec<PrimRef>) {
         })
         .sum();
     if invalid > 0 {
-        return tris.into_iter().zip(refs).filter(|(_, r)| r.tri != u32::MAX).unzip();
+        return boxes.into_iter().zip(refs).filter(|(_, r)| r.tri != u32::MAX).unzip();
     }
-    (tris, refs)
+    (boxes, refs)
+}
+
+/// The vertices of triangle `idx` of `m` (NaN for an index out of range, which marks the
+/// triangle invalid).
+#[inline]
+fn vertices(m: &Mesh, idx: [u32; 3]) -> [Vec3; 3] {
+    idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN))
 }
 
 impl CwBvhAccel {
@@ -392,42 +391,25 @@ impl CwBvhAccel {
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
         let start = std::time::Instant::now();
-        let (tris, refs) = gather(scene);
-        let meshes: Vec<MeshData> = scene
-            .meshes
-            .par_iter()
-            .map(|m| MeshData {
-                material: m.material,
-                area_light: m.area_light,
-                flip_normal: m.flip_normal,
-                alpha: m.alpha,
-                indices: m.indices.clone(),
-                n: m.n.clone(),
-                uv: m.uv.clone(),
-            })
-            .collect();
-        let any_alpha = meshes.iter().any(|m| m.alpha.is_some());
-        let builder = quality.resolve(&tris);
-        let (bvh, order) = if tris.is_empty() {
-            (CwBvh::default(), Vec::new())
-        } else {
-            let bvh = builder.build(&tris);
-            let order = bvh.primitive_indices.clone();
-            (bvh, order)
-        };
-        let tris_out: Vec<[Vec3; 3]> = order
+        let (boxes, refs) = gather(scene);
+        let builder = quality.resolve(&boxes);
+        let bvh = if boxes.is_empty() { CwBvh::default() } else { builder.build(&boxes) };
+        drop(boxes);
+        let (tris, prims): (Vec<[Vec3; 3]>, Vec<PrimRef>) = bvh
+            .primitive_indices
             .par_iter()
             .map(|&i| {
-                let t = &tris[i as usize];
-                [Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2)]
+                let r = refs[i as usize];
+                let m = &scene.meshes[r.mesh as usize];
+                (vertices(m, m.indices[r.tri as usize]), r)
             })
-            .collect();
-        let prims = order.par_iter().map(|&i| refs[i as usize]).collect();
+            .unzip();
+        let any_alpha = scene.meshes.iter().any(|m| m.alpha.is_some());
         CwBvhAccel {
             bvh,
-            tris: tris_out,
+            tris,
             prims,
-            meshes,
+            meshes: scene.meshes.clone(),
             float_textures: scene.float_textures.clone(),
             any_alpha,
             builder,
@@ -644,7 +626,7 @@ impl Accel for CwBvhAccel {
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::grid;
+    use super::super::wide::testing::{boxes, grid};
     use super::*;
     use obvhs::triangle::Triangle;
 
@@ -659,13 +641,13 @@ mod tests {
     #[test]
     fn auto_builder_follows_the_share_of_large_triangles() {
         let mut tris = grid(9_900);
-        assert_eq!(choose_builder(&tris), BuildQuality::Binned);
+        assert_eq!(choose_builder(&boxes(&tris)), BuildQuality::Binned);
         tris.extend((0..100).map(spanning));
-        assert_eq!(choose_builder(&tris), BuildQuality::Binned, "100 of 10,000 is 1%");
+        assert_eq!(choose_builder(&boxes(&tris)), BuildQuality::Binned, "100 of 10,000 is 1%");
         tris.push(spanning(100));
-        assert_eq!(choose_builder(&tris), BuildQuality::Paired, "101 of 10,001 is above 1%");
+        assert_eq!(choose_builder(&boxes(&tris)), BuildQuality::Paired, "101 of 10,001 is above 1%");
         assert_eq!(choose_builder(&[]), BuildQuality::Binned);
         // One triangle is its own scene box: large, so PLOC (which handles it as well).
-        assert_eq!(choose_builder(&tris[..1]), BuildQuality::Paired);
+        assert_eq!(choose_builder(&boxes(&tris[..1])), BuildQuality::Paired);
     }
 }

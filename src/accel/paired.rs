@@ -23,7 +23,6 @@ use super::cwbvh::large_triangle_limit;
 use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
-use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
@@ -31,14 +30,13 @@ use rayon::prelude::*;
 /// `Paired` to `Medium` there; this module pairs whatever it is given).
 pub const MIN_PAIRED: usize = 100_000;
 
-/// Builds a CWBVH over `tris` (non-empty); `primitive_indices` index `tris`.
-pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
-    let boxes: Vec<Aabb> = tris.par_iter().map(Triangle::aabb).collect();
+/// Builds a CWBVH over the triangles' `boxes` (non-empty); `primitive_indices` index `boxes`.
+pub fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
     let scene = boxes.par_iter().copied().reduce(Aabb::empty, |a, b| a.union(&b));
     let limit = large_triangle_limit(&scene);
     // Sort keys: the Morton code of each small triangle's centroid above its index (unique
     // keys, so the order is the same at any thread count). Large triangles stay single.
-    let index_bits = u64::BITS - (tris.len() as u64).leading_zeros();
+    let index_bits = u64::BITS - (boxes.len() as u64).leading_zeros();
     let axis_bits = (u64::BITS - index_bits) / 3;
     let cells = ((1u32 << axis_bits) - 1) as f32;
     let scale = Vec3A::splat(cells) / scene.diagonal().max(Vec3A::splat(f32::MIN_POSITIVE));
@@ -66,7 +64,7 @@ pub fn build_cwbvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
     let mut bvh2 = ploc_bvh2(&group_boxes, params);
 
     // Each leaf (one group) becomes a leaf of the group's triangles, in node order.
-    let mut prims = Vec::with_capacity(tris.len());
+    let mut prims = Vec::with_capacity(boxes.len());
     for node in bvh2.nodes.iter_mut().filter(|n| n.prim_count > 0) {
         debug_assert_eq!(node.prim_count, 1);
         let (start, len) = groups[bvh2.primitive_indices[node.first_index as usize] as usize];
@@ -123,7 +121,7 @@ fn pairs(keys: &[u64], index_bits: u32, offset: usize) -> Vec<(u32, u32)> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::wide::testing::{assert_thread_count_independent, check, grid};
+    use super::super::wide::testing::{assert_thread_count_independent, boxes, check, grid};
     use super::*;
 
     #[test]
@@ -153,17 +151,17 @@ mod tests {
     fn paired_build_is_complete_and_encloses() {
         let p = BvhBuildParams::medium_build();
         // Below and above MIN_PAIRED; the second with a fifth of its triangles large.
-        check(&grid(1000), &build_cwbvh(&grid(1000), p), true);
+        check(&grid(1000), &build_cwbvh(&boxes(&grid(1000)), p), true);
         let mut tris = grid(120_000);
         for t in tris.iter_mut().step_by(5) {
             t.v1 = t.v0 + Vec3A::new(25.0, 0.0, 0.0);
         }
-        check(&tris, &build_cwbvh(&tris, p), true);
+        check(&tris, &build_cwbvh(&boxes(&tris), p), true);
     }
 
     #[test]
     fn paired_build_is_thread_count_independent() {
-        let tris = grid(120_000);
-        assert_thread_count_independent(|| build_cwbvh(&tris, BvhBuildParams::medium_build()));
+        let b = boxes(&grid(120_000));
+        assert_thread_count_independent(|| build_cwbvh(&b, BvhBuildParams::medium_build()));
     }
 }

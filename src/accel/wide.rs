@@ -221,6 +221,11 @@ pub(super) mod testing {
     use obvhs::cwbvh::CwBvh;
     use obvhs::triangle::Triangle;
 
+    /// The builders' input: each triangle's box.
+    pub fn boxes(tris: &[Triangle]) -> Vec<obvhs::aabb::Aabb> {
+        tris.iter().map(Triangle::aabb).collect()
+    }
+
     /// Small triangles on a few wavy layers: enough for several parallel levels.
     pub fn grid(n: usize) -> Vec<Triangle> {
         (0..n)

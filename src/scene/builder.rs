@@ -772,7 +772,7 @@ impl Builder {
         counts.textures = (self.store.float_textures.len() + self.store.spectrum_textures.len()) as u64;
 
         Ok(Scene {
-            meshes,
+            meshes: Arc::new(meshes),
             materials: self.materials,
             float_textures: std::mem::take(&mut self.store.float_textures),
             spectrum_textures: std::mem::take(&mut self.store.spectrum_textures),

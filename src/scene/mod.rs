@@ -264,7 +264,8 @@ pub struct StageTiming {
 /// A loaded scene.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    pub meshes: Vec<Mesh>,
+    /// Shared with the accelerator, which shades from these meshes (no copy of them).
+    pub meshes: Arc<Vec<Mesh>>,
     pub materials: Vec<Material>,
     pub float_textures: Vec<Texture<f32>>,
     pub spectrum_textures: Vec<Texture<Rgb>>,

@@ -51,7 +51,7 @@ pub fn base_scene(meshes: Vec<Mesh>, materials: Vec<Material>, lights: Vec<Light
         }
     }
     Scene {
-        meshes,
+        meshes: meshes.into(),
         materials,
         float_textures: vec![],
         spectrum_textures: vec![],

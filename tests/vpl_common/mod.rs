@@ -9,7 +9,7 @@ use bicluster::scene::*;
 
 pub fn empty_scene() -> Scene {
     Scene {
-        meshes: Vec::new(),
+        meshes: Default::default(),
         materials: vec![Material { name: "white".into(), kd: TexRef::Constant(Rgb::splat(0.5)), bump: None, black: false }],
         float_textures: Vec::new(),
         spectrum_textures: Vec::new(),
@@ -44,7 +44,7 @@ pub fn add_mesh(s: &mut Scene, p: Vec<Vec3>, indices: Vec<[u32; 3]>, material: u
     for q in &p {
         s.bounds = s.bounds.union_point(*q);
     }
-    s.meshes.push(Mesh { p, n: None, uv: None, indices, material, area_light, alpha: None, flip_normal: false, loc: None });
+    std::sync::Arc::make_mut(&mut s.meshes).push(Mesh { p, n: None, uv: None, indices, material, area_light, alpha: None, flip_normal: false, loc: None });
 }
 
 /// An axis-aligned square of side `2 * half` centred at `c` in the plane `normal` (one of

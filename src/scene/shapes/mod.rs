@@ -204,7 +204,7 @@ pub fn scene_from_meshes(meshes: Vec<Mesh>) -> super::Scene {
         counts.meshes += 1;
     }
     Scene {
-        meshes,
+        meshes: std::sync::Arc::new(meshes),
         materials: Vec::new(),
         float_textures: Vec::new(),
         spectrum_textures: Vec::new(),
