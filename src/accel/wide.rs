@@ -53,48 +53,92 @@ pub(super) trait WideSource: Sync {
 }
 
 /// Nodes and primitive ids of the wide tree rooted at `root`, root first. The subtrees of
-/// the first `par` wide levels are built on parallel tasks.
+/// the first `par` wide levels are built on parallel tasks, each into arrays of its own, and
+/// then copied once into place (merging level by level copied the whole tree `par` times).
 pub(super) fn layout<S: WideSource>(src: &S, root: S::Node, par: u32) -> (Vec<CwBvhNode>, Vec<u32>) {
+    let part = build_part(src, root, par);
+    let mut nodes = vec![CwBvhNode::default(); part.nodes];
+    let mut prims = vec![0u32; part.prims];
+    let (root_slot, rest) = nodes.split_first_mut().expect("a part has a root");
+    part.write(root_slot, rest, 1, &mut prims, 0);
+    (nodes, prims)
+}
+
+/// A built subtree before layout: its size, and either its own arrays (root first, the
+/// layout of [`emit`]) or, for the top levels, its root node and its children's parts.
+struct Part {
+    nodes: usize,
+    prims: usize,
+    kind: PartKind,
+}
+
+enum PartKind {
+    Flat(Vec<CwBvhNode>, Vec<u32>),
+    Split(CwBvhNode, Vec<u32>, Vec<Part>),
+}
+
+fn build_part<S: WideSource>(src: &S, root: S::Node, par: u32) -> Part {
     if par == 0 {
         let mut nodes = vec![CwBvhNode::default()];
         let mut prims = Vec::new();
         emit(src, root, 0, &mut nodes, &mut prims);
-        return (nodes, prims);
+        return Part { nodes: nodes.len(), prims: prims.len(), kind: PartKind::Flat(nodes, prims) };
     }
     let mut prims = Vec::new();
-    let Wide { mut node, internal } = src.wide(root, &mut prims);
+    let Wide { node, internal } = src.wide(root, &mut prims);
     let internal: Vec<S::Node> = internal.into_iter().collect();
-    let parts: Vec<(Vec<CwBvhNode>, Vec<u32>)> = internal.into_par_iter().map(|k| layout(src, k, par - 1)).collect();
-    // This node, its children's roots (consecutive, as the format requires), then each
-    // child's remaining nodes.
-    let m = parts.len();
-    let mut nodes = Vec::with_capacity(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
-    node.child_base_idx = 1;
-    node.primitive_base_idx = 0;
-    nodes.push(node);
-    let mut bases = Vec::with_capacity(m);
-    let mut prim_bases = Vec::with_capacity(m);
-    let mut base = 1 + m;
-    for (pn, pp) in &parts {
-        bases.push(base);
-        base += pn.len() - 1;
-        prim_bases.push(prims.len() as u32);
-        prims.extend_from_slice(pp);
+    let kids: Vec<Part> = internal.into_par_iter().map(|k| build_part(src, k, par - 1)).collect();
+    Part {
+        nodes: 1 + kids.iter().map(|k| k.nodes).sum::<usize>(),
+        prims: prims.len() + kids.iter().map(|k| k.prims).sum::<usize>(),
+        kind: PartKind::Split(node, prims, kids),
     }
-    let remap = |c: usize, n: &CwBvhNode| {
-        let mut n = *n;
-        // Local index j >= 1 of child c moves to bases[c] + j - 1 (0 is its root).
-        n.child_base_idx = (bases[c] + (n.child_base_idx as usize).max(1) - 1) as u32;
-        n.primitive_base_idx += prim_bases[c];
-        n
-    };
-    for (c, (pn, _)) in parts.iter().enumerate() {
-        nodes.push(remap(c, &pn[0]));
+}
+
+impl Part {
+    /// Writes this subtree: its root into `root`, its other nodes at global indices `b..`
+    /// (into `rest`), its primitive ids at `pb..` (into `prims`). The format
+    /// wants a node's internal children consecutive: a split part puts its root, then its
+    /// children's roots, then each child's other nodes.
+    fn write(self, root: &mut CwBvhNode, rest: &mut [CwBvhNode], b: usize, prims: &mut [u32], pb: usize) {
+        match self.kind {
+            PartKind::Flat(nodes, ids) => {
+                // Local index j >= 1 moves to b + j - 1 (0 is the root).
+                let remap = |n: &CwBvhNode| {
+                    let mut n = *n;
+                    n.child_base_idx = (b + (n.child_base_idx as usize).max(1) - 1) as u32;
+                    n.primitive_base_idx += pb as u32;
+                    n
+                };
+                *root = remap(&nodes[0]);
+                for (d, n) in rest.iter_mut().zip(&nodes[1..]) {
+                    *d = remap(n);
+                }
+                prims.copy_from_slice(&ids);
+            }
+            PartKind::Split(mut node, ids, kids) => {
+                let m = kids.len();
+                node.child_base_idx = b as u32;
+                node.primitive_base_idx = pb as u32;
+                *root = node;
+                let (own, mut kid_prims) = prims.split_at_mut(ids.len());
+                own.copy_from_slice(&ids);
+                let (kid_roots, mut kid_rest) = rest.split_at_mut(m);
+                let mut jobs = Vec::with_capacity(m);
+                let (mut next_b, mut next_pb) = (b + m, pb + ids.len());
+                for (k, slot) in kids.into_iter().zip(kid_roots.iter_mut()) {
+                    let (kr, tail) = std::mem::take(&mut kid_rest).split_at_mut(k.nodes - 1);
+                    let (kp, ptail) = std::mem::take(&mut kid_prims).split_at_mut(k.prims);
+                    (kid_rest, kid_prims) = (tail, ptail);
+                    let (kb, kpb) = (next_b, next_pb);
+                    next_b += k.nodes - 1;
+                    next_pb += k.prims;
+                    jobs.push((k, slot, kr, kb, kp, kpb));
+                }
+                jobs.into_par_iter().for_each(|(k, slot, kr, kb, kp, kpb)| k.write(slot, kr, kb, kp, kpb));
+            }
+        }
     }
-    for (c, (pn, _)) in parts.iter().enumerate() {
-        nodes.extend(pn[1..].iter().map(|n| remap(c, n)));
-    }
-    (nodes, prims)
 }
 
 /// Sequential layout of builder node `n` into `nodes[at]` and what lies below it.

@@ -29,10 +29,12 @@ pub struct LoadOptions {
 
 /// Parses and builds the scene at `path`, recording the parse and build stage timings.
 pub fn load_scene(path: &Path, opts: &LoadOptions) -> Result<Scene> {
+    crate::stats::trace("start");
     let mut diags = Diagnostics::new(opts.strict);
     let t = StageTimer::start("parse");
     let directives = crate::parse::parse_file_runs(path, &ParseOptions::default(), &mut diags)?;
     let parse_timing = t.finish();
+    crate::stats::trace("parsed");
     let t = StageTimer::start("build");
     let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let base_dir = if base_dir.as_os_str().is_empty() { PathBuf::from(".") } else { base_dir };
@@ -668,6 +670,7 @@ impl Builder {
             None => IntegratorDesc { name: "path".into(), params: ParamSet::default(), loc: None },
         };
 
+        crate::stats::trace("walk");
         // Create every shape in parallel; results and their warnings stay in job order.
         let strict = self.diags.strict;
         let jobs = std::mem::take(&mut self.jobs);
@@ -689,6 +692,7 @@ impl Builder {
             })
             .collect();
 
+        crate::stats::trace("shapes");
         let mut counts = SceneCounts::default();
         let mut warnings = Vec::with_capacity(self.diags.warnings.len());
         let mut walk_warnings = std::mem::take(&mut self.diags.warnings).into_iter();
@@ -757,6 +761,7 @@ impl Builder {
                 }
             }
         }
+        crate::stats::trace("instances");
         drop(object_meshes);
 
         let mut bounds = Bounds3::EMPTY;
@@ -766,6 +771,7 @@ impl Builder {
                 bounds = bounds.union_point(p);
             }
         }
+        crate::stats::trace("bounds");
         counts.meshes = meshes.len() as u64;
         counts.lights += self.lights.len() as u64;
         counts.materials = self.materials.len() as u64;
