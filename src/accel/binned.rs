@@ -18,11 +18,12 @@
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
-//! (8 below 1,024 triangles, 4 below 32), until there are 8 children or none can be
-//! split. Children of at most three triangles become leaf slots, the others wide nodes of
-//! their own. The partition is in place on one array of references. Large ranges are
-//! binned on parallel tasks (bin bounds and counts are min/max/sums, exact in any order),
-//! and the top wide levels' subtrees are built on parallel tasks laid out in a fixed order
+//! (8 below 1,024 triangles, 4 below 32; from 8,192 triangles the bins hold a quarter of
+//! them, see [`SAMPLE_FROM`]), until there are 8 children or none can be split. Children
+//! of at most three triangles become leaf slots, the others wide nodes of their own. The
+//! partition is in place on one array of references. Large ranges are binned on parallel
+//! tasks (bin bounds and counts are min/max/sums, exact in any order), and the top wide
+//! levels' subtrees are built on parallel tasks laid out in a fixed order
 //! ([`super::wide::layout`]), so the tree is the same at any thread count.
 //!
 //! Coincident or nearly coincident triangles have no useful SAH split; they (and anything
@@ -199,6 +200,16 @@ const FEW_BINS_BELOW: usize = 1024;
 /// in the build (callgrind), traversal work per ray 0.2% more.
 const FEWEST_BINS_BELOW: usize = 32;
 
+/// Ranges at least this large choose their split from the bins of every `SAMPLE_STRIDE`-th
+/// reference only; the partition then gathers the exact boxes of both sides. Measured on San
+/// Miguel: 9% fewer build instructions (callgrind, 1.223 -> 1.109 G), traversal work per
+/// ray 7.49 -> 7.54 closest hit, 8.51 -> 8.50 occlusion. On the bunny (its 90 large ground
+/// triangles are binned by their sampled boxes, which changes the first split): 1.25 -> 1.25
+/// and 1.60 -> 1.64, 17% more wide nodes. Sampling from 1,024 saved 13% but cost the bunny
+/// 3%; from 256, 13% of its occlusion work.
+const SAMPLE_FROM: usize = 8192;
+const SAMPLE_STRIDE: usize = 4;
+
 /// Bins of one range along the three axes.
 struct Bins<const N: usize> {
     n: [[u32; N]; 3],
@@ -248,17 +259,16 @@ impl Binning {
         }
     }
 
-    fn fill<const N: usize>(&self, refs: &[Ref]) -> Bins<N> {
+    /// Bins every `stride`-th reference of `refs`.
+    fn fill<const N: usize>(&self, refs: &[Ref], stride: usize) -> Bins<N> {
         // Two sets of bins for alternate references: neighbours often fall in the same bin,
         // and one set would chain every update on the previous one's store.
         let (mut even, mut odd) = (Bins::new(), Bins::new());
-        let mut pairs = refs.chunks_exact(2);
-        for p in &mut pairs {
-            self.add(&mut even, &p[0]);
-            self.add(&mut odd, &p[1]);
-        }
-        for r in pairs.remainder() {
-            self.add(&mut even, r);
+        let mut it = refs.iter().step_by(stride);
+        while let Some(a) = it.next() {
+            self.add(&mut even, a);
+            let Some(b) = it.next() else { break };
+            self.add(&mut odd, b);
         }
         even.merge(odd)
     }
@@ -268,7 +278,9 @@ impl Binning {
         let k = self.bins(r.centroid());
         let b = r.aabb();
         for a in 0..3 {
-            let k = k[a] as usize;
+            // (`& (N - 1)` is a no-op on the bin, which is below N, a power of two; it lets
+            // the compiler drop the bounds checks.)
+            let k = k[a] as usize & (N - 1);
             bins.n[a][k] += 1;
             bins.b[a][k] = bins.b[a][k].union(&b);
         }
@@ -368,11 +380,13 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
     let scale = Vec3A::splat(N as f32 * (1.0 - 1e-6)) / ext;
     let scale = Vec3A::select(ext.cmpgt(Vec3A::ZERO) & scale.is_finite_mask(), scale, Vec3A::ZERO);
     let binning = Binning { origin: cent.min, scale, last: Vec3A::splat((N - 1) as f32) };
+    let stride = if n >= SAMPLE_FROM { SAMPLE_STRIDE } else { 1 };
     let bins: Bins<N> = if n >= PAR_BIN {
-        refs.par_chunks(PAR_BIN / 4).map(|c| binning.fill(c)).reduce(Bins::new, Bins::merge)
+        refs.par_chunks(PAR_BIN / 4).map(|c| binning.fill(c, stride)).reduce(Bins::new, Bins::merge)
     } else {
-        binning.fill(refs)
+        binning.fill(refs, stride)
     };
+    let binned: u32 = bins.n[0].iter().sum();
 
     // Sweep: SAH cost of splitting before bin i, on each axis; the least wins (the first
     // axis and bin of equals).
@@ -392,7 +406,7 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
         for i in 1..N {
             b = b.union(&bins.b[a][i - 1]);
             c += bins.n[a][i - 1];
-            if c == 0 || c as usize == n {
+            if c == 0 || c == binned {
                 continue;
             }
             let cost = half_area(&b) * c as f32 + right_cost[i];
@@ -403,25 +417,36 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
     }
     let (_, axis, at) = best?;
 
-    // Partition in place, gathering each side's centroid box on the way. (A branch-free
-    // Lomuto partition was tried: 10% slower; neighbours mostly go the same way.)
+    // Partition in place, gathering each side's centroid box on the way, and (when only a
+    // sample was binned) each side's box. (A branch-free Lomuto partition was tried: 10%
+    // slower; neighbours mostly go the same way.)
+    let sampled = stride > 1;
     let at = at as i32;
     let (mut i, mut j) = (0, n);
     let (mut lc, mut rc) = (Aabb::empty(), Aabb::empty());
+    let (mut lb, mut rb) = (Aabb::empty(), Aabb::empty());
     while i < j {
         let c = refs[i].centroid();
         if binning.bins(c)[axis] < at {
             lc.extend(c);
+            if sampled {
+                lb = lb.union(&refs[i].aabb());
+            }
             i += 1;
         } else {
+            if sampled {
+                rb = rb.union(&refs[i].aabb());
+            }
             j -= 1;
             refs.swap(i, j);
             rc.extend(c);
         }
     }
-    let at = at as usize;
-    let lb = bins.b[axis][..at].iter().fold(Aabb::empty(), |a, b| a.union(b));
-    let rb = bins.b[axis][at..].iter().fold(Aabb::empty(), |a, b| a.union(b));
+    if !sampled {
+        let at = at as usize;
+        lb = bins.b[axis][..at].iter().fold(Aabb::empty(), |a, b| a.union(b));
+        rb = bins.b[axis][at..].iter().fold(Aabb::empty(), |a, b| a.union(b));
+    }
     Some((i, (lb, lc), (rb, rc)))
 }
 
