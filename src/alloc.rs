@@ -9,6 +9,7 @@
 //! that heap, was about 5% faster still on San Miguel, but it can only be set in the
 //! environment before the process starts.)
 //! The advice is only advice: if the kernel declines, nothing changes.
+//! [`configure_malloc`] also makes malloc keep freed memory for reuse.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
@@ -45,6 +46,24 @@ unsafe impl GlobalAlloc for HugePageAlloc {
     }
 }
 
+/// Tells glibc's malloc to keep freed memory for reuse: blocks up to 32 MiB come from its
+/// heap instead of their own mappings, and the heap is not trimmed below 1 GiB. Call once at
+/// the start of `main`, before the large allocations.
+///
+/// Why: with the defaults every large block freed during a load (parse buffers, directive
+/// lists, shape arrays, build scratch) went back to the kernel, and the next one was faulted
+/// in again, page by page (first touches are about 0.4 ms per MiB on these VMs). Measured on
+/// the San Miguel subset, `info`, 15 alternated runs: 5% less wall time, peak 86 -> 91 MiB;
+/// conference room 6.5% less, 77 -> 82 MiB.
+pub fn configure_malloc() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes malloc's tuning parameters; both are documented ones.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
 /// Advises the 2 MiB-aligned pages inside `[p, p + size)`.
 #[inline]
 fn advise(p: *mut u8, size: usize) {
@@ -71,6 +90,7 @@ mod tests {
     fn large_and_small_blocks_round_trip() {
         // The allocator must behave as System does: contents kept across realloc, zeroed
         // blocks zero.
+        configure_malloc();
         let a = HugePageAlloc;
         for size in [16, HUGE_PAGE - 1, HUGE_PAGE, 3 * HUGE_PAGE + 12345] {
             let l = Layout::from_size_align(size, 64).unwrap();
