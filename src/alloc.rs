@@ -11,6 +11,7 @@
 //! The advice is only advice: if the kernel declines, nothing changes.
 //! [`configure_malloc`] also makes malloc keep freed memory for reuse.
 
+use rayon::prelude::*;
 use std::alloc::{GlobalAlloc, Layout, System};
 
 /// Blocks at least this large are advised (smaller ones cannot hold a whole huge page).
@@ -82,9 +83,64 @@ fn advise(p: *mut u8, size: usize) {
     }
 }
 
+/// The concatenation of parts `0..lens.len()`, part `i` being the `lens[i]` items of
+/// `part(i)`. The parts are produced on parallel tasks (at least about `MIN_TASK` items
+/// each), each straight into its own slice of the result.
+///
+/// Why: `vec![x; n]` followed by parallel writes first fills the whole vector on one
+/// thread, and that pass is where the fresh memory is faulted in (0.4 ms per MiB here). On
+/// the San Miguel subset the instance expansion and the accelerator's gather were mostly
+/// that pass.
+///
+/// Panics if a part yields fewer than `lens[i]` items (extra items are ignored).
+pub fn par_concat<T, I>(lens: &[usize], part: impl Fn(usize) -> I + Sync) -> Vec<T>
+where
+    T: Copy + Send,
+    I: Iterator<Item = T>,
+{
+    const MIN_TASK: usize = 4096;
+    let total: usize = lens.iter().sum();
+    let mut out: Vec<T> = Vec::with_capacity(total);
+    let mut slices = Vec::with_capacity(lens.len());
+    let mut free = &mut out.spare_capacity_mut()[..total];
+    for &len in lens {
+        let (mine, rest) = free.split_at_mut(len);
+        slices.push(mine);
+        free = rest;
+    }
+    let min_len = (MIN_TASK * lens.len() / total.max(1)).max(1);
+    slices.into_par_iter().enumerate().with_min_len(min_len).for_each(|(i, slots)| {
+        let mut items = part(i);
+        for slot in slots {
+            slot.write(items.next().expect("par_concat: a part is shorter than its length"));
+        }
+    });
+    // SAFETY: the slices partition the first `total` slots of `out`, and each was written
+    // completely above (a short part panics before this point). `T: Copy`, so nothing
+    // written is leaked in a way that matters if a task panics.
+    unsafe { out.set_len(total) };
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn par_concat_matches_a_serial_concat() {
+        let lens: Vec<usize> = (0..5000).map(|i| (i * 7919) % 13).collect();
+        let part = |i: usize| (0..lens[i]).map(move |k| (i * 100 + k) as u32);
+        let serial: Vec<u32> = (0..lens.len()).flat_map(part).collect();
+        assert_eq!(par_concat(&lens, part), serial);
+        assert!(par_concat(&[], |_| std::iter::empty::<u8>()).is_empty());
+        assert_eq!(par_concat(&[0, 0], |_| std::iter::empty::<u8>()), Vec::<u8>::new());
+    }
+
+    #[test]
+    #[should_panic(expected = "shorter than its length")]
+    fn par_concat_rejects_a_short_part() {
+        par_concat(&[3], |_| [1u8, 2].into_iter());
+    }
 
     #[test]
     fn large_and_small_blocks_round_trip() {

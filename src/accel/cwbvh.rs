@@ -337,40 +337,29 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
 }
 
 /// The box of every valid triangle of the scene, in mesh order, and where it came from: the
-/// builders' input. Written in parallel into slices of one array per mesh (rayon's
-/// `flat_map_iter` + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH
-/// stage).
+/// builders' input. Each mesh's part is written on a parallel task (rayon's `flat_map_iter`
+/// + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
 fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
-    let total: usize = scene.meshes.iter().map(|m| m.indices.len()).sum();
-    let mut boxes = vec![Aabb::empty(); total];
-    let mut refs = vec![PrimRef { mesh: 0, tri: 0 }; total];
-    let mut parts = Vec::with_capacity(scene.meshes.len());
-    let (mut b, mut r) = (&mut boxes[..], &mut refs[..]);
-    for (mi, m) in scene.meshes.iter().enumerate() {
-        let (a, rest_b) = b.split_at_mut(m.indices.len());
-        let (c, rest_r) = r.split_at_mut(m.indices.len());
-        parts.push((mi, m, a, c));
-        (b, r) = (rest_b, rest_r);
-    }
-    let invalid: usize = parts
-        .into_par_iter()
-        .map(|(mi, m, boxes, refs)| {
-            let mut invalid = 0;
-            for (ti, ((idx, b), r)) in m.indices.iter().zip(boxes).zip(refs).enumerate() {
-                let v = vertices(m, *idx);
-                // Defensive: shapes drop degenerates already, but a NaN box would poison the
-                // build. Such triangles are marked by `tri == u32::MAX` and removed below.
-                let cr = (v[1] - v[0]).cross(v[2] - v[0]);
-                let ok = cr.is_finite() && cr != Vec3::ZERO;
-                let v = v.map(Vec3A::from);
-                *b = Aabb { min: v[0].min(v[1]).min(v[2]), max: v[0].max(v[1]).max(v[2]) };
-                *r = PrimRef { mesh: mi as u32, tri: if ok { ti as u32 } else { u32::MAX } };
-                invalid += !ok as usize;
-            }
-            invalid
+    use crate::alloc::par_concat;
+    let lens: Vec<usize> = scene.meshes.iter().map(|m| m.indices.len()).collect();
+    let boxes = par_concat(&lens, |mi| {
+        scene.meshes[mi].indices.iter().map(move |&idx| {
+            let v = vertices(&scene.meshes[mi], idx).map(Vec3A::from);
+            Aabb { min: v[0].min(v[1]).min(v[2]), max: v[0].max(v[1]).max(v[2]) }
         })
-        .sum();
-    if invalid > 0 {
+    });
+    // Defensive: shapes drop degenerates already, but a NaN box would poison the build. Such
+    // triangles are marked by `tri == u32::MAX` and removed below.
+    let refs = par_concat(&lens, |mi| {
+        let m = &scene.meshes[mi];
+        m.indices.iter().enumerate().map(move |(ti, &idx)| {
+            let v = vertices(m, idx);
+            let cr = (v[1] - v[0]).cross(v[2] - v[0]);
+            let ok = cr.is_finite() && cr != Vec3::ZERO;
+            PrimRef { mesh: mi as u32, tri: if ok { ti as u32 } else { u32::MAX } }
+        })
+    });
+    if refs.par_iter().any(|r| r.tri == u32::MAX) {
         return boxes.into_iter().zip(refs).filter(|(_, r)| r.tri != u32::MAX).unzip();
     }
     (boxes, refs)

@@ -160,32 +160,20 @@ pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
 /// independently, in parallel chunks, with the same arithmetic as a serial loop, so the
 /// result does not depend on the thread count.
 fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
-    let (np, nt) = (src.p.len(), src.indices.len());
-    // Enough vertices per rayon task that tiny objects (4-vertex leaves) are not one task each.
-    let min_len = (4096 / np.max(1)).max(1);
-    let mut p = vec![Vec3::ZERO; np * instances.len()];
-    p.par_chunks_mut(np.max(1)).zip(instances.par_iter()).with_min_len(min_len).for_each(|(dst, m)| {
-        for (d, &q) in dst.iter_mut().zip(&src.p) {
-            *d = m.transform_point3(q);
-        }
-    });
+    use crate::alloc::par_concat;
+    let k = instances.len();
+    let p = par_concat(&vec![src.p.len(); k], |i| src.p.iter().map(move |&q| instances[i].transform_point3(q)));
     let n = src.n.as_ref().map(|sn| {
-        let mut n = vec![Vec3::ZERO; sn.len() * instances.len()];
-        n.par_chunks_mut(sn.len().max(1)).zip(instances.par_iter()).with_min_len(min_len).for_each(|(dst, m)| {
-            let nm = Mat3::from_mat4(*m).inverse().transpose();
-            for (d, &v) in dst.iter_mut().zip(sn) {
-                *d = (nm * v).normalize_or_zero();
-            }
-        });
-        n
+        par_concat(&vec![sn.len(); k], |i| {
+            let nm = Mat3::from_mat4(instances[i]).inverse().transpose();
+            sn.iter().map(move |&v| (nm * v).normalize_or_zero())
+        })
     });
-    let uv = src.uv.as_ref().map(|su| su.repeat(instances.len()));
-    let mut indices = vec![[0u32; 3]; nt * instances.len()];
-    indices.par_chunks_mut(nt.max(1)).enumerate().with_min_len(min_len).for_each(|(k, dst)| {
-        let base = (k * np) as u32;
-        for (d, t) in dst.iter_mut().zip(&src.indices) {
-            *d = [t[0] + base, t[1] + base, t[2] + base];
-        }
+    let uv = src.uv.as_ref().map(|su| par_concat(&vec![su.len(); k], |_| su.iter().copied()));
+    let np = src.p.len() as u32;
+    let indices = par_concat(&vec![src.indices.len(); k], |i| {
+        let base = i as u32 * np;
+        src.indices.iter().map(move |t| t.map(|x| x + base))
     });
     Mesh {
         p,
