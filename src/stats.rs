@@ -135,13 +135,3 @@ impl Progress {
         }
     }
 }
-
-/// TEMP trace
-pub fn trace(label: &str) {
-    static T0: std::sync::OnceLock<(std::time::Instant, f64)> = std::sync::OnceLock::new();
-    if std::env::var_os("BIC_TRACE").is_some() {
-        let cpu = || { let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 }; unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) }; t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9 };
-        let t0 = T0.get_or_init(|| (std::time::Instant::now(), cpu()));
-        eprintln!("TRACE {:8.2} ms wall {:8.2} ms cpu {label}", t0.0.elapsed().as_secs_f64() * 1e3, (cpu() - t0.1) * 1e3);
-    }
-}

@@ -380,13 +380,9 @@ impl CwBvhAccel {
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
         let start = std::time::Instant::now();
-        crate::stats::trace("bvh-start");
         let (boxes, refs) = gather(scene);
-        crate::stats::trace("gathered");
         let builder = quality.resolve(&boxes);
-        crate::stats::trace("resolved");
         let bvh = if boxes.is_empty() { CwBvh::default() } else { builder.build(&boxes) };
-        crate::stats::trace("built");
         drop(boxes);
         let (tris, prims): (Vec<[Vec3; 3]>, Vec<PrimRef>) = bvh
             .primitive_indices
@@ -398,7 +394,6 @@ impl CwBvhAccel {
             })
             .unzip();
         let any_alpha = scene.meshes.iter().any(|m| m.alpha.is_some());
-        crate::stats::trace("reordered");
         CwBvhAccel {
             bvh,
             tris,

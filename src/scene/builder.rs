@@ -29,12 +29,10 @@ pub struct LoadOptions {
 
 /// Parses and builds the scene at `path`, recording the parse and build stage timings.
 pub fn load_scene(path: &Path, opts: &LoadOptions) -> Result<Scene> {
-    crate::stats::trace("start");
     let mut diags = Diagnostics::new(opts.strict);
     let t = StageTimer::start("parse");
     let directives = crate::parse::parse_file_runs(path, &ParseOptions::default(), &mut diags)?;
     let parse_timing = t.finish();
-    crate::stats::trace("parsed");
     let t = StageTimer::start("build");
     let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let base_dir = if base_dir.as_os_str().is_empty() { PathBuf::from(".") } else { base_dir };
@@ -658,7 +656,6 @@ impl Builder {
             None => IntegratorDesc { name: "path".into(), params: ParamSet::default(), loc: None },
         };
 
-        crate::stats::trace("walk");
         // Create every shape in parallel; results and their warnings stay in job order.
         let strict = self.diags.strict;
         let jobs = std::mem::take(&mut self.jobs);
@@ -680,7 +677,6 @@ impl Builder {
             })
             .collect();
 
-        crate::stats::trace("shapes");
         let mut counts = SceneCounts::default();
         let mut warnings = Vec::with_capacity(self.diags.warnings.len());
         let mut walk_warnings = std::mem::take(&mut self.diags.warnings).into_iter();
@@ -749,7 +745,6 @@ impl Builder {
                 }
             }
         }
-        crate::stats::trace("instances");
         drop(object_meshes);
 
         let mut bounds = Bounds3::EMPTY;
@@ -759,7 +754,6 @@ impl Builder {
                 bounds = bounds.union_point(p);
             }
         }
-        crate::stats::trace("bounds");
         counts.meshes = meshes.len() as u64;
         counts.lights += self.lights.len() as u64;
         counts.materials = self.materials.len() as u64;
