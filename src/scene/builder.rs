@@ -322,7 +322,11 @@ impl Builder {
 
     fn directive(&mut self, d: Directive) -> Result<()> {
         let loc = d.loc;
-        self.last_loc = Some(loc.clone());
+        // Only the position changes within a file: no reference-count traffic per directive.
+        match &mut self.last_loc {
+            Some(last) if Arc::ptr_eq(&last.file, &loc.file) => (last.line, last.col) = (loc.line, loc.col),
+            last => *last = Some(loc.clone()),
+        }
         if self.block == Block::AfterWorld {
             return self.warn(&loc, format!("{} after WorldEnd: ignored", directive_name(&d.kind)));
         }
@@ -747,13 +751,15 @@ impl Builder {
         }
         drop(object_meshes);
 
-        let mut bounds = Bounds3::EMPTY;
-        for m in &meshes {
-            counts.triangles += m.indices.len() as u64;
-            for &p in &m.p {
-                bounds = bounds.union_point(p);
-            }
-        }
+        counts.triangles = meshes.iter().map(|m| m.indices.len() as u64).sum();
+        // Fixed chunks in parallel, then their boxes in order: the same result at any thread
+        // count (min/max of -0 and +0 may depend on the order).
+        let chunk_bounds: Vec<Bounds3> = meshes
+            .par_iter()
+            .flat_map_iter(|m| m.p.chunks(4096))
+            .map(|ps| ps.iter().fold(Bounds3::EMPTY, |b, &p| b.union_point(p)))
+            .collect();
+        let bounds = chunk_bounds.into_iter().fold(Bounds3::EMPTY, Bounds3::union);
         counts.meshes = meshes.len() as u64;
         counts.lights += self.lights.len() as u64;
         counts.materials = self.materials.len() as u64;
