@@ -18,7 +18,7 @@
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
-//! (8 below 1,024 triangles, 4 below 32; from 8,192 triangles the bins hold a quarter of
+//! (8 below 1,024 triangles, 4 below 32; from 1,024 triangles the bins hold a quarter of
 //! them, see [`SAMPLE_FROM`]), until there are 8 children or none can be split. Children
 //! of at most three triangles become leaf slots, the others wide nodes of their own. The
 //! partition is in place on one array of references. Large ranges are binned on parallel
@@ -201,13 +201,20 @@ const FEW_BINS_BELOW: usize = 1024;
 const FEWEST_BINS_BELOW: usize = 32;
 
 /// Ranges at least this large choose their split from the bins of every `SAMPLE_STRIDE`-th
-/// reference only; the partition then gathers the exact boxes of both sides. Measured on San
-/// Miguel: 9% fewer build instructions (callgrind, 1.223 -> 1.109 G), traversal work per
-/// ray 7.49 -> 7.54 closest hit, 8.51 -> 8.50 occlusion. On the bunny (its 90 large ground
-/// triangles are binned by their sampled boxes, which changes the first split): 1.25 -> 1.25
-/// and 1.60 -> 1.64, 17% more wide nodes. Sampling from 1,024 saved 13% but cost the bunny
-/// 3%; from 256, 13% of its occlusion work.
-const SAMPLE_FROM: usize = 8192;
+/// reference only; the partition then gathers the exact boxes of both sides. Measured
+/// (callgrind instructions of the San Miguel build; traversal work per ray, closest hit /
+/// occlusion, San Miguel and bunny):
+///
+/// | from | instructions | San Miguel | bunny |
+/// |---|---|---|---|
+/// | never | 1.224 G | 7.49 / 8.51 | 1.25 / 1.60 |
+/// | 8,192 | 1.109 G | 7.54 / 8.50 | 1.25 / 1.64 |
+/// | 1,024 | 1.063 G | 7.54 / 8.51 | 1.25 / 1.65 |
+/// | 256 | 1.059 G | 7.55 / 8.52 | 1.27 / 1.81 |
+///
+/// The bunny's loss is its 90 large ground triangles, binned by the boxes of the sampled
+/// ones, which changes its first split (and gives it 17% more wide nodes).
+const SAMPLE_FROM: usize = 1024;
 const SAMPLE_STRIDE: usize = 4;
 
 /// Bins of one range along the three axes.
