@@ -345,7 +345,7 @@ fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
     let boxes = par_concat(&lens, |mi| {
         scene.meshes[mi].indices.iter().map(move |&idx| {
             let v = vertices(&scene.meshes[mi], idx).map(Vec3A::from);
-            Aabb { min: v[0].min(v[1]).min(v[2]), max: v[0].max(v[1]).max(v[2]) }
+            obvhs::triangle::Triangle { v0: v[0], v1: v[1], v2: v[2] }.aabb()
         })
     });
     // Defensive: shapes drop degenerates already, but a NaN box would poison the build. Such
