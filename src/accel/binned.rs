@@ -164,7 +164,8 @@ impl<'a> WideSource for Builder<'a> {
         for (b, k) in boxes.iter_mut().zip(kids) {
             *b = k.bounds;
         }
-        let (mut node, by_slot) = quantise(&bounds, &boxes[..n]);
+        let all_leaves = kids.iter().all(|k| k.end - k.start <= MAX_LEAF);
+        let (mut node, by_slot) = quantise(&bounds, &boxes[..n], all_leaves);
 
         // Hand each child its own part of `refs` (the ranges tile it), in order of start.
         let mut order = [0u8; 8];

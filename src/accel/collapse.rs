@@ -200,7 +200,7 @@ impl WideSource for Collapser<'_> {
         for (b, &k) in boxes.iter_mut().zip(kids) {
             *b = self.node(k).aabb;
         }
-        let (mut node, by_slot) = quantise(&root.aabb, &boxes[..n]);
+        let (mut node, by_slot) = quantise(&root.aabb, &boxes[..n], kids.iter().all(|&k| self.is_leaf_slot(k)));
         let mut internal = Internal::new();
         let prim_start = prims.len();
         for (s, &j) in by_slot.iter().enumerate() {
