@@ -100,43 +100,44 @@ impl ObjectMesh {
         let m = ctx.object_to_world;
         let swaps = swaps_handedness(&m);
         let affine = m.row(3) == glam::Vec4::new(0.0, 0.0, 0.0, 1.0);
-        let p: Vec<Vec3> = if m == Mat4::IDENTITY {
-            self.p
-        } else if affine {
-            self.p.iter().map(|&q| m.transform_point3(q)).collect()
-        } else {
-            self.p.iter().map(|&q| m.project_point3(q)).collect()
-        };
+        // In place: the object-space arrays are not needed afterwards, and fresh memory is
+        // costly to fault in (a large scene's shapes are a few tens of MiB).
+        let mut p = self.p;
+        if m != Mat4::IDENTITY {
+            for q in &mut p {
+                *q = if affine { m.transform_point3(*q) } else { m.project_point3(*q) };
+            }
+        }
         // Normals transform with the inverse transpose; pbrt-v3's triangle Intersect then
         // negates the interpolated shading normal under ReverseOrientation (only), and a
         // quadric's normal is flipped by RO ^ handedness.
-        let n = self.n.map(|n| {
+        let n = self.n.map(|mut n| {
             let nm = Mat3::from_mat4(m).inverse().transpose();
             let flip = if self.quadric { ctx.reverse_orientation ^ swaps } else { ctx.reverse_orientation };
             let s = if flip { -1.0 } else { 1.0 };
-            n.iter()
-                .map(|&v| {
-                    let w = nm * v;
-                    let l = w.length();
-                    if l > 0.0 && l.is_finite() { w * (s / l) } else { Vec3::ZERO }
-                })
-                .collect::<Vec<_>>()
+            for v in &mut n {
+                let w = nm * *v;
+                let l = w.length();
+                *v = if l > 0.0 && l.is_finite() { w * (s / l) } else { Vec3::ZERO };
+            }
+            n
         });
         let reverse_winding = self.quadric && swaps;
-        let mut indices = Vec::with_capacity(self.indices.len());
-        let mut degenerate = 0u64;
-        for &[a, b, c] in &self.indices {
+        let mut indices = self.indices;
+        let mut kept = 0;
+        for i in 0..indices.len() {
+            let [a, b, c] = indices[i];
             let (pa, pb, pc) = (p[a as usize], p[b as usize], p[c as usize]);
             // The cross product itself, not its squared length, which underflows for
             // tiny (1e-6-scale) triangles that are perfectly valid.
             let cr = (pb - pa).cross(pc - pa);
-            let ok = a != b && b != c && a != c && cr.is_finite() && cr != Vec3::ZERO;
-            if !ok {
-                degenerate += 1;
-                continue;
+            if a != b && b != c && a != c && cr.is_finite() && cr != Vec3::ZERO {
+                indices[kept] = if reverse_winding { [a, c, b] } else { [a, b, c] };
+                kept += 1;
             }
-            indices.push(if reverse_winding { [a, c, b] } else { [a, b, c] });
         }
+        let degenerate = (indices.len() - kept) as u64;
+        indices.truncate(kept);
         let mesh = Mesh {
             p,
             n,
