@@ -539,6 +539,28 @@ mod tests {
     }
 
     #[test]
+    fn fast_path_matches_std_at_every_length() {
+        // Integer and fraction parts of 0..=12 digits, signs, and a delimiter after.
+        let mut x: u64 = 0x9E3779B97F4A7C15;
+        for _ in 0..20000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let digits = |n: u64, seed: u64| (0..n).map(|k| char::from(b'0' + ((seed >> (4 * k)) % 10) as u8)).collect::<String>();
+            let (ni, nf) = (x % 13, (x >> 8) % 13);
+            let sign = ["", "-", "+"][((x >> 16) % 3) as usize];
+            let mut s = format!("{}{}", sign, digits(ni, x.rotate_left(7)));
+            if nf > 0 || ni == 0 {
+                s = format!("{}.{}", s, digits(nf.max(1), x.rotate_left(29)));
+            }
+            assert_eq!(parse_number(&s), Some(s.parse::<f64>().unwrap()), "{}", s);
+            let text = format!("{} ]", s);
+            let mut t = Tokenizer::new(&text, Arc::from("t"));
+            assert_eq!(t.try_number(), Some(s.parse::<f64>().unwrap()), "{}", s);
+        }
+    }
+
+    #[test]
     fn classify() {
         assert_eq!(classify_bare("true"), Bare::Bool(true));
         assert_eq!(classify_bare("-2"), Bare::Number(-2.0));
