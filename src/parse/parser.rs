@@ -133,7 +133,10 @@ fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseO
 pub fn read_source(path: &Path) -> Result<String> {
     let shown = path.display();
     let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: cannot open: {}", shown, e)))?;
-    let mut bytes = Vec::new();
+    // Sized from the file's length up front: through `take` the reader grows its buffer by
+    // doubling, copying the text several times and faulting in twice its size.
+    let len = f.metadata().map_or(0, |m| m.len()).min(MAX_SOURCE_BYTES + 1);
+    let mut bytes = Vec::with_capacity(len as usize + 1);
     f.take(MAX_SOURCE_BYTES + 1)
         .read_to_end(&mut bytes)
         .map_err(|e| Error::new(format!("{}: cannot read: {}", shown, e)))?;
