@@ -65,6 +65,57 @@ pub fn configure_malloc() {
     }
 }
 
+/// How much of its malloc arena the main thread prepares ([`prepare_thread_heap`]).
+pub const MAIN_THREAD_HEAP: usize = 120 << 20;
+/// How much each worker thread prepares (within the first of glibc's 64 MiB thread heaps;
+/// 60 MiB measured no better on San Miguel).
+pub const WORKER_THREAD_HEAP: usize = 30 << 20;
+
+/// Grows the calling thread's malloc arena by about `bytes`, advises that memory for
+/// transparent huge pages and frees it again; it stays in the arena (see
+/// [`configure_malloc`], which must be called first) for the thread's later allocations.
+/// Call it at the start of `main` and of each worker thread (rayon's `start_handler`).
+///
+/// Why: [`HugePageAlloc`] only advises blocks of 2 MiB or more, and most of a load's memory
+/// comes in smaller blocks: meshes, directive lists, build buffers. Each of their 4 KiB
+/// first touches cost about 4 us in these VMs (page fault, zeroing, cgroup charge), and on
+/// the San Miguel subset they were about 60 ms of CPU. Measured there (`info`, alternated
+/// runs): 15,150 page faults -> 5,100, wall time 5-10% less, peak memory +4 MiB (a huge
+/// page is faulted in whole). Only virtual memory is reserved; nothing is touched here.
+pub fn prepare_thread_heap(bytes: usize) {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // Just below the 32 MiB mmap threshold, so that malloc carves them from the arena's
+        // heap rather than mapping them apart (a mapping would be returned on free).
+        const BLOCK: usize = 30 << 20;
+        // The first 4 MiB of the arena stay on small pages: a small scene's few MiB would
+        // otherwise fault in whole huge pages (the small room's peak went from 18 to 21 MiB,
+        // above pbrt-v3's 19; with this 18 again, and San Miguel 5,100 faults, not 2,300).
+        const UNADVISED: usize = 4 << 20;
+        let (Ok(layout), Ok(low)) = (Layout::from_size_align(BLOCK, 16), Layout::from_size_align(UNADVISED, 16)) else {
+            return;
+        };
+        // SAFETY: plain malloc/free of blocks of the two layouts, each freed once with its
+        // own; `advise` only changes the advice of whole pages inside each live block.
+        unsafe {
+            // (black_box: an allocation that is only freed may be removed by the optimiser.)
+            let first = std::hint::black_box(System.alloc(low));
+            let blocks: Vec<*mut u8> = (0..bytes.div_ceil(BLOCK)).map(|_| System.alloc(layout)).collect();
+            for &p in &blocks {
+                advise(p, BLOCK);
+            }
+            for p in blocks.into_iter().filter(|p| !p.is_null()) {
+                System.dealloc(p, layout);
+            }
+            if !first.is_null() {
+                System.dealloc(first, low);
+            }
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    let _ = bytes;
+}
+
 /// Advises the 2 MiB-aligned pages inside `[p, p + size)`.
 #[inline]
 fn advise(p: *mut u8, size: usize) {
