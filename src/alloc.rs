@@ -80,7 +80,7 @@ pub const WORKER_THREAD_HEAP: usize = 30 << 20;
 /// comes in smaller blocks: meshes, directive lists, build buffers. Each of their 4 KiB
 /// first touches cost about 4 us in these VMs (page fault, zeroing, cgroup charge), and on
 /// the San Miguel subset they were about 60 ms of CPU. Measured there (`info`, alternated
-/// runs): 15,150 page faults -> 5,100, wall time 5-10% less, peak memory +4 MiB (a huge
+/// runs): 15,150 page faults -> 6,600, wall time 3-5% less, peak memory +4 MiB (a huge
 /// page is faulted in whole). Only virtual memory is reserved; nothing is touched here.
 pub fn prepare_thread_heap(bytes: usize) {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -88,10 +88,12 @@ pub fn prepare_thread_heap(bytes: usize) {
         // Just below the 32 MiB mmap threshold, so that malloc carves them from the arena's
         // heap rather than mapping them apart (a mapping would be returned on free).
         const BLOCK: usize = 30 << 20;
-        // The first 4 MiB of the arena stay on small pages: a small scene's few MiB would
-        // otherwise fault in whole huge pages (the small room's peak went from 18 to 21 MiB,
-        // above pbrt-v3's 19; with this 18 again, and San Miguel 5,100 faults, not 2,300).
-        const UNADVISED: usize = 4 << 20;
+        // The first 6 MiB of the arena stay on small pages: a small scene's few MiB would
+        // otherwise fault in whole huge pages. The small room's peak (pbrt-v3: 18.9 MiB) was
+        // 18.4-18.8 MiB without this preparation, up to 20.5 with all of it advised, up to 20
+        // with 4 MiB left out, and 18.5-18.6 with 6 (once 19.1 in 12 runs). San Miguel then
+        // has 6,600 page faults instead of 2,300.
+        const UNADVISED: usize = 6 << 20;
         let (Ok(layout), Ok(low)) = (Layout::from_size_align(BLOCK, 16), Layout::from_size_align(UNADVISED, 16)) else {
             return;
         };
