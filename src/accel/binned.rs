@@ -20,13 +20,13 @@
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
 //! (8 below 1,024 triangles, 4 below 32; from 1,024 triangles the bins hold a quarter of
 //! them, see [`SAMPLE_FROM`]), until there are 8 children or none can be split. Children
-//! of at most three triangles become leaf slots, the others wide nodes of their own (a
-//! wide node over at most 8 triangles takes one per child straight away, which is where
-//! growing would end). The
-//! partition is in place on one array of references. Large ranges are binned on parallel
-//! tasks (bin bounds and counts are min/max/sums, exact in any order), and the top wide
-//! levels' subtrees are built on parallel tasks laid out in a fixed order
-//! ([`super::wide::layout`]), so the tree is the same at any thread count.
+//! of at most three triangles become leaf slots, the others wide nodes of their own. A wide
+//! node over at most 8 triangles takes one per child straight away, which is where growing
+//! would end (on San Miguel that skips 46% of the splits). The partition is in place on one
+//! array of references. Large ranges are binned on parallel tasks (bin bounds and counts
+//! are min/max/sums, exact in any order), and the top wide levels' subtrees are built on
+//! parallel tasks laid out in a fixed order ([`super::wide::layout`]), so the tree is the
+//! same at any thread count.
 //!
 //! Coincident or nearly coincident triangles have no useful SAH split; they (and anything
 //! below [`MAX_SAH_DEPTH`] wide levels) are split at the object median, which keeps the
@@ -136,7 +136,7 @@ impl<'a> WideSource for Builder<'a> {
         let mut n = 1;
         if refs.len() <= 8 {
             // Growing would end with one triangle per child anyway: skip the splits (on San
-            // Miguel 58% of the wide nodes, 46% of the splits).
+            // Miguel 58% of the wide nodes).
             for (i, (k, r)) in kids.iter_mut().zip(refs.iter()).enumerate() {
                 let (b, c) = (r.aabb(), r.centroid());
                 *k = Kid { start: i, end: i + 1, bounds: b, cent: Aabb { min: c, max: c }, area: half_area(&b) };
