@@ -525,28 +525,17 @@ mod tests {
 
     #[test]
     fn fast_path_matches_std() {
-        // The fast path must be bit-exact with a correctly rounded parser.
+        // The fast path must be bit-exact with a correctly rounded parser: 7-digit fractions,
+        // and integer and fraction parts of 0..=12 digits with signs and a delimiter after.
         let mut x: u64 = 0x9E3779B97F4A7C15;
+        let digits = |n: u64, seed: u64| (0..n).map(|k| char::from(b'0' + ((seed >> (4 * k)) % 10) as u8)).collect::<String>();
         for _ in 0..20000 {
             x ^= x << 13;
             x ^= x >> 7;
             x ^= x << 17;
-            let ip = x % 100000;
-            let fp = (x >> 20) % 10000000;
-            let s = format!("{}.{:07}", ip, fp);
+            let s = format!("{}.{:07}", x % 100000, (x >> 20) % 10000000);
             assert_eq!(parse_number(&s), Some(s.parse::<f64>().unwrap()), "{}", s);
-        }
-    }
 
-    #[test]
-    fn fast_path_matches_std_at_every_length() {
-        // Integer and fraction parts of 0..=12 digits, signs, and a delimiter after.
-        let mut x: u64 = 0x9E3779B97F4A7C15;
-        for _ in 0..20000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let digits = |n: u64, seed: u64| (0..n).map(|k| char::from(b'0' + ((seed >> (4 * k)) % 10) as u8)).collect::<String>();
             let (ni, nf) = (x % 13, (x >> 8) % 13);
             let sign = ["", "-", "+"][((x >> 16) % 3) as usize];
             let mut s = format!("{}{}", sign, digits(ni, x.rotate_left(7)));
