@@ -163,7 +163,11 @@ fn emit<S: WideSource>(src: &S, n: S::Node, at: usize, nodes: &mut Vec<CwBvhNode
 /// traversal visits internal children (a node's hit leaves are all tested), so such children
 /// keep their given order; on San Miguel that skips the ordering for 58% of the nodes.
 pub(super) fn quantise(parent: &Aabb, boxes: &[Aabb], all_leaves: bool) -> (CwBvhNode, [u8; 8]) {
-    let by_slot = if all_leaves { std::array::from_fn(|s| if s < boxes.len() { s as u8 } else { u8::MAX }) } else { order_slots(boxes, parent) };
+    let by_slot = if all_leaves {
+        std::array::from_fn(|s| if s < boxes.len() { s as u8 } else { u8::MAX })
+    } else {
+        order_slots(boxes, parent)
+    };
     let mut node = CwBvhNode { p: parent.min.into(), ..Default::default() };
     let e = pow2_ceil(((parent.max - parent.min).max(Vec3A::splat(1e-20)) * DENOM).into());
     let rcp_e = Vec3A::from(e.map(|x| 1.0 / x));
