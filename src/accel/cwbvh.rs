@@ -341,8 +341,8 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
 /// + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
 fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
     use crate::alloc::par_concat;
-    let lens: Vec<usize> = scene.meshes.iter().map(|m| m.indices.len()).collect();
-    let boxes = par_concat(&lens, |mi| {
+    let (parts, len) = (scene.meshes.len(), |mi: usize| scene.meshes[mi].indices.len());
+    let boxes = par_concat(parts, len, |mi| {
         scene.meshes[mi].indices.iter().map(move |&idx| {
             let v = vertices(&scene.meshes[mi], idx).map(Vec3A::from);
             obvhs::triangle::Triangle { v0: v[0], v1: v[1], v2: v[2] }.aabb()
@@ -350,7 +350,7 @@ fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
     });
     // Defensive: shapes drop degenerates already, but a NaN box would poison the build. Such
     // triangles are marked by `tri == u32::MAX` and removed below.
-    let refs = par_concat(&lens, |mi| {
+    let refs = par_concat(parts, len, |mi| {
         let m = &scene.meshes[mi];
         m.indices.iter().enumerate().map(move |(ti, &idx)| {
             let v = vertices(m, idx);

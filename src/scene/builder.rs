@@ -160,16 +160,16 @@ pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
 fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
     use crate::alloc::par_concat;
     let k = instances.len();
-    let p = par_concat(&vec![src.p.len(); k], |i| src.p.iter().map(move |&q| instances[i].transform_point3(q)));
+    let p = par_concat(k, |_| src.p.len(), |i| src.p.iter().map(move |&q| instances[i].transform_point3(q)));
     let n = src.n.as_ref().map(|sn| {
-        par_concat(&vec![sn.len(); k], |i| {
+        par_concat(k, |_| sn.len(), |i| {
             let nm = Mat3::from_mat4(instances[i]).inverse().transpose();
             sn.iter().map(move |&v| (nm * v).normalize_or_zero())
         })
     });
-    let uv = src.uv.as_ref().map(|su| par_concat(&vec![su.len(); k], |_| su.iter().copied()));
+    let uv = src.uv.as_ref().map(|su| par_concat(k, |_| su.len(), |_| su.iter().copied()));
     let np = src.p.len() as u32;
-    let indices = par_concat(&vec![src.indices.len(); k], |i| {
+    let indices = par_concat(k, |_| src.indices.len(), |i| {
         let base = i as u32 * np;
         src.indices.iter().map(move |t| t.map(|x| x + base))
     });
