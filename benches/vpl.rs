@@ -12,7 +12,7 @@ use bicluster::film::{Film, Filter};
 use bicluster::lights::{LightStrategy, SceneLights};
 use bicluster::sampling::{SamplerKind, SamplerSettings};
 use bicluster::scene::{load_scene, LoadOptions};
-use bicluster::shading_points::ShadingPoints;
+use bicluster::shading_points::CameraHits;
 use bicluster::vpl::vsl::VplEval;
 use bicluster::vpl::{generate, VplMode, VplParams};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
     let film = Film::new(&scene.film, Filter::new(&scene.filter));
     let camera = Camera::new(&scene.camera, &scene.film).unwrap();
     let sampler = SamplerSettings { kind: SamplerKind::Sobol, spp: 1, seed: 0 };
-    let (pts, _) = ShadingPoints::generate(&scene, &accel, &lights, &camera, &film, &sampler);
+    let pts = CameraHits::generate(&scene, &accel, &lights, &camera, &film, &sampler).0.points;
     let (vpls, _) = generate(&scene, &accel, &lights, &params(2000)).unwrap();
     let (_, rays) = bicluster::vpl::brute::shade(&accel, &pts, &vpls, VplEval::Vsl);
     g.throughput(Throughput::Elements(rays));
@@ -70,15 +70,14 @@ fn bench(c: &mut Criterion) {
     let point = |r: &mut bicluster::vpl::rng::Rng| {
         let (k, _, _) = dist.sample_discrete(r.f32());
         let t = accel.triangle(k as u32);
-        let (u, v) = (r.f32().sqrt(), r.f32());
-        (t.p[0] * (1.0 - u) + t.p[1] * (u * (1.0 - v)) + t.p[2] * (u * v), t.ng)
+        (t.point(bicluster::lights::barycentrics(bicluster::sampling::warp::uniform_triangle(r.v2()))), t.ng)
     };
     let segs: Vec<bicluster::geometry::Ray> = (0..1_000_000u64)
         .map(|i| {
             let mut r = bicluster::vpl::rng::Rng::new(9, i);
             let (a, na) = point(&mut r);
             let (b, nb) = point(&mut r);
-            bicluster::vpl::vsl::shadow_ray(a, na, b, nb)
+            bicluster::geometry::shadow_ray(a, na, b, nb)
         })
         .collect();
     let t = Instant::now();

@@ -11,6 +11,7 @@
 use crate::diag::{Error, Result};
 use crate::geometry::{Mat4, Ray, Vec2, Vec3};
 use crate::sampling::warp::concentric_disk;
+use crate::sampling::Sampler;
 use crate::scene::{CameraDesc, FilmDesc, Projection};
 
 /// Where on the film and on the lens a camera ray starts. `p_film` is in raster pixels.
@@ -89,6 +90,18 @@ impl Camera {
     fn raster_to_screen(&self, p: Vec2) -> Vec2 {
         let [x0, x1, y0, y1] = self.screen;
         Vec2::new(x0 + p.x / self.res.x * (x1 - x0), y1 - p.y / self.res.y * (y1 - y0))
+    }
+
+    /// Camera sample `index` of pixel (x, y): positions `sampler` there and draws the film
+    /// position (2D), then the lens position (2D). Every integrator takes its camera rays
+    /// from here, so path-traced and VPL images see the same rays. Returns the raster
+    /// position and the ray.
+    #[inline]
+    pub fn pixel_sample_ray(&self, sampler: &mut Sampler, x: i32, y: i32, index: u32) -> (Vec2, Ray) {
+        sampler.start_pixel_sample(x, y, index);
+        let p_film = Vec2::new(x as f32, y as f32) + sampler.get_2d();
+        let p_lens = sampler.get_2d();
+        (p_film, self.generate_ray(&CameraSample { p_film, p_lens }))
     }
 
     /// The world-space ray for a film/lens sample, with a unit direction. pbrt-v3's

@@ -86,3 +86,15 @@ pub fn offset_ray_origin(p: Vec3, ng: Vec3, w: Vec3) -> Vec3 {
     let off = ng * scale;
     if w.dot(ng) < 0.0 { p - off } else { p + off }
 }
+
+/// The shadow segment between two surface points, offset at both ends along their
+/// geometric normals (`ny` zero: the far end is not a surface, e.g. a sampled light point)
+/// and stopping just short of the far end, so that neither surface occludes it. The one
+/// shadow-ray builder of every integrator and the VPL generator.
+#[inline]
+pub fn shadow_ray(x: Vec3, ngx: Vec3, y: Vec3, ny: Vec3) -> Ray {
+    let d = y - x;
+    let o = offset_ray_origin(x, ngx, d);
+    let t = offset_ray_origin(y, ny, -d);
+    Ray::segment(o, t - o, 1.0 - 1e-4)
+}

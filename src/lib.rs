@@ -1,6 +1,7 @@
 //! bicluster: diffuse global illumination with virtual point lights and bidirectional
 //! clustering (Jarabo et al. 2015) for pbrt-v3 scenes. See ARCHITECTURE.md for the map.
 
+pub mod soa;
 pub mod alloc;
 pub mod diag;
 pub mod parse;

@@ -47,6 +47,19 @@ pub struct LiSample {
     pub is_delta: bool,
 }
 
+impl LiSample {
+    /// The shadow ray from a receiver at `p` (geometric normal `ng`) to this sample: a
+    /// segment that stops just short of the light, or a half-line for lights at infinity.
+    #[inline]
+    pub fn shadow_ray(&self, p: Vec3, ng: Vec3) -> Ray {
+        if self.dist.is_finite() {
+            crate::geometry::shadow_ray(p, ng, self.p_light, Vec3::ZERO)
+        } else {
+            Ray::new(crate::geometry::offset_ray_origin(p, ng, self.wi), self.wi)
+        }
+    }
+}
+
 /// A sampled emitted ray (light tracing, VPL generation).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LeSample {
@@ -199,6 +212,14 @@ impl<'a> SceneLights<'a> {
     pub fn is_delta(&self, light: u32) -> bool {
         matches!(self.kinds[light as usize], Kind::Point { .. } | Kind::Spot { .. } | Kind::Distant { .. })
     }
+    /// The emitting surface area of an area light (both sides of a two-sided one); 0 for
+    /// other lights.
+    pub fn emitting_area(&self, light: u32) -> f32 {
+        match &self.kinds[light as usize] {
+            Kind::Tri { prim, two_sided, .. } => self.accel.triangle(*prim).area * if *two_sided { 2.0 } else { 1.0 },
+            _ => 0.0,
+        }
+    }
     /// Total emitted flux (see the module notes).
     pub fn power(&self, light: u32) -> Rgb {
         self.power[light as usize]
@@ -341,10 +362,8 @@ impl<'a> SceneLights<'a> {
         let s = match self.kinds.get(light as usize)? {
             Kind::Tri { prim, l, two_sided } => {
                 let t = self.accel.triangle(*prim);
-                let Vec2 { x: b0, y: b1 } = uniform_triangle(u);
-                let b2 = 1.0 - b0 - b1;
-                let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
-                let n = tri_normal(&t, b0, b1, b2);
+                let b = barycentrics(uniform_triangle(u));
+                let (pl, n) = (t.point(b), t.emitting_normal(b));
                 let d = pl - p;
                 let d2 = d.length_squared();
                 if !(d2 > 0.0) {
@@ -434,10 +453,8 @@ impl<'a> SceneLights<'a> {
         let s = match self.kinds.get(light as usize)? {
             Kind::Tri { prim, l, two_sided } => {
                 let t = self.accel.triangle(*prim);
-                let Vec2 { x: b0, y: b1 } = uniform_triangle(u1);
-                let b2 = 1.0 - b0 - b1;
-                let pl = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
-                let n = tri_normal(&t, b0, b1, b2);
+                let b = barycentrics(uniform_triangle(u1));
+                let (pl, n) = (t.point(b), t.emitting_normal(b));
                 let (mut u2, mut side, mut dir_factor) = (u2, 1.0, 1.0);
                 if *two_sided {
                     // Pick a hemisphere with u2.x, then reuse it; the density halves.
@@ -491,18 +508,10 @@ impl<'a> SceneLights<'a> {
 
 const ONE_MINUS_EPS: f32 = 1.0 - f32::EPSILON / 2.0;
 
-/// The emitting side of a triangle at barycentrics (b0, b1, b2): the geometric normal,
-/// turned toward the interpolated shading normal when the mesh has normals (pbrt-v3's
-/// Triangle::Sample).
-fn tri_normal(t: &crate::accel::TriangleData, b0: f32, b1: f32, b2: f32) -> Vec3 {
-    let mut n = t.ng;
-    if let Some(ns) = t.n {
-        let s = ns[0] * b0 + ns[1] * b1 + ns[2] * b2;
-        if s.dot(n) < 0.0 {
-            n = -n;
-        }
-    }
-    n
+/// The three barycentrics of a uniform triangle sample (b0, b1).
+#[inline]
+pub fn barycentrics(b: Vec2) -> [f32; 3] {
+    [b.x, b.y, 1.0 - b.x - b.y]
 }
 
 /// pbrt-v3's spot falloff: 0 outside the cone, 1 inside the inner cone, delta^4 between.

@@ -53,6 +53,136 @@ impl RayCounts {
     }
 }
 
+/// A statistic, declared once with [`stat!`] where it is counted (as pbrt-v4's
+/// `STAT_COUNTER`): its name in `--stats` JSON, its unit and its meaning. Statistics are
+/// recorded by reference to the declaration, so a misspelt name cannot start a new one.
+#[derive(Debug)]
+pub struct Stat {
+    pub name: &'static str,
+    pub unit: Unit,
+    pub doc: &'static str,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Unit {
+    Count,
+    Seconds,
+    Bytes,
+    /// Luminance of a flux (pbrt-v3's y() of an RGB power).
+    Watts,
+    Ratio,
+}
+
+/// Declares a [`Stat`]: `stat!(pub VPLS = "vpl/vpls", Count, "VPLs in the set");`
+#[macro_export]
+macro_rules! stat {
+    ($vis:vis $id:ident = $name:literal, $unit:ident, $doc:literal) => {
+        #[doc = $doc]
+        $vis static $id: $crate::stats::Stat = $crate::stats::Stat { name: $name, unit: $crate::stats::Unit::$unit, doc: $doc };
+    };
+}
+
+/// A distribution in brief (e.g. the cut size per shading point).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Summary {
+    pub count: u64,
+    pub mean: f64,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl Summary {
+    /// The summary of `values` (sorted in place; nearest-rank percentiles).
+    pub fn of(values: &mut [f64]) -> Summary {
+        if values.is_empty() {
+            return Summary::default();
+        }
+        values.sort_by(f64::total_cmp);
+        let n = values.len();
+        let rank = |q: f64| values[((q * n as f64).ceil() as usize).clamp(1, n) - 1];
+        Summary { count: n as u64, mean: values.iter().sum::<f64>() / n as f64, p50: rank(0.5), p99: rank(0.99), max: values[n - 1] }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(untagged)]
+pub enum StatValue {
+    Number(f64),
+    Summary(Summary),
+}
+
+/// Recorded statistics in the order they were first recorded.
+#[derive(Clone, Debug, Default)]
+pub struct Counters(Vec<(&'static Stat, StatValue)>);
+
+impl Counters {
+    fn slot(&mut self, s: &'static Stat) -> &mut StatValue {
+        let i = match self.0.iter().position(|(d, _)| std::ptr::eq(*d, s)) {
+            Some(i) => i,
+            None => {
+                debug_assert!(self.0.iter().all(|(d, _)| d.name != s.name), "two statistics named {}", s.name);
+                self.0.push((s, StatValue::Number(0.0)));
+                self.0.len() - 1
+            }
+        };
+        &mut self.0[i].1
+    }
+    /// Sets a value (replacing an earlier one).
+    pub fn set(&mut self, s: &'static Stat, v: f64) {
+        *self.slot(s) = StatValue::Number(v);
+    }
+    /// Adds to a value (0 if unset).
+    pub fn add(&mut self, s: &'static Stat, v: f64) {
+        let slot = self.slot(s);
+        let old = match slot {
+            StatValue::Number(x) => *x,
+            StatValue::Summary(_) => 0.0,
+        };
+        *slot = StatValue::Number(old + v);
+    }
+    pub fn set_summary(&mut self, s: &'static Stat, v: Summary) {
+        *self.slot(s) = StatValue::Summary(v);
+    }
+    pub fn get(&self, s: &'static Stat) -> Option<StatValue> {
+        self.0.iter().find(|(d, _)| std::ptr::eq(*d, s)).map(|(_, v)| *v)
+    }
+    /// The number recorded for `s` (a summary's mean).
+    pub fn number(&self, s: &'static Stat) -> Option<f64> {
+        self.get(s).map(|v| match v {
+            StatValue::Number(x) => x,
+            StatValue::Summary(m) => m.mean,
+        })
+    }
+    pub fn iter(&self) -> impl Iterator<Item = (&'static Stat, StatValue)> + '_ {
+        self.0.iter().map(|(d, v)| (*d, *v))
+    }
+}
+
+impl serde::Serialize for Counters {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = ser.serialize_map(Some(self.0.len()))?;
+        for (d, v) in &self.0 {
+            m.serialize_entry(d.name, v)?;
+        }
+        m.end()
+    }
+}
+
+/// An approximation's error against the exact VPL sum at `points` shading points drawn
+/// with a fixed seed (`errorpoints`): per-point relative errors of the luminance of the
+/// gathered (VPL) term. `mean_rel` is the relative difference of the sums.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ErrorVsExact {
+    pub points: u64,
+    pub rel_rmse: f64,
+    pub mean_rel: f64,
+    pub max_rel: f64,
+    /// Which term was compared: "indirect", or "indirect+direct" when emitter VPLs are in the set.
+    pub term: &'static str,
+}
+
 /// Everything a render reports with `--stats FILE.json` (and summarises in the EXR header).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct RenderStats {
@@ -73,14 +203,21 @@ pub struct RenderStats {
     pub camera_samples: u64,
     /// Samples dropped because their radiance was NaN, infinite or negative.
     pub rejected_samples: u64,
-    /// Integrator-specific counters (VPL counts, cut sizes, ...).
-    pub counters: Vec<(String, f64)>,
+    /// Integrator-specific statistics (VPL counts, cut sizes, ...), by declaration.
+    pub counters: Counters,
+    /// The approximating integrators' error against the exact VPL sum (`errorpoints`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_vs_exact: Option<ErrorVsExact>,
     pub peak_rss_bytes: u64,
 }
 
 impl RenderStats {
     pub fn stage_seconds(&self, stage: &str) -> f64 {
         self.stages.iter().filter(|s| s.stage == stage).map(|s| s.seconds).sum()
+    }
+    /// The number of integrator statistic `s`, 0 if it was not recorded.
+    pub fn counter(&self, s: &'static Stat) -> f64 {
+        self.counters.number(s).unwrap_or(0.0)
     }
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".to_string())
@@ -90,14 +227,19 @@ impl RenderStats {
         let render = self.stage_seconds("render");
         let rate = if render > 0.0 { self.camera_samples as f64 / render / 1e6 } else { 0.0 };
         let stages: Vec<String> = self.stages.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
+        let err = match &self.error_vs_exact {
+            Some(e) => format!("; error vs exact ({} points, {}): rel_rmse {:.4} mean_rel {:+.4} max_rel {:.4}", e.points, e.term, e.rel_rmse, e.mean_rel, e.max_rel),
+            None => String::new(),
+        };
         format!(
-            "{}; rays camera {} shadow {} bounce {}; {:.3} M camera samples/s; peak {:.1} MiB",
+            "{}; rays camera {} shadow {} bounce {}; {:.3} M camera samples/s; peak {:.1} MiB{}",
             stages.join(", "),
             self.rays.camera,
             self.rays.shadow,
             self.rays.bounce,
             rate,
-            self.peak_rss_bytes as f64 / (1024.0 * 1024.0)
+            self.peak_rss_bytes as f64 / (1024.0 * 1024.0),
+            err
         )
     }
 }
@@ -133,5 +275,25 @@ impl Progress {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    crate::stat!(A = "test/a", Count, "a counter");
+    crate::stat!(B = "test/b", Seconds, "a time");
+
+    #[test]
+    fn counters_by_declaration() {
+        let mut c = Counters::default();
+        c.add(&A, 2.0);
+        c.set(&B, 0.5);
+        c.add(&A, 3.0);
+        assert_eq!(c.number(&A), Some(5.0));
+        assert_eq!(serde_json::to_string(&c).unwrap(), r#"{"test/a":5.0,"test/b":0.5}"#);
+        let s = Summary::of(&mut [3.0, 1.0, 2.0, 10.0]);
+        assert_eq!((s.count, s.mean, s.p50, s.max), (4, 4.0, 2.0, 10.0));
+        assert_eq!(Summary::of(&mut []), Summary::default());
     }
 }

@@ -10,7 +10,8 @@
 use bicluster::accel::cwbvh::CwBvhAccel;
 use bicluster::camera::Camera;
 use bicluster::film::{Film, Filter, Image};
-use bicluster::integrators::vpl::{Direct, VplIntegrator};
+use bicluster::integrators::pipeline::{Direct, VplSettings};
+use bicluster::integrators::vpl::VplIntegrator;
 use bicluster::integrators::{Integrator, RenderContext};
 use bicluster::lights::LightStrategy;
 use bicluster::sampling::{SamplerKind, SamplerSettings};
@@ -40,12 +41,15 @@ fn setup() -> Setup {
 
 fn integrator(nvpls: usize, eval: VplEval) -> VplIntegrator {
     VplIntegrator {
-        vpl: VplParams { mode: VplMode::Surface, count: nvpls, max_depth: 1, light_samples: 1, seed: 1, vsl_k: 8, vsl_scale: 1.0 },
-        eval,
-        direct: Direct::Sampled,
-        direct_samples: 64,
-        direct_vpls: 0,
-        strategy: LightStrategy::Power,
+        settings: VplSettings {
+            vpl: VplParams { mode: VplMode::Surface, count: nvpls, max_depth: 1, light_samples: 1, seed: 1, vsl_k: 8, vsl_scale: 1.0 },
+            eval,
+            direct: Direct::Sampled,
+            direct_samples: 64,
+            direct_vpls: 0,
+            strategy: LightStrategy::Power,
+            error_points: 0,
+        },
     }
 }
 
@@ -144,7 +148,7 @@ fn vsls_remove_corner_spikes_and_clamping_loses_energy() {
     }
     let run = |n: usize, eval: VplEval, x0: usize, y0: usize| {
         let mut it = integrator(n, eval);
-        it.direct = Direct::None;
+        it.settings.direct = Direct::None;
         ratios(&render_crop(&s, &it, x0, y0).0, &indirect, x0, y0)
     };
     for (n, (x0, y0)) in [(2000, (8, 8)), (2000, (8, 104)), (2000, (56, 112))] {

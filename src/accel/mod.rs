@@ -4,6 +4,7 @@
 //! triangle by that index, and [`TriangleData`] gives what shading needs.
 
 use crate::geometry::{Ray, Vec2, Vec3};
+use std::ops::{Add, Mul};
 
 pub mod binned;
 pub mod collapse;
@@ -67,4 +68,43 @@ pub struct TriangleData {
     pub area_light: Option<u32>,
     /// Index of the mesh in `Scene::meshes`.
     pub mesh: u32,
+}
+
+/// The barycentric blend `v0 b0 + v1 b1 + v2 b2` of three vertex values: the one
+/// interpolation of positions, uvs and normals over a triangle (hits and samples alike).
+#[inline]
+pub fn blend<T: Copy + Mul<f32, Output = T> + Add<Output = T>>(v: [T; 3], b: [f32; 3]) -> T {
+    v[0] * b[0] + v[1] * b[1] + v[2] * b[2]
+}
+
+impl TriangleData {
+    #[inline]
+    pub fn point(&self, b: [f32; 3]) -> Vec3 {
+        blend(self.p, b)
+    }
+    #[inline]
+    pub fn uv_at(&self, b: [f32; 3]) -> Vec2 {
+        blend(self.uv, b)
+    }
+    /// The interpolated shading normal turned to the geometric normal's side (`ng` when the
+    /// mesh has no normals or they cancel): the normal a reflecting surface point uses.
+    #[inline]
+    pub fn shading_normal(&self, b: [f32; 3]) -> Vec3 {
+        match self.n {
+            Some(n) => {
+                let s = blend(n, b).normalize_or(self.ng);
+                if s.dot(self.ng) < 0.0 { -s } else { s }
+            }
+            None => self.ng,
+        }
+    }
+    /// The side a one-sided emitter emits toward: the geometric normal turned to the
+    /// interpolated shading normal's side (pbrt-v3's Triangle::Sample).
+    #[inline]
+    pub fn emitting_normal(&self, b: [f32; 3]) -> Vec3 {
+        match self.n {
+            Some(n) if blend(n, b).dot(self.ng) < 0.0 => -self.ng,
+            _ => self.ng,
+        }
+    }
 }

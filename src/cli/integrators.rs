@@ -11,7 +11,7 @@ pub fn listing() -> String {
     let mut s = String::new();
     for info in REGISTRY {
         s.push_str(&format!("{}\n    {}\n", info.name, info.description));
-        for p in info.params {
+        for p in info.params() {
             s.push_str(&format!("    \"{} {}\" (default {}): {}\n", p.ty, p.name, p.default, p.doc));
         }
         s.push('\n');

@@ -4,8 +4,8 @@
 //! Determinism: samples are accumulated into [`FilmTile`]s (a tile holds its pixels plus the
 //! filter overlap), and tiles are merged into the film in a fixed order, so the float sums
 //! are the same at any thread count. Integrators that finish per shading point instead of per
-//! camera ray add [`FilmSample`]s (film position, radiance, weight) or per-pixel splats in the
-//! order of their arrays, which is deterministic too.
+//! camera ray add [`FilmSample`]s (film position, radiance, weight) through the same filter,
+//! in the order of their arrays, which is deterministic too.
 
 pub mod filter;
 pub mod image;
@@ -226,17 +226,6 @@ impl Film {
         self.merge_tile(t);
     }
 
-    /// Adds `filter_weight * l` and `filter_weight` to one pixel: for integrators that stored
-    /// each shading point's pixel and filter weight. Pixels outside the crop are ignored.
-    pub fn add_pixel_splat(&mut self, x: i32, y: i32, filter_weight: f32, l: Rgb) {
-        if !self.pixel_bounds.contains(x, y) || !l.is_finite() || l.min_element() < 0.0 || !filter_weight.is_finite() {
-            self.rejected_samples += 1;
-            return;
-        }
-        let fw = self.pixel_bounds.width();
-        self.pixels[((y - self.pixel_bounds.min[1]) * fw + (x - self.pixel_bounds.min[0])) as usize].add(l, filter_weight as f64);
-    }
-
     /// The image of the crop window: Σ w·L / Σ w, clamped at 0 (negative lobes of Mitchell
     /// and sinc), times the film scale. Pixels no sample reached are 0.
     pub fn image(&self) -> Image {
@@ -311,8 +300,10 @@ mod tests {
             FilmSample { p_film: Vec2::new(0.5, 0.5), l: Rgb::splat(f32::NAN), weight: 1.0 },
             FilmSample { p_film: Vec2::new(0.5, 0.5), l: Rgb::splat(2.0), weight: 1.0 },
         ]);
-        f.add_pixel_splat(1, 1, 0.5, Rgb::splat(4.0));
-        f.add_pixel_splat(7, 7, 0.5, Rgb::splat(4.0));
+        f.add_samples(&[
+            FilmSample { p_film: Vec2::new(1.5, 1.5), l: Rgb::splat(4.0), weight: 1.0 },
+            FilmSample { p_film: Vec2::new(1.5, 0.5), l: Rgb::splat(-1.0), weight: 1.0 },
+        ]);
         let im = f.image();
         assert_eq!(f.rejected_samples, 2);
         assert_eq!(im.pixels[0], Rgb::splat(2.0));

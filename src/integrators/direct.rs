@@ -13,7 +13,7 @@
 use super::path::PathIntegrator;
 use super::surface::lambertian_at;
 use super::{IntegratorInfo, ParamDoc, RenderContext};
-use crate::diag::{Diagnostics, Error, Result};
+use crate::diag::{Diagnostics, Result};
 use crate::film::Film;
 use crate::geometry::{offset_ray_origin, Ray, Rgb};
 use crate::lights::{LightStrategy, SceneLights};
@@ -30,18 +30,17 @@ pub static PARAMS: &[ParamDoc] = &[
 pub static INFO: IntegratorInfo = IntegratorInfo {
     name: "direct",
     description: "emission + direct lighting at the first hit (pbrt-v3's `directlighting`)",
-    params: PARAMS,
+    params: &[PARAMS],
     create,
 };
 
 fn create(params: &ParamSet, diags: &mut Diagnostics) -> Result<Box<dyn super::Integrator>> {
     let _ = diags;
-    let strategy = params.string("strategy", "all")?;
-    super::int_param_at_least(params, "maxdepth", 5, 0)?;
-    match strategy.as_str() {
-        "all" => Ok(Box::new(DirectAll)),
-        "one" => Ok(Box::new(PathIntegrator { max_depth: 1, rr_threshold: 1.0, strategy: LightStrategy::Power })),
-        s => Err(Error::new(format!("direct: strategy \"{}\" unknown (all, one)", s))),
+    let p = super::Params::new(params, "direct");
+    p.int_in("maxdepth", 5, 0, i32::MAX as i64)?;
+    match p.choice("strategy", "all", &[("all", true), ("one", false)])? {
+        true => Ok(Box::new(DirectAll)),
+        false => Ok(Box::new(PathIntegrator { max_depth: 1, rr_threshold: 1.0, strategy: LightStrategy::Power })),
     }
 }
 
@@ -87,7 +86,7 @@ fn li_all(
             let f = bsdf.f(wo, ls.wi) * ls.wi.dot(bsdf.ns()).abs();
             if f.max_element() > 0.0 {
                 counts.shadow += 1;
-                if !accel.occluded(&super::shadow_ray(hit.p, hit.ng, &ls)) {
+                if !accel.occluded(&ls.shadow_ray(hit.p, hit.ng)) {
                     let w = if ls.is_delta { 1.0 } else { power_heuristic(1.0, ls.pdf, 1.0, bsdf.pdf(wo, ls.wi)) };
                     l += f * ls.li * (w / ls.pdf);
                 }

@@ -6,24 +6,24 @@
 //! - *per camera sample* (`path`, `direct`): `render` calls [`render_camera_samples`] with a
 //!   closure computing the radiance of one camera ray; the driver does tiles, threads,
 //!   sampler positioning, filtering, progress and ray counts.
-//! - *whole image* (`vpl`, later `pbgi`, `bidir`): `render` runs its own stages (generate
-//!   VPLs, shade the shading points, ...) and writes the film with [`Film::add_samples`] or
-//!   [`Film::add_pixel_splat`] in a deterministic order, timing each stage into
-//!   `RenderStats::stages`.
+//! - *VPL* (`vpl`, `pbgi`, `bidir`): the shared [`pipeline`] generates the VPLs and the
+//!   shading points, adds the direct term, measures `errorpoints` and splats into the film;
+//!   each integrator supplies only its gather step (a [`pipeline::Gather`]).
 //!
 //! To add an integrator: write `integrators/<name>.rs` with a `pub static INFO: IntegratorInfo`
 //! (parameter table at the top of the file) and add `&<name>::INFO` to [`REGISTRY`].
 
 pub mod direct;
 pub mod path;
+pub mod pipeline;
 pub mod surface;
 pub mod vpl;
 
 use crate::accel::Accel;
-use crate::camera::{Camera, CameraSample};
+use crate::camera::Camera;
 use crate::diag::{Diagnostics, Error, FileLoc, Result};
 use crate::film::{Bounds2i, Film, FilmTile};
-use crate::geometry::{Ray, Rgb, Vec2};
+use crate::geometry::{Ray, Rgb};
 use crate::parse::ParamValues;
 use crate::sampling::{Sampler, SamplerSettings};
 use crate::scene::params::ParamType;
@@ -49,8 +49,16 @@ pub type CreateFn = fn(&ParamSet, &mut Diagnostics) -> Result<Box<dyn Integrator
 pub struct IntegratorInfo {
     pub name: &'static str,
     pub description: &'static str,
-    pub params: &'static [ParamDoc],
+    /// Parameter tables: the integrator's own, then any shared ones (the VPL pipeline's).
+    pub params: &'static [&'static [ParamDoc]],
     pub create: CreateFn,
+}
+
+impl IntegratorInfo {
+    /// Every parameter, own ones first.
+    pub fn params(&self) -> impl Iterator<Item = &'static ParamDoc> {
+        self.params.iter().flat_map(|t| t.iter())
+    }
 }
 
 /// Every integrator bicluster has.
@@ -93,11 +101,7 @@ pub fn from_scene_name(name: &str, loc: Option<&FileLoc>, diags: &mut Diagnostic
         return Ok(to);
     }
     let names: Vec<&str> = REGISTRY.iter().map(|i| i.name).collect();
-    let msg = format!("unknown integrator \"{}\" (available: {}, directlighting)", name, names.join(", "));
-    Err(match loc {
-        Some(l) => Error::at(l, msg),
-        None => Error::new(msg),
-    })
+    Err(Error::at_opt(loc, format!("unknown integrator \"{}\" (available: {}, directlighting)", name, names.join(", "))))
 }
 
 /// Applies one `--set` override to `params`: `"TYPE NAME=VALUE"` (typed as in a scene
@@ -107,12 +111,11 @@ pub fn apply_set(info: &IntegratorInfo, params: &mut ParamSet, arg: &str) -> Res
     let bad = |m: String| Error::new(format!("--set \"{}\": {}", arg, m));
     let (lhs, value) = arg.split_once('=').ok_or_else(|| bad("expected NAME=VALUE or \"TYPE NAME=VALUE\"".into()))?;
     let lhs: Vec<&str> = lhs.split_whitespace().collect();
-    let known = || info.params.iter().map(|p| p.name).collect::<Vec<_>>().join(", ");
+    let known = || info.params().map(|p| p.name).collect::<Vec<_>>().join(", ");
     let (ty_word, name) = match lhs.as_slice() {
         [name] => {
             let doc = info
-                .params
-                .iter()
+                .params()
                 .find(|p| p.name == *name)
                 .ok_or_else(|| bad(format!("integrator \"{}\" has no parameter \"{}\" (known: {})", info.name, name, known())))?;
             (doc.ty, *name)
@@ -145,7 +148,7 @@ pub fn apply_set(info: &IntegratorInfo, params: &mut ParamSet, arg: &str) -> Res
         }
         _ => return Err(bad(format!("type \"{}\" is not supported on the command line", ty_word))),
     };
-    if let Some(doc) = info.params.iter().find(|p| p.name == name) {
+    if let Some(doc) = info.params().find(|p| p.name == name) {
         if ParamType::from_word(doc.ty) != Some(ty) {
             return Err(bad(format!("parameter \"{}\" of \"{}\" is a {}", name, info.name, doc.ty)));
         }
@@ -196,10 +199,7 @@ where
         for y in tb.min[1]..tb.max[1] {
             for x in tb.min[0]..tb.max[0] {
                 for i in 0..spp {
-                    sampler.start_pixel_sample(x, y, i);
-                    let p_film = Vec2::new(x as f32, y as f32) + sampler.get_2d();
-                    let p_lens = sampler.get_2d();
-                    let ray = ctx.camera.generate_ray(&CameraSample { p_film, p_lens });
+                    let (p_film, ray) = ctx.camera.pixel_sample_ray(&mut sampler, x, y, i);
                     counts.camera += 1;
                     let l = li(&ray, &mut sampler, &mut counts);
                     tile.add_sample(&filter, p_film, l, 1.0);
@@ -223,46 +223,70 @@ where
     stats.camera_samples += tiles.iter().map(|t| t.area()).sum::<u64>() * spp as u64;
 }
 
-/// Looks up `lightsamplestrategy` (pbrt-v3's values; `spatial`, pbrt-v3's path default,
-/// is served by `power`).
-pub fn light_strategy(params: &ParamSet, default: &str, diags: &mut Diagnostics) -> Result<crate::lights::LightStrategy> {
-    use crate::lights::LightStrategy;
-    let s = params.string("lightsamplestrategy", default)?;
-    match s.as_str() {
-        "uniform" => Ok(LightStrategy::Uniform),
-        "power" => Ok(LightStrategy::Power),
-        "spatial" => Ok(LightStrategy::Power),
-        other => {
-            diags.warn(params.loc.as_ref(), format!("lightsamplestrategy \"{}\" unknown: using \"power\"", other))?;
-            Ok(LightStrategy::Power)
+/// An integrator's parameter look-ups: typed, range-checked, and every error or warning at
+/// the parameter's own location (the scene file's line, or `<command line>` for `--set`).
+/// Values out of range are errors, never silently clamped.
+pub struct Params<'a> {
+    pub set: &'a ParamSet,
+    integrator: &'static str,
+}
+
+impl<'a> Params<'a> {
+    pub fn new(set: &'a ParamSet, integrator: &'static str) -> Self {
+        Params { set, integrator }
+    }
+    /// Where `name` was given (the last definition wins, as for the look-ups).
+    pub fn loc(&self, name: &str) -> Option<&'a FileLoc> {
+        self.set.iter().rev().find(|p| p.name == name).map(|p| &p.loc)
+    }
+    pub fn error(&self, name: &str, msg: impl std::fmt::Display) -> Error {
+        Error::at_opt(self.loc(name), format!("{}: parameter \"{}\": {}", self.integrator, name, msg))
+    }
+    /// An integer in `[min, max]`.
+    pub fn int_in(&self, name: &str, default: i64, min: i64, max: i64) -> Result<i64> {
+        let v = match self.set.ints(name)? {
+            None => return Ok(default),
+            Some([v]) => *v,
+            Some(v) => return Err(self.error(name, format!("expected one value, found {}", v.len()))),
+        };
+        if !(v >= min as f64 && v <= max as f64) {
+            return Err(self.error(name, format!("{} is out of range [{}, {}]", v, min, max)));
+        }
+        Ok(v as i64)
+    }
+    /// A finite float in `[min, max]`.
+    pub fn float_in(&self, name: &str, default: f32, min: f32, max: f32) -> Result<f32> {
+        let v = self.set.float(name, default)?;
+        if !(v.is_finite() && v >= min && v <= max) {
+            return Err(self.error(name, format!("{} is out of range [{}, {}]", v, min, max)));
+        }
+        Ok(v)
+    }
+    /// One of the named `options`.
+    pub fn choice<T: Copy>(&self, name: &str, default: &str, options: &[(&str, T)]) -> Result<T> {
+        let s = self.set.string(name, default)?;
+        match options.iter().find(|(n, _)| *n == s) {
+            Some((_, v)) => Ok(*v),
+            None => {
+                let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+                Err(self.error(name, format!("\"{}\" unknown (one of: {})", s, names.join(", "))))
+            }
         }
     }
-}
-
-/// A shadow ray from a surface point (offset along its geometric normal) to a light sample.
-#[inline]
-pub fn shadow_ray(p: crate::geometry::Vec3, ng: crate::geometry::Vec3, ls: &crate::lights::LiSample) -> Ray {
-    let o = crate::geometry::offset_ray_origin(p, ng, ls.wi);
-    if ls.dist.is_finite() {
-        // Stop just short of the light's surface so that the emitter does not occlude itself.
-        Ray::segment(o, ls.p_light - o, 1.0 - 1e-4)
-    } else {
-        Ray::new(o, ls.wi)
+    /// `lightsamplestrategy` (pbrt-v3's values; `spatial`, pbrt-v3's path default, is served
+    /// by `power`, as is an unknown value, with a warning).
+    pub fn light_strategy(&self, default: &str, diags: &mut Diagnostics) -> Result<crate::lights::LightStrategy> {
+        use crate::lights::LightStrategy;
+        let name = "lightsamplestrategy";
+        match self.set.string(name, default)?.as_str() {
+            "uniform" => Ok(LightStrategy::Uniform),
+            "power" | "spatial" => Ok(LightStrategy::Power),
+            other => {
+                diags.warn(self.loc(name), format!("{}: lightsamplestrategy \"{}\" unknown: using \"power\"", self.integrator, other))?;
+                Ok(LightStrategy::Power)
+            }
+        }
     }
-}
-
-/// Integer parameter check shared by integrators.
-pub fn int_param_at_least(params: &ParamSet, name: &str, default: i32, min: i32) -> Result<i32> {
-    let v = params.int(name, default)?;
-    if v < min {
-        let p = params.iter().rev().find(|p| p.name == name);
-        let msg = format!("parameter \"{}\" must be at least {}, got {}", name, min, v);
-        return Err(match p {
-            Some(p) => Error::at(&p.loc, msg),
-            None => Error::new(msg),
-        });
-    }
-    Ok(v)
 }
 
 #[cfg(test)]

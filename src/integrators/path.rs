@@ -32,7 +32,7 @@ pub static PARAMS: &[ParamDoc] = &[
 pub static INFO: IntegratorInfo = IntegratorInfo {
     name: "path",
     description: "Lambertian path tracer with next-event estimation and MIS (pbrt-v3's `path`)",
-    params: PARAMS,
+    params: &[PARAMS],
     create,
 };
 
@@ -49,9 +49,10 @@ pub struct PathIntegrator {
 
 impl PathIntegrator {
     pub fn from_params(params: &ParamSet, diags: &mut Diagnostics) -> Result<Self> {
-        let max_depth = super::int_param_at_least(params, "maxdepth", 5, 0)? as u32;
+        let p = super::Params::new(params, "path");
+        let max_depth = p.int_in("maxdepth", 5, 0, i32::MAX as i64)? as u32;
         let rr_threshold = params.float("rrthreshold", 1.0)?;
-        let strategy = super::light_strategy(params, "spatial", diags)?;
+        let strategy = p.light_strategy("spatial", diags)?;
         Ok(PathIntegrator { max_depth, rr_threshold, strategy })
     }
 }
@@ -121,7 +122,7 @@ impl PathIntegrator {
                     let f = bsdf.f(wo, ls.wi) * ls.wi.dot(bsdf.ns()).abs();
                     if f.max_element() > 0.0 {
                         counts.shadow += 1;
-                        if !accel.occluded(&super::shadow_ray(hit.p, hit.ng, &ls)) {
+                        if !accel.occluded(&ls.shadow_ray(hit.p, hit.ng)) {
                             let pdf_l = pmf * ls.pdf;
                             let w = if ls.is_delta { 1.0 } else { power_heuristic(1.0, pdf_l, 1.0, bsdf.pdf(wo, ls.wi)) };
                             l += beta * f * ls.li * (w / pdf_l);

@@ -5,13 +5,12 @@
 //!   `pdf = |cos_s(wi)| / pi` when `wi` is in `wo`'s shading hemisphere (SameHemisphere);
 //! - the cosine of the rendering equation is `|wi . ns|` (shading normal).
 //!
-//! Kd comes from the material's texture (clamped at 0, as pbrt-v3's Spectrum::Clamp), the
+//! Kd is `scene::materials::albedo` (clamped at 0, as pbrt-v3's Spectrum::Clamp), the
 //! shading normal from the mesh and the bump map.
 
 use crate::accel::Hit;
 use crate::geometry::{Frame, Rgb, Vec2, Vec3};
 use crate::sampling::warp::cosine_hemisphere;
-use crate::scene::textures::{eval_rgb, TexCoord};
 use crate::scene::Scene;
 use std::f32::consts::FRAC_1_PI;
 
@@ -32,9 +31,8 @@ pub fn lambertian_at(scene: &Scene, hit: &Hit) -> Option<Lambertian> {
     if m.black {
         return None;
     }
-    let at = TexCoord { uv: hit.uv, p: hit.p };
-    let kd = eval_rgb(&scene.spectrum_textures, &scene.float_textures, &m.kd, &at).max(Rgb::ZERO);
-    if !(kd.max_element() > 0.0) || !kd.is_finite() {
+    let kd = crate::scene::materials::albedo(scene, hit.material, hit.uv, hit.p);
+    if !(kd.max_element() > 0.0) {
         return None;
     }
     let ns = match m.bump {

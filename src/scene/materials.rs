@@ -10,11 +10,37 @@
 //! Every reduction is named in one warning per material type.
 
 use super::textures::{float_param_opt, spectrum_param, spectrum_param_opt, NamedTextures, TextureStore};
-use super::{FloatTextureId, Material, MaterialId, ParamSet, TexRef, Texture};
+use super::{FloatTextureId, Material, MaterialId, ParamSet, Scene, TexRef, Texture};
 use crate::diag::{Diagnostics, FileLoc, Result};
 use crate::geometry::{Rgb, Vec2, Vec3};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
+
+/// The diffuse albedo (Kd) of material `m` at a surface point, clamped at 0 as pbrt-v3's
+/// `Spectrum::Clamp()` does (and not at 1: a Kd above 1 reflects more than it receives in
+/// pbrt-v3 too). Non-finite values and black materials give 0. The one albedo of every
+/// integrator and of VPL generation.
+pub fn albedo(scene: &Scene, m: u32, uv: Vec2, p: Vec3) -> Rgb {
+    let Some(mat) = scene.materials.get(m as usize) else { return Rgb::ZERO };
+    if mat.black {
+        return Rgb::ZERO;
+    }
+    let kd = match mat.kd {
+        TexRef::Constant(c) => c,
+        r @ TexRef::Id(_) => super::textures::eval_rgb(&scene.spectrum_textures, &scene.float_textures, &r, &super::textures::TexCoord { uv, p }),
+    };
+    let kd = kd.max(Rgb::ZERO);
+    if kd.is_finite() { kd } else { Rgb::ZERO }
+}
+
+/// True if material `m` can never reflect (black, or a constant Kd of 0), so no VPL can
+/// live on it and light paths end there.
+pub fn never_reflects(scene: &Scene, m: u32) -> bool {
+    match scene.materials.get(m as usize) {
+        None => true,
+        Some(mat) => mat.black || matches!(mat.kd, TexRef::Constant(c) if c.max_element() <= 0.0),
+    }
+}
 
 /// What material creation needs from the builder.
 pub struct MaterialEnv<'a> {

@@ -2,7 +2,8 @@
 //! reference the clustering integrators are measured against). Parallel over shading points;
 //! each point sums its VPLs in index order, so the result does not depend on the threads.
 
-use super::vsl::{geometry, radiance, shadow_ray, VplEval};
+use super::vsl::{geometry, radiance, VplEval};
+use crate::geometry::shadow_ray;
 use super::VplSet;
 use crate::accel::Accel;
 use crate::geometry::Rgb;

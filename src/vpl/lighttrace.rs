@@ -4,7 +4,8 @@
 //! `count` is the number of light paths; each path gives at most `max_depth` VPLs.
 
 use super::rng::{par_chunks_ordered_multi, Rng};
-use super::{albedo, is_black, Vpl, VplParams};
+use super::{Vpl, VplParams};
+use crate::scene::materials::{albedo, never_reflects};
 use crate::accel::Accel;
 use crate::geometry::{offset_ray_origin, Frame, Ray};
 use crate::lights::SceneLights;
@@ -27,7 +28,7 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
         for depth in 1..=p.max_depth {
             nrays += 1;
             let Some(hit) = accel.intersect(&ray) else { break };
-            if is_black(scene, hit.material) {
+            if never_reflects(scene, hit.material) {
                 break;
             }
             let rho = albedo(scene, hit.material, hit.uv, hit.p);
@@ -38,7 +39,8 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
             if !(phi.max_element() > 0.0) || !phi.is_finite() {
                 break;
             }
-            out.push(Vpl { p: hit.p, n: ns, power: phi });
+            // The area comes from the VPL density once all paths are traced (VplSet::compute_radii).
+            out.push(Vpl { position: hit.p, normal: ns, power: phi, radius: 0.0, area: 0.0 });
             if depth == p.max_depth {
                 break;
             }

@@ -17,12 +17,11 @@
 //! in fixed-size chunks whose results are concatenated in order: the same seed gives the
 //! same VPLs, bit for bit, at any thread count.
 
-use crate::accel::{Accel, TriangleData};
+use crate::accel::Accel;
 use crate::diag::{Error, Result};
-use crate::geometry::{Rgb, Vec2, Vec3};
+use crate::geometry::{Rgb, Vec3};
 use crate::lights::SceneLights;
-use crate::scene::textures::{eval_rgb, TexCoord};
-use crate::scene::{Scene, TexRef};
+use crate::scene::Scene;
 use std::io::{Read, Write};
 use std::path::Path;
 use std::time::Instant;
@@ -34,8 +33,12 @@ pub mod rng;
 mod surface;
 pub mod vsl;
 
-/// The largest VPL count accepted (memory bound: 40 bytes each).
+/// The largest VPL count accepted (memory bound: 44 bytes each).
 pub const MAX_VPLS: usize = 200_000_000;
+
+/// Neighbours of the density estimate that gives light-traced VPLs their area when the
+/// VSL radius does not already ask for a k (`vslk` = 0).
+pub const DENSITY_K: usize = 8;
 
 /// How VPLs are placed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -90,33 +93,24 @@ pub struct VplStats {
     pub seconds_radius: f64,
 }
 
-/// VPLs as a structure of arrays.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct VplSet {
-    pub position: Vec<Vec3>,
-    /// Unit normal of the emitting side.
-    pub normal: Vec<Vec3>,
-    /// Φ of the module notes (RGB flux).
-    pub power: Vec<Rgb>,
-    /// VSL radius (0 = a point light).
-    pub radius: Vec<f32>,
-}
-
-/// One VPL while it is being built.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Vpl {
-    pub p: Vec3,
-    pub n: Vec3,
-    pub power: Rgb,
+crate::soa! {
+    /// VPLs as a structure of arrays (rows in generation order until a tree reorders them).
+    pub struct VplSet / Vpl {
+        pub position: Vec3,
+        /// Unit normal of the emitting side.
+        pub normal: Vec3,
+        /// Φ of the module notes (RGB flux).
+        pub power: Rgb,
+        /// VSL radius (0 = a point light).
+        pub radius: f32,
+        /// The surface area the VPL stands for (a_s of the paper's A(ω) = Σ a_s ⟨n_s, ω⟩⁺):
+        /// surface mode, the area share of one sample; light tracing, π d_k² / k from the
+        /// k-nearest-VPL density; emitter VPLs, the emitter area over its expected samples.
+        pub area: f32,
+    }
 }
 
 impl VplSet {
-    pub fn len(&self) -> usize {
-        self.position.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.position.is_empty()
-    }
     pub fn total_power(&self) -> [f64; 3] {
         let mut t = [0.0f64; 3];
         for p in &self.power {
@@ -126,48 +120,39 @@ impl VplSet {
         }
         t
     }
-    pub(crate) fn from_vpls(v: Vec<Vpl>) -> Self {
-        let mut s = VplSet {
-            position: Vec::with_capacity(v.len()),
-            normal: Vec::with_capacity(v.len()),
-            power: Vec::with_capacity(v.len()),
-            radius: vec![0.0; v.len()],
-        };
-        for x in v {
-            s.position.push(x.p);
-            s.normal.push(x.n);
-            s.power.push(x.power);
-        }
-        s
-    }
-    /// Appends another set (e.g. emitter VPLs after indirect ones).
-    pub fn extend(&mut self, o: &VplSet) {
-        self.position.extend_from_slice(&o.position);
-        self.normal.extend_from_slice(&o.normal);
-        self.power.extend_from_slice(&o.power);
-        self.radius.extend_from_slice(&o.radius);
+    pub fn total_area(&self) -> f64 {
+        self.area.iter().map(|&a| a as f64).sum()
     }
 
-    /// Sets every radius to `scale` × the distance to the k-th nearest other VPL.
-    pub fn compute_radii(&mut self, k: usize, scale: f32) {
-        if k == 0 || self.position.len() < 2 {
-            self.radius.iter_mut().for_each(|r| *r = 0.0);
-            return;
+    /// Sets every radius to `scale` × the distance to the k-th nearest other VPL (0 when
+    /// `k` is 0 or there are fewer than two VPLs). With `density_area`, also sets each area
+    /// to π d_k² / k (the disc holding the k nearest VPLs, shared among them): light tracing
+    /// knows no area of its own. `density_k` is used when `k` is 0.
+    pub fn compute_radii(&mut self, k: usize, scale: f32, density_area: bool) {
+        let kd = if k > 0 { k } else { DENSITY_K };
+        let want_knn = (k > 0 || density_area) && self.len() >= 2;
+        let d = if want_knn { knn::kth_neighbour_distance(&self.position, kd) } else { vec![0.0; self.len()] };
+        for (r, d) in self.radius.iter_mut().zip(&d) {
+            *r = if k > 0 { d * scale } else { 0.0 };
         }
-        let d = knn::kth_neighbour_distance(&self.position, k);
-        for (r, d) in self.radius.iter_mut().zip(d) {
-            *r = d * scale;
+        if density_area {
+            for (a, d) in self.area.iter_mut().zip(&d) {
+                *a = std::f32::consts::PI * d * d / kd as f32;
+            }
         }
     }
 
-    const MAGIC: &'static [u8; 8] = b"BCVPL01\n";
+    const MAGIC: &'static [u8; 8] = b"BCVPL02\n";
+    const MAGIC_V1: &'static [u8; 8] = b"BCVPL01\n";
+    /// Bytes per VPL in the file: position, normal, power (3 f32 each), radius, area.
+    const RECORD: usize = 44;
 
-    /// Writes the set: magic, u64 count, then positions, normals, powers (3 f32 each) and
-    /// radii (f32), little-endian.
+    /// Writes the set: magic, u64 count, then the columns one after another (positions,
+    /// normals, powers as 3 f32 each; radii; areas), little-endian.
     pub fn write_to(&self, w: &mut impl Write) -> std::io::Result<()> {
         w.write_all(Self::MAGIC)?;
         w.write_all(&(self.len() as u64).to_le_bytes())?;
-        let mut buf = Vec::with_capacity(self.len() * 40);
+        let mut buf = Vec::with_capacity(self.len() * Self::RECORD);
         for arr in [&self.position, &self.normal, &self.power] {
             for v in arr.iter() {
                 for c in v.to_array() {
@@ -175,8 +160,10 @@ impl VplSet {
                 }
             }
         }
-        for r in &self.radius {
-            buf.extend_from_slice(&r.to_le_bytes());
+        for col in [&self.radius, &self.area] {
+            for r in col.iter() {
+                buf.extend_from_slice(&r.to_le_bytes());
+            }
         }
         w.write_all(&buf)
     }
@@ -186,6 +173,9 @@ impl VplSet {
     pub fn read_from(r: &mut impl Read) -> Result<VplSet> {
         let mut head = [0u8; 16];
         r.read_exact(&mut head).map_err(|e| Error::new(format!("VPL file: cannot read header: {e}")))?;
+        if &head[..8] == Self::MAGIC_V1 {
+            return Err(Error::new("VPL file: format 1 (no VPL areas) is no longer read; generate the VPLs again"));
+        }
         if &head[..8] != Self::MAGIC {
             return Err(Error::new("VPL file: not a bicluster VPL file (bad magic)"));
         }
@@ -194,11 +184,12 @@ impl VplSet {
             return Err(Error::new(format!("VPL file: count {n} exceeds the limit {MAX_VPLS}")));
         }
         let n = n as usize;
+        let size = n * Self::RECORD;
         let mut body = Vec::new();
         // Read at most the expected size + 1 byte, so a lying header cannot make us allocate more.
-        r.take((n * 40 + 1) as u64).read_to_end(&mut body).map_err(|e| Error::new(format!("VPL file: {e}")))?;
-        if body.len() != n * 40 {
-            return Err(Error::new(format!("VPL file: expected {} bytes of data for {n} VPLs, found {}", n * 40, body.len())));
+        r.take((size + 1) as u64).read_to_end(&mut body).map_err(|e| Error::new(format!("VPL file: {e}")))?;
+        if body.len() != size {
+            return Err(Error::new(format!("VPL file: expected {size} bytes of data for {n} VPLs, found {}", body.len())));
         }
         let f = |i: usize| f32::from_le_bytes(body[i * 4..i * 4 + 4].try_into().unwrap());
         let v3 = |base: usize, i: usize| Vec3::new(f(base + 3 * i), f(base + 3 * i + 1), f(base + 3 * i + 2));
@@ -207,9 +198,10 @@ impl VplSet {
             normal: (0..n).map(|i| v3(3 * n, i)).collect(),
             power: (0..n).map(|i| v3(6 * n, i)).collect(),
             radius: (0..n).map(|i| f(9 * n + i)).collect(),
+            area: (0..n).map(|i| f(10 * n + i)).collect(),
         };
         let finite = s.position.iter().chain(&s.normal).chain(&s.power).all(|v| v.is_finite())
-            && s.radius.iter().all(|r| r.is_finite() && *r >= 0.0);
+            && s.radius.iter().chain(&s.area).all(|r| r.is_finite() && *r >= 0.0);
         if !finite {
             return Err(Error::new("VPL file: non-finite or negative values"));
         }
@@ -238,10 +230,10 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
         VplMode::Surface => surface::generate(scene, accel, lights, p),
         VplMode::LightTrace => lighttrace::generate(scene, accel, lights, p),
     };
-    let mut set = VplSet::from_vpls(vpls);
+    let mut set: VplSet = vpls.into_iter().collect();
     let seconds_generate = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    set.compute_radii(p.vsl_k, p.vsl_scale);
+    set.compute_radii(p.vsl_k, p.vsl_scale, p.mode == VplMode::LightTrace);
     let stats = VplStats {
         count: set.len() as u64,
         total_power: set.total_power(),
@@ -268,45 +260,9 @@ pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
         let mut r = rng::Rng::new(seed ^ 0x5eed_e417, i as u64);
         let (k, pmf, _) = dist.sample_discrete(r.f32());
         let le = lights.sample_le_from(area[k], pmf, r.v2(), r.v2())?;
-        Some(Vpl { p: le.ray.o, n: le.n, power: le.beta / count as f32 })
+        // Light k receives count * pmf samples over its emitting area (both sides if two-sided).
+        let a = lights.emitting_area(area[k]) / (count as f32 * pmf);
+        Some(Vpl { position: le.ray.o, normal: le.n, power: le.beta / count as f32, radius: 0.0, area: a })
     });
-    let mut s = VplSet::from_vpls(v);
-    s.radius.iter_mut().for_each(|r| *r = 0.0);
-    s
-}
-
-/// The diffuse albedo of material `m` at a surface point (constant Kd needs no texture code).
-pub fn albedo(scene: &Scene, m: u32, uv: Vec2, p: Vec3) -> Rgb {
-    let Some(mat) = scene.materials.get(m as usize) else { return Rgb::ZERO };
-    if mat.black {
-        return Rgb::ZERO;
-    }
-    let kd = match mat.kd {
-        TexRef::Constant(c) => c,
-        r @ TexRef::Id(_) => eval_rgb(&scene.spectrum_textures, &scene.float_textures, &r, &TexCoord { uv, p }),
-    };
-    kd.clamp(Rgb::ZERO, Rgb::ONE)
-}
-
-/// True if the material can never reflect (black), so no VPL can live on it.
-pub(crate) fn is_black(scene: &Scene, m: u32) -> bool {
-    match scene.materials.get(m as usize) {
-        None => true,
-        Some(mat) => mat.black || matches!(mat.kd, TexRef::Constant(c) if c.max_element() <= 0.0),
-    }
-}
-
-/// Point, uv and shading normal (on the side of `ng`) of barycentrics (b0, b1).
-pub(crate) fn triangle_point(t: &TriangleData, b0: f32, b1: f32) -> (Vec3, Vec2, Vec3) {
-    let b2 = 1.0 - b0 - b1;
-    let p = t.p[0] * b0 + t.p[1] * b1 + t.p[2] * b2;
-    let uv = t.uv[0] * b0 + t.uv[1] * b1 + t.uv[2] * b2;
-    let ns = match t.n {
-        Some(n) => {
-            let s = (n[0] * b0 + n[1] * b1 + n[2] * b2).normalize_or(t.ng);
-            if s.dot(t.ng) < 0.0 { -s } else { s }
-        }
-        None => t.ng,
-    };
-    (p, uv, ns)
+    v.into_iter().collect()
 }

@@ -6,9 +6,11 @@
 //! exact reflected flux). A surface lit from both sides gives up to two VPLs, one per side.
 
 use super::rng::{par_chunks_ordered_multi, Rng};
-use super::{albedo, is_black, triangle_point, Vpl, VplParams};
+use super::{Vpl, VplParams};
+use crate::lights::barycentrics;
+use crate::scene::materials::{albedo, never_reflects};
 use crate::accel::Accel;
-use crate::geometry::{offset_ray_origin, Ray, Rgb};
+use crate::geometry::Rgb;
 use crate::lights::SceneLights;
 use crate::sampling::Distribution1D;
 use crate::sampling::warp::uniform_triangle;
@@ -17,7 +19,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams) -> (Vec<Vpl>, u64) {
     let n = p.count;
-    let prims: Vec<u32> = (0..accel.triangle_count() as u32).filter(|&i| !is_black(scene, accel.triangle(i).material)).collect();
+    let prims: Vec<u32> = (0..accel.triangle_count() as u32).filter(|&i| !never_reflects(scene, accel.triangle(i).material)).collect();
     let areas: Vec<f32> = prims.iter().map(|&i| accel.triangle(i).area).collect();
     let a_total: f64 = areas.iter().map(|&a| a as f64).sum();
     if n == 0 || prims.is_empty() || lights.is_empty() || !(a_total > 0.0) {
@@ -33,9 +35,9 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
         let u = ((i as f64 + r.f32() as f64) / n as f64) as f32;
         let (k, _, _) = dist.sample_discrete(u);
         let t = accel.triangle(prims[k]);
-        let b = uniform_triangle(r.v2());
-        let (x, uv, ns) = triangle_point(&t, b.x, b.y);
-        let rho = albedo(scene, t.material, uv, x);
+        let b = barycentrics(uniform_triangle(r.v2()));
+        let (x, ns) = (t.point(b), t.shading_normal(b));
+        let rho = albedo(scene, t.material, t.uv_at(b), x);
         let mut e = [Rgb::ZERO; 2]; // front (ng side), back
         let mut nrays = 0;
         for _ in 0..m {
@@ -52,10 +54,8 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
             if cos <= 0.0 {
                 continue;
             }
-            let o = offset_ray_origin(x, t.ng, s.wi);
-            let tmax = if s.dist.is_finite() { s.dist * (1.0 - 1e-4) } else { f32::INFINITY };
             nrays += 1;
-            if accel.occluded(&Ray::segment(o, s.wi, tmax)) {
+            if accel.occluded(&s.shadow_ray(x, t.ng)) {
                 continue;
             }
             e[side] += s.li * (cos / (s.pdf * pmf * m as f32));
@@ -64,7 +64,7 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
         for (side, e) in e.iter().enumerate() {
             let phi = rho * *e * share;
             if phi.max_element() > 0.0 && phi.is_finite() {
-                out.push(Vpl { p: x, n: if side == 0 { ns } else { -ns }, power: phi });
+                out.push(Vpl { position: x, normal: if side == 0 { ns } else { -ns }, power: phi, radius: 0.0, area: share });
             }
         }
     });

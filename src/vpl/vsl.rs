@@ -13,7 +13,7 @@
 //!   the point G; for d ≤ r it is bounded by cos⁺θy / r². The emitter cosine is evaluated at
 //!   the sphere's centre (it varies slowly compared to 1/d², and keeps VPLs one-sided).
 
-use crate::geometry::{offset_ray_origin, Ray, Rgb, Vec3};
+use crate::geometry::{Rgb, Vec3};
 use std::f32::consts::PI;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -83,16 +83,6 @@ pub fn geometry(mode: VplEval, x: Vec3, nx: Vec3, y: Vec3, ny: Vec3, r: f32) -> 
 #[inline]
 pub fn radiance(rho_x: Rgb, power: Rgb, g: f32) -> Rgb {
     rho_x * power * (g * (1.0 / (PI * PI)))
-}
-
-/// The shadow segment from a receiver (geometric normal `ngx`) to a VPL at y (normal ny),
-/// offset at both ends so that neither surface occludes it.
-#[inline]
-pub fn shadow_ray(x: Vec3, ngx: Vec3, y: Vec3, ny: Vec3) -> Ray {
-    let d = y - x;
-    let o = offset_ray_origin(x, ngx, d);
-    let t = offset_ray_origin(y, ny, -d);
-    Ray::segment(o, t - o, 1.0 - 1e-4)
 }
 
 #[cfg(test)]

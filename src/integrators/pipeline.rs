@@ -1,0 +1,377 @@
+//! The VPL pipeline shared by `vpl`, `pbgi` and `bidir`, so that they differ only in their
+//! gather step:
+//!
+//! ```text
+//! prepare:  SceneLights → VPLs (+ emitter VPLs with direct=vpl) → camera hits (shading points)
+//! gather:   the integrator's own (exact sum, light cut, bidirectional cut) → radiance per point
+//! finish:   + sampled direct light → errorpoints (vs the exact sum) → splat into the film
+//! ```
+//!
+//! `compare` calls [`prepare`] once and hands the same [`VplInputs`] to every contender.
+//!
+//! | parameter | type | default | meaning |
+//! |---|---|---|---|
+//! | nvpls | integer | 100000 | surface mode: surface samples (VPLs); lighttrace: light paths |
+//! | mode | string | surface | `surface` (the paper's: surfaces sampled by area, direct irradiance at each) or `lighttrace` (Keller's particles) |
+//! | maxdepth | integer | 1 | lighttrace: deepest bounce that deposits VPLs (1 = one indirect bounce) |
+//! | lightsamples | integer | 1 | surface mode: light samples (shadow rays) per VPL |
+//! | vslk | integer | 8 | k of the k-nearest-VPL distance that sets each VSL radius |
+//! | vslradius | float | 1 | VSL radius scale (× k-NN distance); 0 = point lights |
+//! | clamp | float | 0 | pbrt-v2 igi's `glimit` on G = cos cos / d² (point lights); 0 = off (use VSLs) |
+//! | direct | string | sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become VPLs too; other lights stay sampled), `none` (indirect only) |
+//! | directsamples | integer | 1 | light samples per shading point for `direct=sampled` |
+//! | directvpls | integer | nvpls | emitter VPLs for `direct=vpl` |
+//! | seed | integer | 0 | VPL seed, mixed with the sampler seed (`--seed`) |
+//! | lightsamplestrategy | string | power | light choice: uniform, power (spatial = power) |
+//! | errorpoints | integer | 0 | shading points at which the gathered term is compared with the exact VPL sum (0 = off) |
+//!
+//! Emission seen directly by the camera is always added; `direct` only chooses how light
+//! reaches the shading points on its first bounce.
+
+use super::{Params, ParamDoc, RenderContext};
+use crate::accel::Accel;
+use crate::diag::{Diagnostics, Result};
+use crate::film::Film;
+use crate::geometry::Rgb;
+use crate::lights::{luminance, LightStrategy, SceneLights};
+use crate::scene::ParamSet;
+use crate::shading_points::{CameraHits, ShadingPoints};
+use crate::stats::{ErrorVsExact, Progress, RenderStats, StageTimer};
+use crate::vpl::rng::Rng;
+use crate::vpl::vsl::VplEval;
+use crate::vpl::{VplMode, VplParams, VplSet};
+use rayon::prelude::*;
+
+pub static PARAMS: &[ParamDoc] = &[
+    ParamDoc { name: "nvpls", ty: "integer", default: "100000", doc: "surface mode: surface samples (VPLs); lighttrace: light paths" },
+    ParamDoc { name: "mode", ty: "string", default: "surface", doc: "surface (sample surfaces by area) or lighttrace (particles from the lights)" },
+    ParamDoc { name: "maxdepth", ty: "integer", default: "1", doc: "lighttrace: deepest bounce depositing VPLs (1 = one indirect bounce; at most 64)" },
+    ParamDoc { name: "lightsamples", ty: "integer", default: "1", doc: "surface mode: light samples (shadow rays) per VPL (at most 1024)" },
+    ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
+    ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
+    ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
+    ParamDoc { name: "direct", ty: "string", default: "sampled", doc: "sampled (light sampling), vpl (area lights as VPLs), none (indirect only)" },
+    ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for direct=sampled (at most 4096)" },
+    ParamDoc { name: "directvpls", ty: "integer", default: "nvpls", doc: "emitter VPLs for direct=vpl" },
+    ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
+    ParamDoc { name: "lightsamplestrategy", ty: "string", default: "power", doc: "light choice: uniform, power (spatial = power)" },
+    ParamDoc { name: "errorpoints", ty: "integer", default: "0", doc: "shading points where the result is compared with the exact VPL sum (0 = off)" },
+];
+
+crate::stat!(pub VPLS = "vpl/vpls", Count, "VPLs in the set (indirect and emitter)");
+crate::stat!(pub VPLS_INDIRECT = "vpl/indirect", Count, "indirect VPLs");
+crate::stat!(pub VPLS_EMITTER = "vpl/emitter", Count, "emitter VPLs (direct=vpl)");
+crate::stat!(pub VPL_POWER = "vpl/total power", Watts, "luminance of the VPLs' total flux");
+crate::stat!(pub VPL_GENERATE_SECONDS = "vpl/generate seconds", Seconds, "VPL generation");
+crate::stat!(pub VPL_RADIUS_SECONDS = "vpl/radius seconds", Seconds, "VSL radii (k nearest neighbours)");
+crate::stat!(pub SHADING_POINTS = "shading points", Count, "diffuse camera hits");
+crate::stat!(pub ERROR_SECONDS = "errorpoints/seconds", Seconds, "the exact sum at the error points");
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direct {
+    Sampled,
+    Vpl,
+    None,
+}
+
+/// The pipeline's settings (public so tests and `compare` can build them directly).
+#[derive(Clone, Debug)]
+pub struct VplSettings {
+    pub vpl: VplParams,
+    pub eval: VplEval,
+    pub direct: Direct,
+    pub direct_samples: u32,
+    pub direct_vpls: usize,
+    pub strategy: LightStrategy,
+    pub error_points: usize,
+}
+
+impl VplSettings {
+    /// Reads [`PARAMS`] (errors name `integrator` and the parameter's location).
+    pub fn from_params(params: &ParamSet, integrator: &'static str, diags: &mut Diagnostics) -> Result<Self> {
+        let p = Params::new(params, integrator);
+        let max_vpls = crate::vpl::MAX_VPLS as i64;
+        let nvpls = p.int_in("nvpls", 100_000, 0, max_vpls)? as usize;
+        let mode = p.choice("mode", "surface", &[("surface", VplMode::Surface), ("lighttrace", VplMode::LightTrace)])?;
+        let max_depth = p.int_in("maxdepth", 1, 1, 64)? as u32;
+        let light_samples = p.int_in("lightsamples", 1, 1, 1024)? as u32;
+        let vsl_k = p.int_in("vslk", 8, 0, 256)? as usize;
+        let vsl_scale = p.float_in("vslradius", 1.0, 0.0, f32::MAX)?;
+        let glimit = p.float_in("clamp", 0.0, 0.0, f32::MAX)?;
+        let direct = p.choice("direct", "sampled", &[("sampled", Direct::Sampled), ("vpl", Direct::Vpl), ("none", Direct::None)])?;
+        let direct_samples = p.int_in("directsamples", 1, 1, 4096)? as u32;
+        let direct_vpls = p.int_in("directvpls", nvpls as i64, 0, max_vpls)? as usize;
+        let seed = p.int_in("seed", 0, i32::MIN as i64, i32::MAX as i64)? as u64;
+        let strategy = p.light_strategy("power", diags)?;
+        let error_points = p.int_in("errorpoints", 0, 0, 1 << 24)? as usize;
+        let eval = if glimit > 0.0 {
+            VplEval::Clamped { glimit }
+        } else if vsl_scale > 0.0 && vsl_k > 0 {
+            VplEval::Vsl
+        } else {
+            VplEval::Point
+        };
+        Ok(VplSettings {
+            vpl: VplParams { mode, count: nvpls, max_depth, light_samples, seed, vsl_k, vsl_scale },
+            eval,
+            direct,
+            direct_samples,
+            direct_vpls,
+            strategy,
+            error_points,
+        })
+    }
+}
+
+/// What every gather sees, generated once per frame.
+pub struct VplInputs<'a> {
+    pub lights: SceneLights<'a>,
+    pub vpls: VplSet,
+    pub hits: CameraHits,
+    /// The VPL seed mixed with the sampler seed: the root of the gathers' random streams.
+    pub seed: u64,
+    /// How many of `vpls` (the last ones) stand for emitters (`direct=vpl`).
+    pub emitter_vpls: usize,
+}
+
+/// What a gather step may use.
+pub struct GatherContext<'a> {
+    pub accel: &'a dyn Accel,
+    pub vpls: &'a VplSet,
+    pub points: &'a ShadingPoints,
+    pub eval: VplEval,
+    pub seed: u64,
+    pub threads: usize,
+    pub progress: &'a Progress,
+}
+
+/// An integrator's part of the pipeline: the light the VPL set reflects at every shading
+/// point toward the camera (one entry per point, in point order). Stages and statistics of
+/// its own go into `stats`; shadow rays into `stats.rays.shadow`.
+pub trait Gather: Sync {
+    fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>>;
+}
+
+/// The VPLs and the shading points of a frame, timed as stages "preprocess", "vpls" and
+/// "shading points".
+pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats: &mut RenderStats) -> Result<VplInputs<'a>> {
+    let t = StageTimer::start("preprocess");
+    let lights = SceneLights::new(ctx.scene, ctx.accel, s.strategy);
+    stats.stages.push(t.finish());
+
+    let t = StageTimer::start("vpls");
+    let mut vp = s.vpl.clone();
+    vp.seed = crate::sampling::rng::hash_words(&[ctx.sampler.seed, s.vpl.seed]);
+    let (mut vpls, vstats) = crate::vpl::generate(ctx.scene, ctx.accel, &lights, &vp)?;
+    stats.rays.shadow += vstats.shadow_rays;
+    let mut emitter_vpls = 0;
+    if s.direct == Direct::Vpl {
+        let mut e = crate::vpl::emitter_vpls(&lights, s.direct_vpls, vp.seed ^ 0xd1ec7);
+        e.compute_radii(vp.vsl_k, vp.vsl_scale, false);
+        emitter_vpls = e.len();
+        vpls.extend(&e);
+    }
+    stats.stages.push(t.finish());
+    let c = &mut stats.counters;
+    c.set(&VPLS, vpls.len() as f64);
+    c.set(&VPLS_INDIRECT, vstats.count as f64);
+    c.set(&VPLS_EMITTER, emitter_vpls as f64);
+    let tp = vpls.total_power();
+    c.set(&VPL_POWER, luminance(Rgb::new(tp[0] as f32, tp[1] as f32, tp[2] as f32)) as f64);
+    c.set(&VPL_GENERATE_SECONDS, vstats.seconds_generate);
+    c.set(&VPL_RADIUS_SECONDS, vstats.seconds_radius);
+
+    let t = StageTimer::start("shading points");
+    let (hits, camera_rays) = CameraHits::generate(ctx.scene, ctx.accel, &lights, ctx.camera, film, &ctx.sampler);
+    stats.rays.camera += camera_rays;
+    stats.camera_samples += hits.camera_samples;
+    stats.counters.set(&SHADING_POINTS, hits.points.len() as f64);
+    stats.stages.push(t.finish());
+    Ok(VplInputs { lights, vpls, hits, seed: vp.seed, emitter_vpls })
+}
+
+/// Runs `gather` on prepared inputs (stage "shade").
+pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
+    let t = StageTimer::start("shade");
+    let gc = GatherContext {
+        accel: ctx.accel,
+        vpls: &inputs.vpls,
+        points: &inputs.hits.points,
+        eval: s.eval,
+        seed: inputs.seed,
+        threads: ctx.threads,
+        progress: ctx.progress,
+    };
+    let l = g.gather(&gc, stats)?;
+    assert_eq!(l.len(), inputs.hits.points.len(), "a gather returns one radiance per shading point");
+    stats.stages.push(t.finish());
+    Ok(l)
+}
+
+/// Measures `errorpoints`, adds the sampled direct term and splats every camera sample.
+pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, film: &mut Film, stats: &mut RenderStats) {
+    if s.error_points > 0 {
+        let t = std::time::Instant::now();
+        let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
+        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, s.eval, &l, s.error_points, term);
+        stats.error_vs_exact = Some(e);
+        stats.counters.set(&ERROR_SECONDS, t.elapsed().as_secs_f64());
+        // Rays of the measurement are not the integrator's: they are not added to stats.rays.
+        let _ = rays;
+    }
+    let t = StageTimer::start("direct");
+    if s.direct != Direct::None {
+        // Lights that VPLs cannot stand for stay sampled under direct=vpl.
+        let only_non_area = s.direct == Direct::Vpl;
+        let (d, rays) = direct_sampled(ctx, &inputs.lights, &inputs.hits.points, s.direct_samples, inputs.seed, only_non_area);
+        stats.rays.shadow += rays;
+        for (a, b) in l.iter_mut().zip(d) {
+            *a += b;
+        }
+    }
+    stats.stages.push(t.finish());
+    ctx.progress.inc(inputs.hits.camera_samples);
+    inputs.hits.splat(film, &l);
+}
+
+/// The whole pipeline with one gather.
+pub fn render(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, film: &mut Film, stats: &mut RenderStats) -> Result<()> {
+    let inputs = prepare(ctx, s, film, stats)?;
+    let l = gather(ctx, s, &inputs, g, stats)?;
+    finish(ctx, s, &inputs, l, film, stats);
+    Ok(())
+}
+
+/// The shading points at which `errorpoints` measures: `k` of `n`, one drawn in each of `k`
+/// equal strata of the point order (raster order, so they spread over the image), with a
+/// fixed seed so that every integrator is measured at the same points. Distinct and sorted.
+pub fn error_point_indices(n: usize, k: usize) -> Vec<u32> {
+    if k >= n {
+        return (0..n as u32).collect();
+    }
+    let mut r = Rng::new(0xe770_5eed, 0);
+    (0..k).map(|j| (((j as f64 + r.f32() as f64) * n as f64 / k as f64) as usize).min(n - 1) as u32).collect()
+}
+
+/// Compares `approx` (the gathered radiance of every point) with the exact VPL sum at
+/// `k` points. Per-point relative error of the luminance; a point darker than 1% of the
+/// mean exact luminance is measured against that 1% (its error is invisible otherwise and
+/// would dominate the statistics). Returns the figures and the shadow rays traced.
+pub fn error_vs_exact(
+    accel: &dyn Accel,
+    pts: &ShadingPoints,
+    vpls: &VplSet,
+    eval: VplEval,
+    approx: &[Rgb],
+    k: usize,
+    term: &'static str,
+) -> (ErrorVsExact, u64) {
+    let idx = error_point_indices(pts.len(), k);
+    let exact: Vec<(f64, u64)> = idx
+        .par_iter()
+        .map(|&i| {
+            let (l, rays) = crate::vpl::brute::shade_point(accel, pts, i as usize, vpls, eval);
+            (luminance(l) as f64, rays)
+        })
+        .collect();
+    let rays = exact.iter().map(|e| e.1).sum();
+    let ex: Vec<f64> = exact.iter().map(|e| e.0).collect();
+    let ap: Vec<f64> = idx.iter().map(|&i| luminance(approx[i as usize]) as f64).collect();
+    (relative_errors(&ap, &ex, term), rays)
+}
+
+/// The error figures of `approx` against `exact` (luminances), as [`error_vs_exact`] defines them.
+pub fn relative_errors(approx: &[f64], exact: &[f64], term: &'static str) -> ErrorVsExact {
+    let n = exact.len();
+    if n == 0 {
+        return ErrorVsExact { term, ..Default::default() };
+    }
+    let (sa, se): (f64, f64) = (approx.iter().sum(), exact.iter().sum());
+    let floor = (0.01 * se / n as f64).max(f64::MIN_POSITIVE);
+    let mut sq = 0.0;
+    let mut max: f64 = 0.0;
+    for (a, e) in approx.iter().zip(exact) {
+        let r = (a - e) / e.max(floor);
+        sq += r * r;
+        max = max.max(r.abs());
+    }
+    let mean_rel = if se > 0.0 { (sa - se) / se } else if sa > 0.0 { f64::INFINITY } else { 0.0 };
+    ErrorVsExact { points: n as u64, rel_rmse: (sq / n as f64).sqrt(), mean_rel, max_rel: max, term }
+}
+
+/// Direct light at every shading point by light sampling: `n` samples, each a light chosen
+/// by the light strategy and one shadow ray (unbiased for Lambertian receivers). With
+/// `only_non_area`, samples that choose an area light contribute nothing (those lights are
+/// VPLs then).
+pub fn direct_sampled(
+    ctx: &RenderContext,
+    lights: &SceneLights,
+    pts: &ShadingPoints,
+    n: u32,
+    seed: u64,
+    only_non_area: bool,
+) -> (Vec<Rgb>, u64) {
+    let res: Vec<(Rgb, u64)> = (0..pts.len())
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|i| {
+            let mut r = Rng::new(seed ^ 0xd12e_c7, i as u64);
+            let (x, ns, ng, rho) = (pts.position[i], pts.normal[i], pts.ng[i], pts.albedo[i]);
+            let mut sum = Rgb::ZERO;
+            let mut rays = 0;
+            for _ in 0..n {
+                let (uc, ul) = (r.f32(), r.v2());
+                let Some((light, pmf)) = lights.choose(uc) else { break };
+                if only_non_area && lights.is_area(light) {
+                    continue;
+                }
+                let Some(ls) = lights.sample_li(light, x, ul) else { continue };
+                let cos = ls.wi.dot(ns);
+                if cos <= 0.0 || ls.wi.dot(ng) <= 0.0 {
+                    continue;
+                }
+                rays += 1;
+                if ctx.accel.occluded(&ls.shadow_ray(x, ng)) {
+                    continue;
+                }
+                sum += ls.li * (cos / (ls.pdf * pmf));
+            }
+            (rho * sum * (1.0 / (std::f32::consts::PI * n as f32)), rays)
+        })
+        .collect();
+    let rays = res.iter().map(|r| r.1).sum();
+    (res.into_iter().map(|r| r.0).collect(), rays)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_points_are_distinct_spread_and_fixed() {
+        let a = error_point_indices(1000, 100);
+        assert_eq!(a, error_point_indices(1000, 100));
+        assert_eq!(a.len(), 100);
+        assert!(a.windows(2).all(|w| w[0] < w[1]));
+        for (j, &i) in a.iter().enumerate() {
+            assert!((i as usize) / 10 == j, "one point per stratum");
+        }
+        assert_eq!(error_point_indices(5, 10), vec![0, 1, 2, 3, 4]);
+        assert!(error_point_indices(0, 10).is_empty());
+    }
+
+    #[test]
+    fn relative_error_figures() {
+        let e = relative_errors(&[1.1, 0.9, 2.0], &[1.0, 1.0, 2.0], "indirect");
+        assert_eq!(e.points, 3);
+        assert!((e.mean_rel - 0.0).abs() < 1e-12);
+        assert!((e.max_rel - 0.1).abs() < 1e-9);
+        assert!((e.rel_rmse - (0.02f64 / 3.0).sqrt()).abs() < 1e-9);
+        // Identical: all zero. A dark exact point is measured against 1% of the mean.
+        let z = relative_errors(&[0.5, 0.0], &[0.5, 0.0], "indirect");
+        assert_eq!((z.rel_rmse, z.mean_rel, z.max_rel), (0.0, 0.0, 0.0));
+        let d = relative_errors(&[1.0, 0.0025], &[1.0, 0.0], "indirect");
+        assert!((d.max_rel - 0.5).abs() < 1e-9, "{d:?}");
+        assert!(relative_errors(&[], &[], "indirect").points == 0);
+    }
+}
