@@ -17,3 +17,6 @@ pub mod vpl;
 pub mod shading_points;
 pub mod stats;
 pub mod cli;
+/// Where tests and benchmarks find the scene pack and reference images (not the renderer).
+#[doc(hidden)]
+pub mod testdata;

@@ -603,10 +603,11 @@ mod tests {
 
     #[test]
     fn fast_binary_equals_ply_rs_on_scene_files() {
+        let Some(scenes) = crate::testdata::scenes() else { return };
         let mut n = 0;
         for dir in ["conference/geometry", "sanmiguel/geometry/ply"] {
-            let base = format!("{}/../shared/scenes/{}", env!("CARGO_MANIFEST_DIR"), dir);
-            for e in std::fs::read_dir(&base).unwrap() {
+            let base = scenes.join(dir);
+            for e in std::fs::read_dir(&base).unwrap_or_else(|e| panic!("{}: {}", base.display(), e)) {
                 let p = e.unwrap().path();
                 if p.extension().is_some_and(|x| x == "ply") {
                     same(&std::fs::read(&p).unwrap(), &p.display().to_string());
