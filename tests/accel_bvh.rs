@@ -8,10 +8,10 @@ use bicluster::scene::shapes::{load_ply_mesh, scene_from_meshes};
 use bicluster::scene::{Mesh, Scene};
 use rand::{Rng, SeedableRng};
 
-const BUNNY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/bunny/geometry/bunny.ply");
-
-fn bunny_scene(scale: f32) -> Scene {
-    let mut m = load_ply_mesh(std::path::Path::new(BUNNY)).expect("bunny loads").mesh;
+/// The shared bunny scaled by `scale` on a floor, or `None` (a skip) without the scene pack.
+fn bunny_scene(scale: f32) -> Option<Scene> {
+    let bunny = bicluster::testdata::scene("bunny/geometry/bunny.ply")?;
+    let mut m = load_ply_mesh(&bunny).expect("bunny loads").mesh;
     for p in &mut m.p {
         *p *= scale;
     }
@@ -27,7 +27,7 @@ fn bunny_scene(scale: f32) -> Scene {
         material: 1,
         ..Default::default()
     };
-    scene_from_meshes(vec![m, floor])
+    Some(scene_from_meshes(vec![m, floor]))
 }
 
 /// Brute-force closest hit in f64 (Möller-Trumbore), independent of the accelerator's
@@ -102,7 +102,7 @@ fn check_against_brute(scene: &Scene, accel: &CwBvhAccel, rays: &[Ray]) {
 
 #[test]
 fn closest_hit_matches_brute_force_on_bunny() {
-    let scene = bunny_scene(1.0);
+    let Some(scene) = bunny_scene(1.0) else { return };
     for q in [BuildQuality::Binned, BuildQuality::Fast, BuildQuality::Medium] {
         let accel = CwBvhAccel::build_with(&scene, q);
         assert_eq!(accel.triangle_count(), scene.meshes.iter().map(|m| m.indices.len()).sum::<usize>());
@@ -113,7 +113,7 @@ fn closest_hit_matches_brute_force_on_bunny() {
 #[test]
 fn extreme_scales_match_brute_force() {
     for scale in [1e-6f32, 1e6] {
-        let scene = bunny_scene(scale);
+        let Some(scene) = bunny_scene(scale) else { return };
         for q in [BuildQuality::Binned, BuildQuality::Medium] {
             let accel = CwBvhAccel::build_with(&scene, q);
             check_against_brute(&scene, &accel, &random_rays(&scene, 800, 11));
@@ -125,7 +125,7 @@ fn extreme_scales_match_brute_force() {
 /// the near end of the interval matters here.
 #[test]
 fn surface_rays_and_interval_edges() {
-    let scene = bunny_scene(1.0);
+    let Some(scene) = bunny_scene(1.0) else { return };
     let accel = CwBvhAccel::build(&scene);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
     let mut checked = 0;
@@ -159,7 +159,9 @@ fn surface_rays_and_interval_edges() {
 
 #[test]
 fn degenerate_rays_miss() {
-    let scene = bunny_scene(1.0);
+    let empty = CwBvhAccel::build(&scene_from_meshes(Vec::new()));
+    assert!(empty.intersect(&Ray::new(Vec3::ZERO, Vec3::X)).is_none());
+    let Some(scene) = bunny_scene(1.0) else { return };
     let accel = CwBvhAccel::build(&scene);
     let c = scene.bounds.center();
     for r in [
@@ -172,8 +174,6 @@ fn degenerate_rays_miss() {
         assert!(accel.intersect(&r).is_none());
         assert!(!accel.occluded(&r));
     }
-    let empty = CwBvhAccel::build(&scene_from_meshes(Vec::new()));
-    assert!(empty.intersect(&Ray::new(Vec3::ZERO, Vec3::X)).is_none());
 }
 
 /// Axis-aligned rays (direction components exactly zero, both signs) through a box of

@@ -14,8 +14,9 @@ fn corpus_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/parse")
 }
 
-fn shared_scenes() -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes")).to_path_buf()
+/// The scene pack, or `None` (a skip) without it.
+fn shared_scenes() -> Option<PathBuf> {
+    bicluster::testdata::scenes()
 }
 
 /// Options from a leading `# options:` comment line.
@@ -214,18 +215,21 @@ fn errors_show_an_excerpt_with_a_caret() {
     }
 }
 
-/// The main scenes listed in scenes.tsv.
-fn main_scenes() -> Vec<PathBuf> {
-    let tsv = std::fs::read_to_string(shared_scenes().join("scenes.tsv")).expect("scenes.tsv");
-    tsv.lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| shared_scenes().join(l.split('\t').next().expect("tsv column")))
-        .collect()
+/// The main scenes listed in scenes.tsv, or `None` (a skip) without the scene pack.
+fn main_scenes() -> Option<Vec<PathBuf>> {
+    let dir = shared_scenes()?;
+    let tsv = std::fs::read_to_string(dir.join("scenes.tsv")).expect("scenes.tsv");
+    Some(
+        tsv.lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .map(|l| dir.join(l.split('\t').next().expect("tsv column")))
+            .collect(),
+    )
 }
 
 #[test]
 fn shared_scenes_parse_without_warnings() {
-    let scenes = main_scenes();
+    let Some(scenes) = main_scenes() else { return };
     assert_eq!(scenes.len(), 7, "scenes.tsv lists the seven main scenes");
     for scene in scenes {
         let mut diags = Diagnostics::new(true);
@@ -240,7 +244,7 @@ fn shared_scenes_parse_without_warnings() {
 /// geometry/ply/... which, like pbrt-v3, only resolve against the main file's directory.
 #[test]
 fn sanmiguel_include_resolution_matches_pbrt_v3() {
-    let main = shared_scenes().join("sanmiguel/sanmiguel-staged.pbrt");
+    let Some(main) = bicluster::testdata::scene("sanmiguel/sanmiguel-staged.pbrt") else { return };
     let main_dir = main.parent().unwrap();
     let mut diags = Diagnostics::new(true);
     let ds = parse_file(&main, &ParseOptions::default(), &mut diags).unwrap_or_else(|e| panic!("{}", e));
@@ -287,7 +291,7 @@ fn sanmiguel_include_resolution_matches_pbrt_v3() {
 #[test]
 fn gzipped_scene_parses_like_the_original() {
     use std::io::Write;
-    let src = shared_scenes().join("conference");
+    let Some(src) = bicluster::testdata::scene("conference") else { return };
     let tmp = tempfile::tempdir().unwrap();
     let gz = |from: &Path, to: &Path| {
         let data = std::fs::read(from).unwrap();

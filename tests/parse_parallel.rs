@@ -96,8 +96,8 @@ fn warning_places(o: &Outcome) -> Vec<String> {
 
 #[test]
 fn san_miguel_parallel_equals_sequential() {
-    let main = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/sanmiguel/sanmiguel-staged.pbrt"));
-    let o = parse_all_ways(main, &ParseOptions::default(), false);
+    let Some(main) = bicluster::testdata::scene("sanmiguel/sanmiguel-staged.pbrt") else { return };
+    let o = parse_all_ways(&main, &ParseOptions::default(), false);
     let ds = o.result.as_ref().unwrap_or_else(|e| panic!("{}", e));
     // The six hojas files alone hold thousands of shapes: the comparison is not vacuous.
     assert!(ds.len() > 1000, "{} directives", ds.len());

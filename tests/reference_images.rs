@@ -1,4 +1,4 @@
-//! `path` against pbrt-v3's reference images (/work/shared/references/<scene>/d{1,2,5}.pfm,
+//! `path` against pbrt-v3's reference images (`<scene>/d{1,2,5}.pfm` in BICLUSTER_REFERENCES, see `bicluster::testdata`;
 //! 1024-4096 spp Sobol), rendering the exact files that made them (zz-ref-d{1,2,5}.pbrt) at
 //! their resolution with few samples.
 //!
@@ -22,12 +22,7 @@ use bicluster::cli::render::{render_scene, RenderArgs};
 use bicluster::diag::Diagnostics;
 use bicluster::film::Image;
 use bicluster::scene::{load_scene, LoadOptions};
-use std::path::PathBuf;
-
-
-fn shared(rel: &str) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/")).join(rel)
-}
+use bicluster::testdata;
 
 /// (scene, reference spp from references/README.md, our spp per seed). Our spp is chosen
 /// per scene so that the standard error of the image mean is at most 0.35% (measured: at 16
@@ -44,7 +39,7 @@ const SCENES: &[(&str, u32, u32)] = &[
 ];
 
 fn render(scene: &str, depth: u32, seed: u64, spp: u32) -> Image {
-    let path = shared(&format!("scenes/{}/zz-ref-d{}.pbrt", scene, depth));
+    let path = testdata::scene(&format!("{}/zz-ref-d{}.pbrt", scene, depth)).expect("scene pack checked in run");
     let mut s = load_scene(&path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{}: {}", path.display(), e));
     let accel = CwBvhAccel::build(&s);
     let args = RenderArgs { scene: path, spp: Some(spp), seed, quiet: true, nthreads: 2, ..Default::default() };
@@ -52,7 +47,8 @@ fn render(scene: &str, depth: u32, seed: u64, spp: u32) -> Image {
 }
 
 fn check(scene: &str, ref_spp: u32, spp: u32, depth: u32) -> Result<String, String> {
-    let r = Image::read(&shared(&format!("references/{}/d{}.pfm", scene, depth))).map_err(|e| e.to_string())?;
+    let r = testdata::reference(&format!("{}/d{}.pfm", scene, depth)).expect("references checked in run");
+    let r = Image::read(&r).map_err(|e| e.to_string())?;
     let a = render(scene, depth, 0, spp);
     let b = render(scene, depth, 1, spp);
     if (a.width, a.height) != (r.width, r.height) {
@@ -94,6 +90,9 @@ fn check(scene: &str, ref_spp: u32, spp: u32, depth: u32) -> Result<String, Stri
 }
 
 fn run(depth: u32) {
+    if testdata::scenes().is_none() || testdata::references().is_none() {
+        return;
+    }
     let mut failures = Vec::new();
     for &(scene, ref_spp, spp) in SCENES {
         match check(scene, ref_spp, spp, depth) {

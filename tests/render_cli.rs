@@ -7,17 +7,19 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bicluster"))
 }
 
-fn cornell() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/cornell-box/cornell-box.pbrt"))
+/// The shared Cornell box, or `None` (a skip) without the scene pack.
+fn cornell() -> Option<PathBuf> {
+    bicluster::testdata::scene("cornell-box/cornell-box.pbrt")
 }
 
 #[test]
 fn render_writes_exr_png_and_stats() {
+    let Some(cornell) = cornell() else { return };
     let dir = tempfile::tempdir().unwrap();
     let exr = dir.path().join("out.exr");
     let stats = dir.path().join("stats.json");
     let out = bin()
-        .args([cornell().to_str().unwrap(), "--quick", "--spp", "2", "--png", "--set", "maxdepth=2", "--seed", "7"])
+        .args([cornell.to_str().unwrap(), "--quick", "--spp", "2", "--png", "--set", "maxdepth=2", "--seed", "7"])
         .arg("--outfile")
         .arg(&exr)
         .arg("--stats")
@@ -30,7 +32,7 @@ fn render_writes_exr_png_and_stats() {
     assert!(err.contains("out.exr") && err.contains("out.png") && err.contains("stats.json"), "{}", err);
     let img = bicluster::film::Image::read(&exr).unwrap();
     // --quick quarters each axis of the scene's resolution.
-    let full = bicluster::scene::load_scene(&cornell(), &Default::default()).unwrap().film;
+    let full = bicluster::scene::load_scene(&cornell, &Default::default()).unwrap().film;
     assert_eq!((img.width as u32, img.height as u32), ((full.xres / 4).max(1), (full.yres / 4).max(1)));
     assert!(img.pixels.iter().all(|p| p.is_finite()) && img.mean()[0] > 0.0);
     let md = bicluster::film::image::read_exr_metadata(&exr).unwrap();
@@ -50,12 +52,13 @@ fn render_writes_exr_png_and_stats() {
 
 #[test]
 fn thread_count_does_not_change_bytes() {
+    let Some(cornell) = cornell() else { return };
     let dir = tempfile::tempdir().unwrap();
     let mut files = Vec::new();
     for t in ["1", "2"] {
         let f = dir.path().join(format!("t{}.pfm", t));
         let out = bin()
-            .args([cornell().to_str().unwrap(), "--resolution", "40x30", "--spp", "4", "--quiet", "--nthreads", t, "--cropwindow", "0.1", "0.9", "0.2", "1"])
+            .args([cornell.to_str().unwrap(), "--resolution", "40x30", "--spp", "4", "--quiet", "--nthreads", t, "--cropwindow", "0.1", "0.9", "0.2", "1"])
             .arg("--outfile")
             .arg(&f)
             .output()
@@ -71,9 +74,12 @@ fn thread_count_does_not_change_bytes() {
 #[test]
 fn bad_arguments_fail_with_messages() {
     let dir = tempfile::tempdir().unwrap();
+    let missing = bin().arg(dir.path().join("missing.pbrt")).output().unwrap();
+    assert_ne!(missing.status.code(), Some(0));
+    let Some(cornell) = cornell() else { return };
     let o = dir.path().join("x.exr");
     let run = |extra: &[&str]| {
-        let out = bin().arg(cornell()).args(extra).arg("--outfile").arg(&o).arg("--quiet").output().unwrap();
+        let out = bin().arg(&cornell).args(extra).arg("--outfile").arg(&o).arg("--quiet").output().unwrap();
         (out.status.code(), String::from_utf8_lossy(&out.stderr).to_string())
     };
     let (code, err) = run(&["--integrator", "nope"]);
@@ -87,8 +93,6 @@ fn bad_arguments_fail_with_messages() {
     let (code, _) = run(&["--spp", "0"]);
     assert_ne!(code, Some(0));
     assert!(!o.exists(), "no image may be written when the render fails");
-    let missing = bin().arg(dir.path().join("missing.pbrt")).output().unwrap();
-    assert_ne!(missing.status.code(), Some(0));
 }
 
 #[test]

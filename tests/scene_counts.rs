@@ -1,10 +1,7 @@
 //! `bicluster info --json` on every main scene of the shared pack: exit 0, no warnings, and
 //! pbrt-v3's "Triangles per triangle mesh" count from scenes.tsv (an exact integer: no tolerance).
 
-use std::path::Path;
 use std::process::Command;
-
-const SCENES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes");
 
 fn info(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_bicluster")).arg("info").args(args).output().unwrap();
@@ -13,12 +10,13 @@ fn info(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn mesh_triangles_match_pbrt_v3() {
-    let tsv = std::fs::read_to_string(Path::new(SCENES).join("scenes.tsv")).unwrap();
+    let Some(scenes) = bicluster::testdata::scenes() else { return };
+    let tsv = std::fs::read_to_string(scenes.join("scenes.tsv")).unwrap();
     let mut n = 0;
     for line in tsv.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()) {
         let (file, count) = line.split_once('\t').unwrap();
         let want: u64 = count.trim().parse().unwrap();
-        let path = Path::new(SCENES).join(file);
+        let path = scenes.join(file);
         let (code, stdout, stderr) = info(&["--json", path.to_str().unwrap()]);
         assert_eq!(code, 0, "{}: {}", file, stderr);
         let j: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{}: {}: {}", file, e, stdout));
@@ -50,11 +48,11 @@ fn mesh_triangles_match_pbrt_v3() {
     }
     assert_eq!(n, 7);
     // Per-scene figures that the README gives besides the mesh triangles.
-    let (_, out, _) = info(&["--json", &format!("{}/sanmiguel/sanmiguel-staged.pbrt", SCENES)]);
+    let (_, out, _) = info(&["--json", scenes.join("sanmiguel/sanmiguel-staged.pbrt").to_str().unwrap()]);
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["instances"].as_u64(), Some(55_263));
     assert_eq!(j["objects"].as_u64(), Some(6));
-    let (_, out, _) = info(&["--json", &format!("{}/sibenik/sibenik.pbrt", SCENES)]);
+    let (_, out, _) = info(&["--json", scenes.join("sibenik/sibenik.pbrt").to_str().unwrap()]);
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     // 1,041 emissive rose-window triangles + 2 sphere lights.
     assert_eq!(j["lights"].as_u64(), Some(1_043));

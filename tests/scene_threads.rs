@@ -22,12 +22,15 @@ fn mesh_bits(m: &Mesh) -> Vec<u32> {
     v
 }
 
-fn load_with(threads: usize, path: &str) -> Scene {
+fn load_with(threads: usize, path: &Path) -> Scene {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| load_scene(Path::new(path), &LoadOptions::default()).unwrap())
+    pool.install(|| load_scene(path, &LoadOptions::default()).unwrap())
 }
 
-fn same_at_any_thread_count(path: &str) {
+/// `rel` in the scene pack loads to the same scene at 1, 2 and 3 threads (skipped without the pack).
+fn same_at_any_thread_count(rel: &str) {
+    let Some(path) = bicluster::testdata::scene(rel) else { return };
+    let path = path.as_path();
     let one = load_with(1, path);
     for threads in [2, 3] {
         let s = load_with(threads, path);
@@ -45,12 +48,12 @@ fn same_at_any_thread_count(path: &str) {
 #[test]
 fn sanmiguel_instances_same_at_any_thread_count() {
     // 55,263 instances of 6 objects, expanded in parallel chunks.
-    same_at_any_thread_count(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/sanmiguel/sanmiguel-staged.pbrt"));
+    same_at_any_thread_count("sanmiguel/sanmiguel-staged.pbrt");
 }
 
 #[test]
 fn conference_same_at_any_thread_count() {
-    same_at_any_thread_count(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/conference/conference.pbrt"));
+    same_at_any_thread_count("conference/conference.pbrt");
 }
 
 /// Prints a digest of the whole scene (for comparing two builds by hand: `--ignored --nocapture`).
@@ -58,7 +61,7 @@ fn conference_same_at_any_thread_count() {
 #[ignore]
 fn print_scene_digest() {
     for p in ["sanmiguel/sanmiguel-staged.pbrt", "conference/conference.pbrt"] {
-        let path = format!("{}/../shared/scenes/{}", env!("CARGO_MANIFEST_DIR"), p);
+        let Some(path) = bicluster::testdata::scene(p) else { return };
         let s = load_with(2, &path);
         let mut h: u64 = 0xcbf29ce484222325;
         for m in s.meshes.iter() {

@@ -222,11 +222,11 @@ fn degenerate_faces_counted_not_kept() {
 
 #[test]
 fn real_scene_plys_load() {
-    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/conference/geometry");
+    let Some(base) = bicluster::testdata::scene("conference/geometry") else { return };
     let mut total = 0;
-    for e in std::fs::read_dir(base).unwrap() {
+    for e in std::fs::read_dir(&base).unwrap() {
         let p = e.unwrap().path();
-        let (r, d) = load(&[Path::new(base)], p.file_name().unwrap().to_str().unwrap());
+        let (r, d) = load(&[base.as_path()], p.file_name().unwrap().to_str().unwrap());
         let s = r.unwrap();
         assert!(d.warnings.is_empty());
         total += s.triangles_read;

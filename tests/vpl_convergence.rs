@@ -18,11 +18,8 @@ use bicluster::scene::{load_scene, LoadOptions, Scene};
 use bicluster::stats::{Progress, RenderStats};
 use bicluster::vpl::vsl::VplEval;
 use bicluster::vpl::{VplMode, VplParams};
-use std::path::Path;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/cornell-box/zz-ref-d2.pbrt");
-const REF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/references/cornell-box/d2.pfm");
-const REF_D1: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/references/cornell-box/d1.pfm");
+use bicluster::testdata;
 
 struct Setup {
     scene: Scene,
@@ -30,12 +27,15 @@ struct Setup {
     reference: Image,
 }
 
-fn setup() -> Setup {
-    let scene = load_scene(Path::new(SCENE), &LoadOptions::default()).expect("cornell box loads");
+/// The Cornell box and its d2 reference, or `None` (a skip) when the data is missing.
+fn setup() -> Option<Setup> {
+    let path = testdata::scene("cornell-box/zz-ref-d2.pbrt")?;
+    let reference = testdata::reference("cornell-box/d2.pfm")?;
+    let scene = load_scene(&path, &LoadOptions::default()).expect("cornell box loads");
     let accel = CwBvhAccel::build(&scene);
-    let reference = bicluster::film::image::read_pfm(Path::new(REF)).expect("reference reads");
+    let reference = bicluster::film::image::read_pfm(&reference).expect("reference reads");
     assert_eq!((reference.width, reference.height), (128, 128));
-    Setup { scene, accel, reference }
+    Some(Setup { scene, accel, reference })
 }
 
 fn integrator(nvpls: usize, eval: VplEval) -> VplIntegrator {
@@ -95,7 +95,7 @@ fn compare(img: &Image, s: &Setup, x0: usize, y0: usize) -> (f64, [f64; 3]) {
 
 #[test]
 fn error_falls_with_vpl_count_and_mean_matches_at_100k() {
-    let s = setup();
+    let Some(s) = setup() else { return };
     let (x0, y0) = (8, 8);
     let mut last = f64::INFINITY;
     for n in [1_000, 10_000, 100_000] {
@@ -136,8 +136,9 @@ fn ratios(img: &Image, indirect_ref: &Image, x0: usize, y0: usize) -> (f64, f64)
 
 #[test]
 fn vsls_remove_corner_spikes_and_clamping_loses_energy() {
-    let s = setup();
-    let d1 = bicluster::film::image::read_pfm(Path::new(REF_D1)).expect("d1 reads");
+    let Some(s) = setup() else { return };
+    let d1 = testdata::reference("cornell-box/d1.pfm").expect("d1.pfm beside d2.pfm");
+    let d1 = bicluster::film::image::read_pfm(&d1).expect("d1 reads");
     let mut indirect = s.reference.clone();
     for (p, q) in indirect.pixels.iter_mut().zip(&d1.pixels) {
         *p = (*p - *q).max(bicluster::geometry::Rgb::ZERO);
