@@ -13,13 +13,11 @@ use bicluster::scene::Scene;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
-use std::path::Path;
 
-const SCENES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes");
 const RAYS: usize = 1 << 20;
 
 fn load_dir(dir: &str) -> Scene {
-    let mut paths: Vec<_> = std::fs::read_dir(Path::new(SCENES).join(dir))
+    let mut paths: Vec<_> = std::fs::read_dir(bicluster::testdata::Pack::Scenes.dir().join(dir))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "ply"))

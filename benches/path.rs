@@ -10,10 +10,9 @@ use bicluster::cli::render::{render_scene, RenderArgs};
 use bicluster::diag::Diagnostics;
 use bicluster::scene::{load_scene, LoadOptions};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use std::path::PathBuf;
 
 fn bench(c: &mut Criterion) {
-    let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/cornell-box/zz-bench-path.pbrt"));
+    let path = bicluster::testdata::Pack::Scenes.dir().join("cornell-box/zz-bench-path.pbrt");
     let scene = load_scene(&path, &LoadOptions::default()).expect("scene");
     let accel = CwBvhAccel::build(&scene);
     let threads: usize = std::env::var("BICLUSTER_BENCH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);

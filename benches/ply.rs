@@ -3,11 +3,10 @@
 
 use bicluster::scene::shapes::load_ply_mesh;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use std::path::Path;
 
 fn bench(c: &mut Criterion) {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/conference/geometry"));
-    let files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let dir = bicluster::testdata::Pack::Scenes.dir().join("conference/geometry");
+    let files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     let bytes: u64 = files.iter().map(|f| f.metadata().unwrap().len()).sum();
     let mut g = c.benchmark_group("ply");
     g.sample_size(20);

@@ -16,8 +16,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 fn hojas_text() -> String {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/sanmiguel/geometry"));
-    let mut names: Vec<_> = std::fs::read_dir(dir)
+    let dir = bicluster::testdata::Pack::Scenes.dir().join("sanmiguel/geometry");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
         .expect("sanmiguel geometry dir")
         .map(|e| e.unwrap().path())
         .filter(|p| {
@@ -121,7 +121,7 @@ fn best_of_report() {
         parse_str(black_box(&text), "hojas.pbrt", Path::new("."), &ParseOptions::default(), &mut d).unwrap().len()
     });
     // Whole main scenes through parse_file (reading, Includes, locations), best of 3.
-    let scenes = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes"));
+    let scenes = bicluster::testdata::Pack::Scenes.dir();
     for main in ["sanmiguel/sanmiguel-staged.pbrt", "conference/conference.pbrt", "room/room-path.pbrt"] {
         let path = scenes.join(main);
         let mut n = 0;

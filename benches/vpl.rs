@@ -16,13 +16,11 @@ use bicluster::shading_points::ShadingPoints;
 use bicluster::vpl::vsl::VplEval;
 use bicluster::vpl::{generate, VplMode, VplParams};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use std::path::Path;
 use std::time::Instant;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/conference/conference.pbrt");
-
 fn bench(c: &mut Criterion) {
-    let mut scene = load_scene(Path::new(SCENE), &LoadOptions::default()).expect("conference loads");
+    let path = bicluster::testdata::Pack::Scenes.dir().join("conference/conference.pbrt");
+    let mut scene = load_scene(&path, &LoadOptions::default()).expect("conference loads");
     let accel = CwBvhAccel::build(&scene);
     let lights = SceneLights::new(&scene, &accel, LightStrategy::Power);
     let params = |count| VplParams { mode: VplMode::Surface, count, max_depth: 1, light_samples: 1, seed: 3, vsl_k: 8, vsl_scale: 1.0 };
