@@ -99,12 +99,33 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 pub struct Warning {
     pub loc: Option<FileLoc>,
     pub message: String,
+    /// What makes two warnings "of one kind", so that repeats are reported once (see
+    /// [`group_repeats`]). `None`: the message itself (the location is not part of it), so
+    /// that "named material \"a\" unknown" and "... \"b\" ..." stay apart. Call sites whose
+    /// message embeds figures that vary without changing what is wrong (counts of vertices,
+    /// file names) pass a key: [`Diagnostics::warn_kind`].
+    pub kind: Option<&'static str>,
 }
 
 impl Warning {
     pub fn new(loc: Option<FileLoc>, message: impl Into<String>) -> Self {
-        Warning { loc, message: message.into() }
+        Warning { loc, message: message.into(), kind: None }
     }
+
+    /// What repeats are grouped by: the explicit key, or else the message.
+    pub fn kind_key(&self) -> WarningKind<'_> {
+        match self.kind {
+            Some(k) => WarningKind::Key(k),
+            None => WarningKind::Message(&self.message),
+        }
+    }
+}
+
+/// See [`Warning::kind_key`]. A key never equals a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum WarningKind<'a> {
+    Key(&'static str),
+    Message(&'a str),
 }
 
 impl fmt::Display for Warning {
@@ -127,7 +148,7 @@ impl Diagnostics {
     pub fn new(strict: bool) -> Self {
         Diagnostics { strict, warnings: Vec::new() }
     }
-    /// Records a warning, or fails with it under `--strict`.
+    /// Records a warning, or fails with it under `--strict`. Its kind is its message.
     pub fn warn(&mut self, loc: Option<&FileLoc>, message: impl Into<String>) -> Result<()> {
         let message = message.into();
         if self.strict {
@@ -136,4 +157,70 @@ impl Diagnostics {
         self.warnings.push(Warning::new(loc.cloned(), message));
         Ok(())
     }
+
+    /// [`Diagnostics::warn`] with an explicit kind key: repeats with this key are reported
+    /// once, under the first one's message, whatever their own messages say.
+    pub fn warn_kind(&mut self, loc: Option<&FileLoc>, kind: &'static str, message: impl Into<String>) -> Result<()> {
+        self.warn(loc, message)?;
+        if let Some(w) = self.warnings.last_mut() {
+            w.kind = Some(kind);
+        }
+        Ok(())
+    }
+
+    /// The warnings with repeats of one kind merged: see [`group_repeats`].
+    pub fn grouped(&self) -> Vec<Repeated<'_>> {
+        group_repeats(&self.warnings)
+    }
+}
+
+/// A warning kind as reported: its first occurrence and how many there were in all.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Repeated<'a> {
+    pub first: &'a Warning,
+    /// Occurrences of this kind, the first included (at least 1).
+    pub count: usize,
+}
+
+impl fmt::Display for Repeated<'_> {
+    /// The first warning, and `(and 9,999 more like it)` after it when there were repeats.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.first)?;
+        if self.count > 1 {
+            write!(f, " (and {} more like it)", thousands(self.count - 1))?;
+        }
+        Ok(())
+    }
+}
+
+/// Every warning kind once (see [`Warning::kind_key`]), in the order of its first
+/// occurrence, with its count. Warnings are collected in document order (the parser and
+/// the builder merge their parallel parts in that order), so the first location of a kind
+/// is its first in the document and the result does not depend on the thread count.
+pub fn group_repeats(warnings: &[Warning]) -> Vec<Repeated<'_>> {
+    let mut out: Vec<Repeated> = Vec::new();
+    let mut index: std::collections::HashMap<WarningKind, usize> = std::collections::HashMap::new();
+    for w in warnings {
+        match index.entry(w.kind_key()) {
+            std::collections::hash_map::Entry::Occupied(e) => out[*e.get()].count += 1,
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(out.len());
+                out.push(Repeated { first: w, count: 1 });
+            }
+        }
+    }
+    out
+}
+
+/// `n` with a comma between groups of three digits (9,999).
+fn thousands(n: usize) -> String {
+    let digits = n.to_string();
+    let mut s = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            s.push(',');
+        }
+        s.push(c);
+    }
+    s
 }

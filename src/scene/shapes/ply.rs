@@ -26,8 +26,9 @@ pub(super) fn create(params: &ParamSet, ctx: &ShapeContext, diags: &mut Diagnost
     })?;
     let data = read_ply(&path).map_err(|m| Error::at(&ctx.loc, format!("plymesh: PLY file \"{}\": {}", path.display(), m)))?;
     if data.skipped_faces > 0 {
-        diags.warn(
+        diags.warn_kind(
             Some(&ctx.loc),
+            "plymesh: polygons skipped",
             format!(
                 "plymesh: PLY file \"{}\": {} faces with other than 3 or 4 vertices skipped",
                 path.display(),

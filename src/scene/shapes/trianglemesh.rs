@@ -23,21 +23,27 @@ pub(super) fn create(params: &ParamSet, ctx: &ShapeContext, diags: &mut Diagnost
     }
     if let Some(u) = &uv {
         if u.len() < p.len() {
-            diags.warn(
+            diags.warn_kind(
                 Some(&ctx.loc),
+                "trianglemesh: too few uv",
                 format!("trianglemesh: {} \"uv\"s for {} vertices: discarding them", u.len(), p.len()),
             )?;
             uv = None;
         } else if u.len() > p.len() {
-            diags.warn(Some(&ctx.loc), format!("trianglemesh: {} \"uv\"s for {} vertices: extra ones unused", u.len(), p.len()))?;
+            diags.warn_kind(
+                Some(&ctx.loc),
+                "trianglemesh: too many uv",
+                format!("trianglemesh: {} \"uv\"s for {} vertices: extra ones unused", u.len(), p.len()),
+            )?;
             uv.as_mut().unwrap().truncate(p.len());
         }
     }
     let mut n = params.normals("N")?;
     if let Some(nv) = &n {
         if nv.len() != p.len() {
-            diags.warn(
+            diags.warn_kind(
                 Some(&ctx.loc),
+                "trianglemesh: N count",
                 format!("trianglemesh: {} \"N\"s for {} vertices: discarding them", nv.len(), p.len()),
             )?;
             n = None;
