@@ -33,7 +33,11 @@ struct InfoJson<'a> {
     /// The BVH builder used (`auto` resolved): "binned", "paired", "fast", "medium" or "slow".
     bvh_builder: String,
     bvh_nodes: usize,
+    /// Each kind of warning once, at its first location, `(and N more like it)` after it
+    /// when it repeats (see `diag::group_repeats`).
     warnings: Vec<String>,
+    /// Every warning, repeats included.
+    warnings_total: usize,
     timings: &'a [StageTiming],
 }
 
@@ -52,7 +56,8 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     // Neither the BVH nor the scene is dropped: the process exits right after printing, and
     // the OS takes the memory back at once, while freeing it buffer by buffer costs wall time.
     std::mem::forget(accel);
-    let warnings: Vec<String> = scene.warnings.iter().map(|w| w.to_string()).collect();
+    let warnings: Vec<String> = crate::diag::group_repeats(&scene.warnings).iter().map(|w| w.to_string()).collect();
+    let warnings_total = scene.warnings.len();
     if args.json {
         let j = InfoJson {
             scene: args.scene.display().to_string(),
@@ -60,6 +65,7 @@ pub fn run(args: InfoArgs) -> Result<i32> {
             bvh_builder: builder,
             bvh_nodes: nodes,
             warnings,
+            warnings_total,
             timings: &scene.timings,
         };
         println!("{}", serde_json::to_string(&j).map_err(|e| crate::diag::Error::new(e.to_string()))?);
@@ -80,7 +86,12 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     println!("lights         {} ({} area lights)", c.lights, scene.area_lights.len());
     println!("materials      {}", c.materials);
     println!("textures       {}", c.textures);
-    println!("warnings       {}", warnings.len());
+    if warnings.len() == warnings_total {
+        println!("warnings       {}", warnings_total);
+    } else {
+        let kinds = if warnings.len() == 1 { "kind" } else { "kinds" };
+        println!("warnings       {} ({} {})", warnings_total, warnings.len(), kinds);
+    }
     let mut total = 0.0;
     for t in &scene.timings {
         total += t.seconds;

@@ -233,7 +233,8 @@ pub fn run(args: RenderArgs) -> Result<i32> {
     let scene_path = args.scene.clone();
     let mut diags = Diagnostics::new(args.strict);
     let mut scene = crate::scene::load_scene(&scene_path, &crate::scene::LoadOptions { strict: args.strict })?;
-    for w in &scene.warnings {
+    // Repeats of one kind once, with their count (10,000 unsupported curves: one line).
+    for w in crate::diag::group_repeats(&scene.warnings) {
         eprintln!("{}", w);
     }
     let t = StageTimer::start("bvh");
@@ -242,7 +243,7 @@ pub fn run(args: RenderArgs) -> Result<i32> {
 
     let out = args.outfile.clone();
     let rendered = render_scene(&mut scene, &accel, &args, &mut diags)?;
-    for w in &diags.warnings {
+    for w in diags.grouped() {
         eprintln!("{}", w);
     }
     let Rendered { image, mut stats, metadata, film_filename } = rendered;
