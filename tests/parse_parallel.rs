@@ -162,6 +162,45 @@ fn warnings_before_inside_and_after_includes_keep_document_order() {
     assert_eq!(files, ["a.pbrt", "d.pbrt", "a.pbrt", "main.pbrt"]);
 }
 
+/// Repeats of one kind across Includes parsed in parallel are reported once, at the first
+/// in document order, with the count of all of them: the same as for the sequential reader
+/// (parse_all_ways also compares the warnings one by one at 1, 2 and 3 threads).
+#[test]
+fn repeated_warnings_group_in_document_order() {
+    let grouped = |o: &Outcome| {
+        bicluster::diag::group_repeats(&o.warnings)
+            .iter()
+            .map(|r| {
+                let l = r.first.loc.as_ref().expect("located warning");
+                let file = Path::new(&*l.file).file_name().unwrap().to_string_lossy().into_owned();
+                format!("{}:{} {} x{}", file, l.line, r.first.message, r.count)
+            })
+            .collect::<Vec<_>>()
+    };
+    let dir = scene(&[
+        ("main.pbrt", "Include \"a.pbrt\"\nWx\nInclude \"b.pbrt\"\nInclude \"c.pbrt\"\nWx\nWorldBegin\n"),
+        ("a.pbrt", "Wy\nShape \"sphere\"\nWy\n"),
+        ("b.pbrt", "Wx\nWy\nWx\n"),
+        ("c.pbrt", "Wz\nWx\nWy\n"),
+    ]);
+    let o = parse_main(&dir);
+    assert!(o.result.is_ok(), "{}", o.summary());
+    assert_eq!(
+        grouped(&o),
+        ["a.pbrt:1 unknown directive `Wy` x4", "main.pbrt:2 unknown directive `Wx` x5", "c.pbrt:1 unknown directive `Wz` x1"]
+    );
+    // After a failed Include nothing counts, also not the parent's repeats that the parallel
+    // parser read past it.
+    let dir = scene(&[
+        ("main.pbrt", "Wx\nInclude \"a.pbrt\"\nInclude \"bad.pbrt\"\nWx\nWx\n"),
+        ("a.pbrt", "Wx\n"),
+        ("bad.pbrt", "Wx\nShape [\n"),
+    ]);
+    let o = parse_main(&dir);
+    assert!(o.err().contains("bad.pbrt"), "{}", o.summary());
+    assert_eq!(grouped(&o), ["main.pbrt:1 unknown directive `Wx` x3"]);
+}
+
 #[test]
 fn strict_error_in_second_include_wins_over_later_parent_error() {
     let dir = scene(&[
