@@ -10,7 +10,7 @@
 //! Relative paths in the variables are taken from the package root (where `cargo test`
 //! runs every test binary). A test that needs data starts with
 //!
-//! ```ignore
+//! ```text
 //! let Some(scene) = bicluster::testdata::scene("cornell-box/cornell-box.pbrt") else { return };
 //! ```
 //!
