@@ -96,8 +96,8 @@ fn warning_places(o: &Outcome) -> Vec<String> {
 
 #[test]
 fn san_miguel_parallel_equals_sequential() {
-    let main = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/sanmiguel/sanmiguel-staged.pbrt"));
-    let o = parse_all_ways(main, &ParseOptions::default(), false);
+    let Some(main) = bicluster::testdata::scene("sanmiguel/sanmiguel-staged.pbrt") else { return };
+    let o = parse_all_ways(&main, &ParseOptions::default(), false);
     let ds = o.result.as_ref().unwrap_or_else(|e| panic!("{}", e));
     // The six hojas files alone hold thousands of shapes: the comparison is not vacuous.
     assert!(ds.len() > 1000, "{} directives", ds.len());
@@ -160,6 +160,45 @@ fn warnings_before_inside_and_after_includes_keep_document_order() {
     let ds = o.result.unwrap();
     let files: Vec<&str> = ds.iter().map(|d| Path::new(&*d.loc.file).file_name().unwrap().to_str().unwrap()).collect();
     assert_eq!(files, ["a.pbrt", "d.pbrt", "a.pbrt", "main.pbrt"]);
+}
+
+/// Repeats of one kind across Includes parsed in parallel are reported once, at the first
+/// in document order, with the count of all of them: the same as for the sequential reader
+/// (parse_all_ways also compares the warnings one by one at 1, 2 and 3 threads).
+#[test]
+fn repeated_warnings_group_in_document_order() {
+    let grouped = |o: &Outcome| {
+        bicluster::diag::group_repeats(&o.warnings)
+            .iter()
+            .map(|r| {
+                let l = r.first.loc.as_ref().expect("located warning");
+                let file = Path::new(&*l.file).file_name().unwrap().to_string_lossy().into_owned();
+                format!("{}:{} {} x{}", file, l.line, r.first.message, r.count)
+            })
+            .collect::<Vec<_>>()
+    };
+    let dir = scene(&[
+        ("main.pbrt", "Include \"a.pbrt\"\nWx\nInclude \"b.pbrt\"\nInclude \"c.pbrt\"\nWx\nWorldBegin\n"),
+        ("a.pbrt", "Wy\nShape \"sphere\"\nWy\n"),
+        ("b.pbrt", "Wx\nWy\nWx\n"),
+        ("c.pbrt", "Wz\nWx\nWy\n"),
+    ]);
+    let o = parse_main(&dir);
+    assert!(o.result.is_ok(), "{}", o.summary());
+    assert_eq!(
+        grouped(&o),
+        ["a.pbrt:1 unknown directive `Wy` x4", "main.pbrt:2 unknown directive `Wx` x5", "c.pbrt:1 unknown directive `Wz` x1"]
+    );
+    // After a failed Include nothing counts, also not the parent's repeats that the parallel
+    // parser read past it.
+    let dir = scene(&[
+        ("main.pbrt", "Wx\nInclude \"a.pbrt\"\nInclude \"bad.pbrt\"\nWx\nWx\n"),
+        ("a.pbrt", "Wx\n"),
+        ("bad.pbrt", "Wx\nShape [\n"),
+    ]);
+    let o = parse_main(&dir);
+    assert!(o.err().contains("bad.pbrt"), "{}", o.summary());
+    assert_eq!(grouped(&o), ["main.pbrt:1 unknown directive `Wx` x3"]);
 }
 
 #[test]

@@ -26,8 +26,9 @@ pub(super) fn create(params: &ParamSet, ctx: &ShapeContext, diags: &mut Diagnost
     })?;
     let data = read_ply(&path).map_err(|m| Error::at(&ctx.loc, format!("plymesh: PLY file \"{}\": {}", path.display(), m)))?;
     if data.skipped_faces > 0 {
-        diags.warn(
+        diags.warn_kind(
             Some(&ctx.loc),
+            "plymesh: polygons skipped",
             format!(
                 "plymesh: PLY file \"{}\": {} faces with other than 3 or 4 vertices skipped",
                 path.display(),
@@ -603,10 +604,11 @@ mod tests {
 
     #[test]
     fn fast_binary_equals_ply_rs_on_scene_files() {
+        let Some(scenes) = crate::testdata::scenes() else { return };
         let mut n = 0;
         for dir in ["conference/geometry", "sanmiguel/geometry/ply"] {
-            let base = format!("{}/../shared/scenes/{}", env!("CARGO_MANIFEST_DIR"), dir);
-            for e in std::fs::read_dir(&base).unwrap() {
+            let base = scenes.join(dir);
+            for e in std::fs::read_dir(&base).unwrap_or_else(|e| panic!("{}: {}", base.display(), e)) {
                 let p = e.unwrap().path();
                 if p.extension().is_some_and(|x| x == "ply") {
                     same(&std::fs::read(&p).unwrap(), &p.display().to_string());
