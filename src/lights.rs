@@ -474,7 +474,9 @@ impl<'a> SceneLights<'a> {
                 if !(wl.z > 0.0) {
                     return None;
                 }
-                LeSample { ray: Ray::new(pl, d), n: ns, beta }
+                // Offset like every ray leaving a surface: from the exact surface point a
+                // particle re-hits its own emitter at t ~ 0 (20% of them on the Cornell box).
+                LeSample { ray: Ray::new(crate::geometry::offset_ray_origin(pl, t.ng, d), d), n: ns, beta }
             }
             Kind::Point { pos, intensity } => {
                 LeSample { ray: Ray::new(*pos, uniform_sphere(u1)), n: Vec3::ZERO, beta: *intensity * (4.0 * PI / pmf) }
