@@ -15,6 +15,8 @@ pub mod camera;
 pub mod lights;
 pub mod integrators;
 pub mod vpl;
+pub mod sh;
+pub mod cluster;
 pub mod shading_points;
 pub mod stats;
 pub mod cli;

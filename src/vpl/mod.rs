@@ -33,6 +33,9 @@ pub mod rng;
 mod surface;
 pub mod vsl;
 
+/// Bytes of one VPL in a [`VplSet`] (and in its file).
+pub const VPL_BYTES: usize = std::mem::size_of::<Vpl>();
+
 /// The largest VPL count accepted (memory bound: 44 bytes each).
 pub const MAX_VPLS: usize = 200_000_000;
 
@@ -145,7 +148,7 @@ impl VplSet {
     const MAGIC: &'static [u8; 8] = b"BCVPL02\n";
     const MAGIC_V1: &'static [u8; 8] = b"BCVPL01\n";
     /// Bytes per VPL in the file: position, normal, power (3 f32 each), radius, area.
-    const RECORD: usize = 44;
+    const RECORD: usize = VPL_BYTES;
 
     /// Writes the set: magic, u64 count, then the columns one after another (positions,
     /// normals, powers as 3 f32 each; radii; areas), little-endian.

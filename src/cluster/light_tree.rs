@@ -1,0 +1,336 @@
+//! The light tree T_L (Section 4.1): an octree over the VPLs whose every node is a light
+//! cluster with
+//! - its bounding sphere (the octree's) and a power-weighted centroid, the point from which
+//!   the cluster is seen (ω and d of its evaluation);
+//! - total power, the largest VSL radius (for conservative culling) and a bounding cone of
+//!   its VPL normals;
+//! - as spherical harmonics of a direction ω leaving the cluster: the projected area
+//!   A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺ per colour.
+//!
+//! VPLs are copied into tree order so that a node's VPLs are one contiguous range.
+//! The cluster's irradiance at a receiver x is `I(ω)/d² · ⟨n_x, −ω⟩⁺` (see
+//! `../shared/paper/NOTES.md`); leaves are evaluated VPL by VPL as the exact sum does.
+
+use super::cone::Cone;
+use super::octree::{Octree, Sphere};
+use crate::geometry::{Rgb, Vec3};
+use crate::lights::luminance;
+use crate::sh;
+use crate::vpl::rng::Rng;
+use crate::vpl::VplSet;
+use rayon::prelude::*;
+use std::f32::consts::FRAC_1_PI;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightTreeParams {
+    /// Most VPLs in a leaf (the paper: 8).
+    pub leafsize: usize,
+    /// SH order of A(ω) and I(ω) (the paper: 2, nine coefficients).
+    pub sh_order: usize,
+    /// Ringing reduction applied to every node's SH.
+    pub window: sh::Window,
+}
+
+impl Default for LightTreeParams {
+    fn default() -> Self {
+        LightTreeParams { leafsize: 8, sh_order: 2, window: sh::Window::None }
+    }
+}
+
+pub struct LightTree {
+    pub params: LightTreeParams,
+    pub octree: Octree,
+    /// The VPLs in tree order: node `n` owns `vpls[n.start..n.end]`.
+    pub vpls: VplSet,
+    /// Per node, `4 × num_coeffs(order)` floats: A(ω), then I(ω) for R, G, B.
+    sh: Vec<f32>,
+    stride: usize,
+    pub power: Vec<Rgb>,
+    pub centroid: Vec<Vec3>,
+    pub cone: Vec<Cone>,
+    /// The largest VSL radius of the node's VPLs.
+    pub vsl_radius: Vec<f32>,
+}
+
+impl LightTree {
+    /// Builds the tree over `vpls` (non-finite positions are left out, see `Octree`).
+    pub fn build(vpls: &VplSet, params: LightTreeParams) -> LightTree {
+        assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
+        let octree = Octree::build(&vpls.position, params.leafsize);
+        let vpls = vpls.gather(octree.order());
+        let nc = sh::num_coeffs(params.sh_order);
+        let stride = 4 * nc;
+        let n_nodes = octree.num_nodes();
+        let mut t = LightTree {
+            params,
+            sh: vec![0.0; n_nodes * stride],
+            stride,
+            power: vec![Rgb::ZERO; n_nodes],
+            centroid: vec![Vec3::ZERO; n_nodes],
+            cone: vec![Cone::ALL; n_nodes],
+            vsl_radius: vec![0.0; n_nodes],
+            octree,
+            vpls,
+        };
+        t.compute_node_data();
+        t
+    }
+
+    /// Node data bottom-up, one level at a time (deepest first), each level in parallel.
+    fn compute_node_data(&mut self) {
+        let levels: Vec<std::ops::Range<u32>> = self.octree.levels().to_vec();
+        let (order, stride, window) = (self.params.sh_order, self.stride, self.params.window);
+        let nc = stride / 4;
+        struct Data {
+            power: Rgb,
+            centroid: Vec3,
+            cone: Cone,
+            vsl: f32,
+        }
+        for lv in levels.iter().rev() {
+            let ids = lv.start as usize..lv.end as usize;
+            let mut sh_level = vec![0.0f32; ids.len() * stride];
+            let this = &*self;
+            let data: Vec<Data> = sh_level
+                .par_chunks_mut(stride)
+                .zip(ids.clone().into_par_iter())
+                .with_min_len(64)
+                .map(|(out, id)| {
+                    let node = this.octree.node(id as u32);
+                    if node.is_leaf() {
+                        let r = node.range();
+                        let v = &this.vpls;
+                        let mut lobe = [0.0f32; sh::MAX_COEFFS];
+                        let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
+                        for s in r.clone() {
+                            sh::clamped_cosine(order, v.normal[s], &mut lobe);
+                            let w = [v.area[s], v.power[s].x * FRAC_1_PI, v.power[s].y * FRAC_1_PI, v.power[s].z * FRAC_1_PI];
+                            for (k, wk) in w.iter().enumerate() {
+                                for i in 0..nc {
+                                    out[k * nc + i] += wk * lobe[i];
+                                }
+                            }
+                            power += v.power[s];
+                            let y = luminance(v.power[s]).max(0.0) as f64;
+                            wsum += y;
+                            psum += v.position[s].as_dvec3() * y;
+                        }
+                        for k in 0..4 {
+                            sh::apply_window(order, window, &mut out[k * nc..(k + 1) * nc]);
+                        }
+                        let sphere = this.octree.spheres()[id];
+                        let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
+                        let cone = Cone::of(v.normal[r.clone()].iter().copied());
+                        let vsl = v.radius[r].iter().copied().fold(0.0, f32::max);
+                        Data { power, centroid, cone, vsl }
+                    } else {
+                        let ch = node.children();
+                        let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
+                        let mut cones = [(Cone::ALL, 0.0f32); 8];
+                        let mut vsl = 0.0f32;
+                        for (j, c) in ch.clone().enumerate() {
+                            let c = c as usize;
+                            for (o, x) in out.iter_mut().zip(&this.sh[c * stride..(c + 1) * stride]) {
+                                *o += x;
+                            }
+                            power += this.power[c];
+                            let y = luminance(this.power[c]).max(0.0) as f64;
+                            wsum += y;
+                            psum += this.centroid[c].as_dvec3() * y;
+                            cones[j] = (this.cone[c], this.octree.node(c as u32).len() as f32);
+                            vsl = vsl.max(this.vsl_radius[c]);
+                        }
+                        let sphere = this.octree.spheres()[id];
+                        let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
+                        let cone = Cone::union(&cones[..ch.len()]);
+                        Data { power, centroid, cone, vsl }
+                    }
+                })
+                .collect();
+            self.sh[ids.start * stride..ids.end * stride].copy_from_slice(&sh_level);
+            for (id, d) in ids.zip(data) {
+                self.power[id] = d.power;
+                self.centroid[id] = d.centroid;
+                self.cone[id] = d.cone;
+                self.vsl_radius[id] = d.vsl;
+            }
+        }
+    }
+
+    pub fn root(&self) -> Option<u32> {
+        self.octree.root()
+    }
+    pub fn sphere(&self, n: u32) -> Sphere {
+        self.octree.spheres()[n as usize]
+    }
+    /// The SH of node `n`: A, then I_R, I_G, I_B, each `num_coeffs(order)` long.
+    pub fn sh(&self, n: u32) -> &[f32] {
+        &self.sh[n as usize * self.stride..(n as usize + 1) * self.stride]
+    }
+
+    /// A(ω) and I(ω) (RGB) of node `n` toward the unit direction `w` (leaving the cluster),
+    /// clamped at 0 (SH ringing can go negative).
+    #[inline]
+    pub fn area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
+        let order = self.params.sh_order;
+        let v = if order == 2 {
+            let b = sh::eval_basis_order2(w);
+            sh::eval4(&b, self.sh(n).try_into().unwrap())
+        } else {
+            let mut b = [0.0f32; sh::MAX_COEFFS];
+            sh::eval_basis(order, w, &mut b);
+            sh::eval4_any(order, &b, self.sh(n))
+        };
+        (v[0].max(0.0), Rgb::new(v[1], v[2], v[3]).max(Rgb::ZERO))
+    }
+
+    /// A VPL of node `n` drawn in proportion to its power (luminance), descending the tree
+    /// with the random stream `r`: the end point of a cluster's stochastic shadow ray.
+    pub fn sample_vpl(&self, mut n: u32, r: &mut Rng) -> usize {
+        loop {
+            let node = self.octree.node(n);
+            if node.is_leaf() {
+                let range = node.range();
+                return pick(range.clone().map(|s| luminance(self.vpls.power[s])), r.f32()).map_or(range.start, |k| range.start + k);
+            }
+            let ch = node.children();
+            let k = pick(ch.clone().map(|c| luminance(self.power[c as usize])), r.f32()).unwrap_or(0);
+            n = ch.start + k as u32;
+        }
+    }
+
+    /// Bytes of the tree: octree, per-node data and the VPLs in tree order.
+    pub fn bytes(&self) -> u64 {
+        let n = self.octree.num_nodes() as u64;
+        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4) as u64;
+        self.octree.stats().bytes as u64 + n * per_node + self.vpls.len() as u64 * crate::vpl::VPL_BYTES as u64
+    }
+}
+
+/// The index drawn from non-negative weights by `u` in [0, 1) (uniform if all are 0); `None`
+/// for no weights.
+fn pick(w: impl Iterator<Item = f32> + Clone, u: f32) -> Option<usize> {
+    let (total, n) = w.clone().fold((0.0f32, 0usize), |(t, n), x| (t + x.max(0.0), n + 1));
+    if n == 0 {
+        return None;
+    }
+    if !(total > 0.0) {
+        return Some(((u * n as f32) as usize).min(n - 1));
+    }
+    let target = u * total;
+    let mut acc = 0.0;
+    let mut last = 0;
+    for (i, x) in w.enumerate() {
+        let x = x.max(0.0);
+        if x > 0.0 {
+            last = i;
+        }
+        acc += x;
+        if target < acc {
+            return Some(i);
+        }
+    }
+    Some(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vpl::Vpl;
+
+    fn random_vpls(n: usize, seed: u64) -> VplSet {
+        (0..n)
+            .map(|i| {
+                let mut r = Rng::new(seed, i as u64);
+                let p = Vec3::new(r.f32(), r.f32(), r.f32()) * 10.0;
+                let nrm = Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5).normalize_or(Vec3::Z);
+                Vpl { position: p, normal: nrm, power: Rgb::new(r.f32(), r.f32(), r.f32()), radius: 0.1 * r.f32(), area: 0.01 + r.f32() }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn node_sums_equal_the_vpl_sets() {
+        let v = random_vpls(5000, 1);
+        let t = LightTree::build(&v, LightTreeParams::default());
+        let root = t.root().unwrap();
+        let tp = v.total_power();
+        let p = t.power[root as usize];
+        for c in 0..3 {
+            // f32 sums of 5000 values in two orders: 1e-4 relative.
+            assert!((p[c] as f64 - tp[c]).abs() <= 1e-4 * tp[c], "{p:?} vs {tp:?}");
+        }
+        // The mean of A(ω) over the sphere, c_00 · Y_00, is Σ a_s / 4 (a one-sided flat
+        // piece's projected area averages a/4 over all directions).
+        let a00 = t.sh(root)[0] * sh::eval_basis_order2(Vec3::Z)[0];
+        let total_area = v.total_area() as f32;
+        assert!((a00 - total_area / 4.0).abs() <= 1e-3 * total_area, "{a00} vs {}", total_area / 4.0);
+        // Every node: spheres hold their VPLs, cones their normals, VSL radius the max.
+        for id in 0..t.octree.num_nodes() as u32 {
+            let node = t.octree.node(id);
+            let s = t.sphere(id);
+            for k in node.range() {
+                assert!((t.vpls.position[k] - s.center).length() <= s.radius * (1.0 + 1e-5) + 1e-6);
+                assert!(super::super::cone::angle(t.cone[id as usize].axis, t.vpls.normal[k]) <= t.cone[id as usize].theta + 1e-4);
+                assert!(t.vpls.radius[k] <= t.vsl_radius[id as usize]);
+            }
+        }
+        // The VPLs in tree order are a permutation of the input.
+        assert_eq!(t.vpls.len(), v.len());
+    }
+
+    #[test]
+    fn intensity_of_a_single_vpl_is_its_truncated_lobe() {
+        let v: VplSet = [Vpl { position: Vec3::ZERO, normal: Vec3::Z, power: Rgb::new(3.0, 2.0, 1.0), radius: 0.0, area: 2.0 }].into_iter().collect();
+        let t = LightTree::build(&v, LightTreeParams { sh_order: 4, ..Default::default() });
+        let (a, i) = t.area_and_intensity(0, Vec3::Z);
+        // Order 4 at the axis: the truncated clamped-cosine series is 0.969 (sh tests), so
+        // both are within 4% of the exact a·1 and Φ/π·1.
+        assert!((a - 2.0).abs() < 0.04 * 2.0, "{a}");
+        assert!((i.x - 3.0 * FRAC_1_PI).abs() < 0.04 * 3.0 * FRAC_1_PI);
+        // Behind the VPL the exact lobe is 0 and the clamp keeps ringing from going negative.
+        let (a, i) = t.area_and_intensity(0, -Vec3::Z);
+        assert!(a >= 0.0 && a < 0.05 && i.min_element() >= 0.0);
+    }
+
+    #[test]
+    fn sampling_follows_power() {
+        // Two VPLs far apart, power 1 and 3: the second is drawn ~3/4 of the time.
+        let mut v = random_vpls(2, 2);
+        v.position = vec![Vec3::ZERO, Vec3::splat(100.0)];
+        v.power = vec![Rgb::ONE, Rgb::splat(3.0)];
+        let t = LightTree::build(&v, LightTreeParams { leafsize: 1, ..Default::default() });
+        let hi = t.vpls.power.iter().position(|p| p.x == 3.0).unwrap();
+        let n = 20_000;
+        let hits = (0..n).filter(|&i| t.sample_vpl(0, &mut Rng::new(5, i)) == hi).count();
+        // Binomial(20000, 0.75): sd 0.003; 0.015 is 5 sd.
+        assert!((hits as f64 / n as f64 - 0.75).abs() < 0.015, "{hits}");
+        assert_eq!(pick([0.0f32, 0.0].into_iter(), 0.9), Some(1));
+        assert_eq!(pick(std::iter::empty::<f32>(), 0.5), None);
+    }
+
+    #[test]
+    fn thread_count_does_not_change_the_tree() {
+        let v = random_vpls(20_000, 3);
+        let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, LightTreeParams::default()));
+        let (a, b) = (build(1), build(3));
+        assert_eq!(a.sh, b.sh);
+        assert_eq!(a.power, b.power);
+        assert_eq!(a.centroid, b.centroid);
+        assert_eq!(a.vpls, b.vpls);
+    }
+
+    #[test]
+    fn coincident_vpls_and_tiny_sets() {
+        let mut v = random_vpls(10_000, 4);
+        v.position.iter_mut().for_each(|p| *p = Vec3::splat(1.0));
+        let t = LightTree::build(&v, LightTreeParams::default());
+        assert!(t.octree.stats().depth <= 6);
+        assert!(t.power.iter().all(|p| p.is_finite()));
+        assert!(t.centroid.iter().all(|c| (*c - Vec3::splat(1.0)).length() < 1e-5));
+        let empty = LightTree::build(&VplSet::default(), LightTreeParams::default());
+        assert!(empty.root().is_none());
+        let one = LightTree::build(&random_vpls(1, 5), LightTreeParams::default());
+        assert_eq!(one.octree.num_nodes(), 1);
+    }
+}

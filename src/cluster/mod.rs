@@ -1,0 +1,6 @@
+//! The two hierarchies of the paper (Section 4.1): a generic point octree, cones of normals,
+//! the light tree T_L over the VPLs (SH clusters) and, for `bidir`, the shading tree T_E.
+
+pub mod cone;
+pub mod light_tree;
+pub mod octree;
