@@ -93,6 +93,17 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The summary of counts (sorted in place), e.g. one per shading point.
+    pub fn of_counts(values: &mut [u32]) -> Summary {
+        if values.is_empty() {
+            return Summary::default();
+        }
+        values.sort_unstable();
+        let n = values.len();
+        let rank = |q: f64| values[((q * n as f64).ceil() as usize).clamp(1, n) - 1] as f64;
+        let sum: f64 = values.iter().map(|&v| v as f64).sum();
+        Summary { count: n as u64, mean: sum / n as f64, p50: rank(0.5), p99: rank(0.99), max: values[n - 1] as f64 }
+    }
     /// The summary of `values` (sorted in place; nearest-rank percentiles).
     pub fn of(values: &mut [f64]) -> Summary {
         if values.is_empty() {

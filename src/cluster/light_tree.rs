@@ -29,11 +29,14 @@ pub struct LightTreeParams {
     pub sh_order: usize,
     /// Ringing reduction applied to every node's SH.
     pub window: sh::Window,
+    /// Evaluate A(ω) and I(ω) exactly where the normal cone lies wholly on one side of ω's
+    /// horizon (there the sum of clamped cosines is linear in ω); SH only within the band.
+    pub exact_lobes: bool,
 }
 
 impl Default for LightTreeParams {
     fn default() -> Self {
-        LightTreeParams { leafsize: 8, sh_order: 2, window: sh::Window::None }
+        LightTreeParams { leafsize: 8, sh_order: 2, window: sh::Window::None, exact_lobes: true }
     }
 }
 
@@ -50,6 +53,9 @@ pub struct LightTree {
     pub cone: Vec<Cone>,
     /// The largest VSL radius of the node's VPLs.
     pub vsl_radius: Vec<f32>,
+    /// Σ a_s n_s, Σ Φ_s/π n_s (R, G, B): where every normal of the cone faces ω (or every one
+    /// faces away) the lobes' sum is exactly this vector's projection on ω (or 0).
+    pub lobe_vectors: Vec<[Vec3; 4]>,
 }
 
 impl LightTree {
@@ -69,6 +75,7 @@ impl LightTree {
             centroid: vec![Vec3::ZERO; n_nodes],
             cone: vec![Cone::ALL; n_nodes],
             vsl_radius: vec![0.0; n_nodes],
+            lobe_vectors: vec![[Vec3::ZERO; 4]; n_nodes],
             octree,
             vpls,
         };
@@ -86,6 +93,7 @@ impl LightTree {
             centroid: Vec3,
             cone: Cone,
             vsl: f32,
+            lv: [Vec3; 4],
         }
         for lv in levels.iter().rev() {
             let ids = lv.start as usize..lv.end as usize;
@@ -102,6 +110,7 @@ impl LightTree {
                         let v = &this.vpls;
                         let mut lobe = [0.0f32; sh::MAX_COEFFS];
                         let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
+                        let mut lv = [Vec3::ZERO; 4];
                         for s in r.clone() {
                             sh::clamped_cosine(order, v.normal[s], &mut lobe);
                             let w = [v.area[s], v.power[s].x * FRAC_1_PI, v.power[s].y * FRAC_1_PI, v.power[s].z * FRAC_1_PI];
@@ -109,6 +118,7 @@ impl LightTree {
                                 for i in 0..nc {
                                     out[k * nc + i] += wk * lobe[i];
                                 }
+                                lv[k] += v.normal[s] * *wk;
                             }
                             power += v.power[s];
                             let y = luminance(v.power[s]).max(0.0) as f64;
@@ -122,14 +132,18 @@ impl LightTree {
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
                         let cone = Cone::of(v.normal[r.clone()].iter().copied());
                         let vsl = v.radius[r].iter().copied().fold(0.0, f32::max);
-                        Data { power, centroid, cone, vsl }
+                        Data { power, centroid, cone, vsl, lv }
                     } else {
                         let ch = node.children();
                         let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
                         let mut cones = [(Cone::ALL, 0.0f32); 8];
                         let mut vsl = 0.0f32;
+                        let mut lv = [Vec3::ZERO; 4];
                         for (j, c) in ch.clone().enumerate() {
                             let c = c as usize;
+                            for k in 0..4 {
+                                lv[k] += this.lobe_vectors[c][k];
+                            }
                             for (o, x) in out.iter_mut().zip(&this.sh[c * stride..(c + 1) * stride]) {
                                 *o += x;
                             }
@@ -143,7 +157,7 @@ impl LightTree {
                         let sphere = this.octree.spheres()[id];
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
                         let cone = Cone::union(&cones[..ch.len()]);
-                        Data { power, centroid, cone, vsl }
+                        Data { power, centroid, cone, vsl, lv }
                     }
                 })
                 .collect();
@@ -153,6 +167,7 @@ impl LightTree {
                 self.centroid[id] = d.centroid;
                 self.cone[id] = d.cone;
                 self.vsl_radius[id] = d.vsl;
+                self.lobe_vectors[id] = d.lv;
             }
         }
     }
@@ -172,6 +187,17 @@ impl LightTree {
     /// clamped at 0 (SH ringing can go negative).
     #[inline]
     pub fn area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
+        if self.params.exact_lobes {
+            let c = self.cone[n as usize];
+            let a = super::cone::angle(c.axis, w);
+            if a + c.theta < 0.5 * std::f32::consts::PI {
+                let v = &self.lobe_vectors[n as usize];
+                return (v[0].dot(w).max(0.0), Rgb::new(v[1].dot(w), v[2].dot(w), v[3].dot(w)).max(Rgb::ZERO));
+            }
+            if a - c.theta > 0.5 * std::f32::consts::PI {
+                return (0.0, Rgb::ZERO);
+            }
+        }
         let order = self.params.sh_order;
         let v = if order == 2 {
             let b = sh::eval_basis_order2(w);
@@ -196,6 +222,39 @@ impl LightTree {
             let ch = node.children();
             let k = pick(ch.clone().map(|c| luminance(self.power[c as usize])), r.f32()).unwrap_or(0);
             n = ch.start + k as u32;
+        }
+    }
+
+    /// A VPL of node `n` drawn in proportion to its estimated irradiance at a receiver at
+    /// `x` (its normal aside): each level chooses a child by I_c(ω)/d² from the child's
+    /// centroid, the leaf a VPL by Φ ⟨n_s, ω⟩⁺/d². The end point of a cluster's stochastic
+    /// shadow ray: weighting by contribution, not power, keeps VPLs that face away from x
+    /// (often behind something) from deciding the cluster's visibility. Falls back to power
+    /// where every estimate is 0.
+    pub fn sample_vpl_toward(&self, mut n: u32, x: Vec3, r: &mut Rng) -> usize {
+        let v = &self.vpls;
+        loop {
+            let node = self.octree.node(n);
+            if node.is_leaf() {
+                let range = node.range();
+                let w = range.clone().map(|s| {
+                    let d = x - v.position[s];
+                    let d2 = d.length_squared();
+                    if d2 > 0.0 { luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2 } else { 0.0 }
+                });
+                let u = r.f32();
+                let k = if w.clone().any(|x| x > 0.0) { pick(w, u) } else { pick(range.clone().map(|s| luminance(v.power[s])), u) };
+                return k.map_or(range.start, |k| range.start + k);
+            }
+            let ch = node.children();
+            let w = ch.clone().map(|c| {
+                let d = x - self.centroid[c as usize];
+                let d2 = d.length_squared();
+                if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) }
+            });
+            let u = r.f32();
+            let k = if w.clone().any(|x| x > 0.0) { pick(w, u) } else { pick(ch.clone().map(|c| luminance(self.power[c as usize])), u) };
+            n = ch.start + k.unwrap_or(0) as u32;
         }
     }
 

@@ -15,6 +15,7 @@
 
 pub mod direct;
 pub mod path;
+pub mod pbgi;
 pub mod pipeline;
 pub mod surface;
 pub mod vpl;
@@ -62,7 +63,7 @@ impl IntegratorInfo {
 }
 
 /// Every integrator bicluster has.
-pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO];
+pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO, &pbgi::INFO];
 
 /// pbrt-v3 integrator names with no bicluster counterpart, and what renders in their place.
 pub static STAND_INS: &[(&str, &str)] = &[
