@@ -152,12 +152,13 @@ fn vsls_remove_corner_spikes_and_clamping_loses_energy() {
         it.settings.direct = Direct::None;
         ratios(&render_crop(&s, &it, x0, y0).0, &indirect, x0, y0)
     };
-    for (n, (x0, y0)) in [(2000, (8, 8)), (2000, (8, 104)), (2000, (56, 112))] {
+    // 1100 VPLs: the density these bounds were measured at (2000 samples, ~1100 lit VPLs).
+    for (n, (x0, y0)) in [(1100, (8, 8)), (1100, (8, 104)), (1100, (56, 112))] {
         let p = run(n, VplEval::Point, x0, y0);
         let v = run(n, VplEval::Vsl, x0, y0);
         let c = run(n, VplEval::Clamped { glimit: 1.0 }, x0, y0);
         eprintln!("crop ({x0},{y0}) {n} VPLs, indirect only: (max pixel ratio, mean ratio) to d2-d1: point {p:?}, vsl {v:?}, clamped(glimit 1) {c:?}");
-        // Measured (2000 VPLs, seed 1): VSL worst pixel 1.06x / 1.25x / 1.26x the reference
+        // Measured (1100 VPLs, seed 1): VSL worst pixel 1.06x / 1.25x / 1.26x the reference
         // in the three crops (point lights 1.14x / 1.25x / 1.23x: at 128x128 and 2 spp a
         // pixel averages ~8 shading points, which hides most point-light spikes). The
         // documented bound: no VSL pixel above 1.4x the reference.

@@ -11,7 +11,7 @@
 //!
 //! | parameter | type | default | meaning |
 //! |---|---|---|---|
-//! | nvpls | integer | 100000 | surface mode: surface samples (VPLs); lighttrace: light paths |
+//! | nvpls | integer | 100000 | surface mode: VPLs (the samples drawn are reported); lighttrace: light paths |
 //! | mode | string | surface | `surface` (the paper's: surfaces sampled by area, direct irradiance at each) or `lighttrace` (Keller's particles) |
 //! | maxdepth | integer | 1 | lighttrace: deepest bounce that deposits VPLs (1 = one indirect bounce) |
 //! | lightsamples | integer | 1 | surface mode: light samples (shadow rays) per VPL |
@@ -43,7 +43,7 @@ use crate::vpl::{VplMode, VplParams, VplSet};
 use rayon::prelude::*;
 
 pub static PARAMS: &[ParamDoc] = &[
-    ParamDoc { name: "nvpls", ty: "integer", default: "100000", doc: "surface mode: surface samples (VPLs); lighttrace: light paths" },
+    ParamDoc { name: "nvpls", ty: "integer", default: "100000", doc: "surface mode: VPLs (as many samples as that takes); lighttrace: light paths" },
     ParamDoc { name: "mode", ty: "string", default: "surface", doc: "surface (sample surfaces by area) or lighttrace (particles from the lights)" },
     ParamDoc { name: "maxdepth", ty: "integer", default: "1", doc: "lighttrace: deepest bounce depositing VPLs (1 = one indirect bounce; at most 64)" },
     ParamDoc { name: "lightsamples", ty: "integer", default: "1", doc: "surface mode: light samples (shadow rays) per VPL (at most 1024)" },
@@ -60,6 +60,7 @@ pub static PARAMS: &[ParamDoc] = &[
 
 crate::stat!(pub VPLS = "vpl/vpls", Count, "VPLs in the set (indirect and emitter)");
 crate::stat!(pub VPLS_INDIRECT = "vpl/indirect", Count, "indirect VPLs");
+crate::stat!(pub VPL_SAMPLES = "vpl/samples", Count, "surface mode: surface samples of the final draw; lighttrace: light paths");
 crate::stat!(pub VPLS_EMITTER = "vpl/emitter", Count, "emitter VPLs (direct=vpl)");
 crate::stat!(pub VPL_POWER = "vpl/total power", Watts, "luminance of the VPLs' total flux");
 crate::stat!(pub VPL_GENERATE_SECONDS = "vpl/generate seconds", Seconds, "VPL generation");
@@ -175,6 +176,7 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
     let c = &mut stats.counters;
     c.set(&VPLS, vpls.len() as f64);
     c.set(&VPLS_INDIRECT, vstats.count as f64);
+    c.set(&VPL_SAMPLES, vstats.samples as f64);
     c.set(&VPLS_EMITTER, emitter_vpls as f64);
     let tp = vpls.total_power();
     c.set(&VPL_POWER, luminance(Rgb::new(tp[0] as f32, tp[1] as f32, tp[2] as f32)) as f64);

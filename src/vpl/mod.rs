@@ -66,7 +66,7 @@ impl VplMode {
 #[derive(Clone, Debug)]
 pub struct VplParams {
     pub mode: VplMode,
-    /// Surface mode: number of surface samples; lighttrace: number of light paths.
+    /// Surface mode: number of VPLs; lighttrace: number of light paths.
     pub count: usize,
     /// Lighttrace: the deepest bounce that deposits a VPL (1 = one-bounce indirect).
     pub max_depth: u32,
@@ -90,6 +90,7 @@ impl Default for VplParams {
 pub struct VplStats {
     pub count: u64,
     pub total_power: [f64; 3],
+    /// Surface mode: samples of the final draw; lighttrace: light paths.
     pub samples: u64,
     pub shadow_rays: u64,
     pub seconds_generate: f64,
@@ -229,9 +230,12 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
         return Err(Error::new(format!("nvpls {} exceeds the limit {MAX_VPLS}", p.count)));
     }
     let t0 = Instant::now();
-    let (vpls, rays) = match p.mode {
+    let (vpls, rays, samples) = match p.mode {
         VplMode::Surface => surface::generate(scene, accel, lights, p),
-        VplMode::LightTrace => lighttrace::generate(scene, accel, lights, p),
+        VplMode::LightTrace => {
+            let (v, r) = lighttrace::generate(scene, accel, lights, p);
+            (v, r, p.count as u64)
+        }
     };
     let mut set: VplSet = vpls.into_iter().collect();
     let seconds_generate = t0.elapsed().as_secs_f64();
@@ -240,7 +244,7 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
     let stats = VplStats {
         count: set.len() as u64,
         total_power: set.total_power(),
-        samples: p.count as u64,
+        samples,
         shadow_rays: rays,
         seconds_generate,
         seconds_radius: t1.elapsed().as_secs_f64(),

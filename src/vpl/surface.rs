@@ -1,5 +1,6 @@
 //! The paper's VPLs: surfaces sampled uniformly by area (stratified over the triangle CDF),
-//! each sample a Lambertian VPL carrying the flux it reflects of the direct irradiance.
+//! each sample a Lambertian VPL carrying the flux it reflects of the direct irradiance;
+//! `nvpls` counts VPLs, as in the paper ("100 k VPLs"), not samples.
 //!
 //! Irradiance estimator: `light_samples` samples per point, each choosing a light with the
 //! scene's light strategy and sampling it once with one shadow ray (unbiased: E[Φ] is the
@@ -17,8 +18,61 @@ use crate::sampling::warp::uniform_triangle;
 use crate::scene::Scene;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams) -> (Vec<Vpl>, u64) {
-    let n = p.count;
+/// Most surface samples drawn per VPL asked for: a scene that lights less than 1/64 of its
+/// surface gets fewer VPLs than `nvpls` rather than an unbounded sample count.
+const MAX_SAMPLES_PER_VPL: usize = 64;
+
+/// Exactly `p.count` lit VPLs (fewer only when the scene's lit fraction is below
+/// 1/[`MAX_SAMPLES_PER_VPL`]): a pilot of at most 8192 samples estimates the fraction of
+/// samples that yield a VPL, the full stratified draw takes enough samples for the count
+/// with a 4% margin (again if it still falls short), and the VPLs beyond the count are
+/// thinned by systematic sampling in sample order (spatially stratified too), their power
+/// and area scaled up by the ratio so that the estimator stays unbiased. Returns the VPLs,
+/// the shadow rays and the samples of the final draw; deterministic (every step depends on
+/// the seed only).
+pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams) -> (Vec<Vpl>, u64, u64) {
+    let target = p.count;
+    if target == 0 {
+        return (Vec::new(), 0, 0);
+    }
+    let max_samples = target.saturating_mul(MAX_SAMPLES_PER_VPL).min(super::MAX_VPLS * 4);
+    let (pilot, mut rays) = draw(scene, accel, lights, p, target.min(8192));
+    if pilot.is_empty() {
+        return (pilot, rays, 0);
+    }
+    let mut n = target;
+    if pilot.len() < target.min(8192) {
+        n = ((target as f64 * target.min(8192) as f64 / pilot.len() as f64) * 1.04).ceil() as usize;
+    }
+    let mut vpls;
+    loop {
+        n = n.min(max_samples);
+        let (v, r) = draw(scene, accel, lights, p, n);
+        rays += r;
+        vpls = v;
+        if vpls.len() >= target || n == max_samples || vpls.is_empty() {
+            break;
+        }
+        n = ((n as f64 * target as f64 / vpls.len() as f64) * 1.04).ceil() as usize;
+    }
+    if vpls.len() > target {
+        let m = vpls.len();
+        let scale = m as f32 / target as f32;
+        let u = super::rng::Rng::new(p.seed ^ 0x7417_5eed, 0).f32() as f64;
+        vpls = (0..target)
+            .map(|k| {
+                let mut v = vpls[(((k as f64 + u) * m as f64 / target as f64) as usize).min(m - 1)];
+                v.power *= scale;
+                v.area *= scale;
+                v
+            })
+            .collect();
+    }
+    (vpls, rays, n as u64)
+}
+
+/// `n` surface samples stratified over the area CDF: the VPLs they yield and the shadow rays.
+fn draw(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams, n: usize) -> (Vec<Vpl>, u64) {
     let prims: Vec<u32> = (0..accel.triangle_count() as u32).filter(|&i| !never_reflects(scene, accel.triangle(i).material)).collect();
     let areas: Vec<f32> = prims.iter().map(|&i| accel.triangle(i).area).collect();
     let a_total: f64 = areas.iter().map(|&a| a as f64).sum();
