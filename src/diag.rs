@@ -22,7 +22,7 @@ impl FileLoc {
     /// The source line with a caret under the column, read back from the file.
     /// Returns `None` when the file can no longer be read (it is only an aid).
     pub fn excerpt(&self) -> Option<String> {
-        let text = crate::parse::read_source(std::path::Path::new(&*self.file)).ok()?;
+        let text = crate::textfile::read(std::path::Path::new(&*self.file)).ok()?;
         excerpt_of(&text, self.line, self.col)
     }
 }

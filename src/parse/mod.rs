@@ -5,13 +5,12 @@
 //! [`crate::scene`] gives them their semantics. Every directive and parameter carries the
 //! [`FileLoc`] where it starts.
 
-use crate::diag::{FileLoc, Result};
-use std::path::Path;
+use crate::diag::FileLoc;
 
 pub mod tokenizer;
 pub mod parser;
 
-pub use parser::{parse_file, parse_file_runs, parse_str, Directives, ParseOptions};
+pub use parser::{parse_file, parse_file_runs, parse_str, read_source, Directives, ParseOptions};
 
 /// Values of one parameter as written; the builder checks them against the declared type.
 #[derive(Clone, Debug, PartialEq)]
@@ -139,9 +138,4 @@ impl EntityDirective {
 pub struct Directive {
     pub kind: DirectiveKind,
     pub loc: FileLoc,
-}
-
-/// Reads a source file as text; `.gz` files (by magic bytes) are decompressed.
-pub fn read_source(path: &Path) -> Result<String> {
-    parser::read_source(path)
 }

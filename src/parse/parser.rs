@@ -10,8 +10,8 @@
 use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
 use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam, TextureDirective};
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
+use crate::textfile::ReadError;
 use rayon::prelude::*;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -35,9 +35,6 @@ impl Default for ParseOptions {
         ParseOptions { max_include_depth: 64, max_total_bytes: 16 << 30, parallel: true }
     }
 }
-
-/// Largest single (decompressed) source file accepted by [`read_source`].
-pub const MAX_SOURCE_BYTES: u64 = 4 << 30;
 
 /// Files nested deeper than this (the main file is level 1) follow their Includes in line
 /// on the current thread: the big files of real scenes hang off the first levels, and
@@ -129,49 +126,36 @@ fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseO
     r.map(|()| Directives { runs: out })
 }
 
-/// Reads a file as UTF-8 text, decompressing gzip (detected by its magic bytes).
+/// Reads a scene file as text ([`crate::textfile::read`]: gzip decompressed, at most
+/// [`crate::textfile::MAX_BYTES`]); text that is not UTF-8 is an error at the first bad byte.
 pub fn read_source(path: &Path) -> Result<String> {
-    let shown = path.display();
-    let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: cannot open: {}", shown, e)))?;
-    // Sized from the file's length up front: through `take` the reader grows its buffer by
-    // doubling, copying the text several times and faulting in twice its size.
-    let len = f.metadata().map_or(0, |m| m.len()).min(MAX_SOURCE_BYTES + 1);
-    let mut bytes = Vec::with_capacity(len as usize + 1);
-    f.take(MAX_SOURCE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| Error::new(format!("{}: cannot read: {}", shown, e)))?;
-    if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&bytes[..])
-            .take(MAX_SOURCE_BYTES + 1)
-            .read_to_end(&mut out)
-            .map_err(|e| Error::new(format!("{}: cannot decompress gzip data: {}", shown, e)))?;
-        bytes = out;
-    }
-    if bytes.len() as u64 > MAX_SOURCE_BYTES {
-        return Err(Error::new(format!("{}: larger than {} bytes", shown, MAX_SOURCE_BYTES)));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        let good = e.utf8_error().valid_up_to();
-        let bytes = e.as_bytes();
-        let valid = std::str::from_utf8(&bytes[..good]).unwrap_or("");
-        let line = valid.matches('\n').count() as u32 + 1;
-        let line_start = valid.rfind('\n').map_or(0, |i| i + 1);
-        let col = valid[line_start..].chars().count() as u32 + 1;
-        let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
-        let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
-        // Only a window around the bad byte is decoded for the excerpt.
-        let mut lo = good.saturating_sub(400).max(line_start);
-        while !valid.is_char_boundary(lo) {
-            lo += 1;
-        }
-        let hi = (good + 400).min(bytes.len());
-        let window = format!("{}{}", &valid[lo..], String::from_utf8_lossy(&bytes[good..hi]));
-        match excerpt_window(&window, 0, good - lo) {
-            Some(ex) => err.with_excerpt(ex),
-            None => err,
-        }
+    crate::textfile::read(path).map_err(|e| match e {
+        ReadError::Io(message) => Error::new(message),
+        ReadError::NotUtf8(e) => not_utf8(path, e),
     })
+}
+
+/// The error at the first byte of `e` that is not UTF-8, with an excerpt around it.
+fn not_utf8(path: &Path, e: std::string::FromUtf8Error) -> Error {
+    let good = e.utf8_error().valid_up_to();
+    let bytes = e.as_bytes();
+    let valid = std::str::from_utf8(&bytes[..good]).unwrap_or("");
+    let line = valid.matches('\n').count() as u32 + 1;
+    let line_start = valid.rfind('\n').map_or(0, |i| i + 1);
+    let col = valid[line_start..].chars().count() as u32 + 1;
+    let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
+    let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
+    // Only a window around the bad byte is decoded for the excerpt.
+    let mut lo = good.saturating_sub(400).max(line_start);
+    while !valid.is_char_boundary(lo) {
+        lo += 1;
+    }
+    let hi = (good + 400).min(bytes.len());
+    let window = format!("{}{}", &valid[lo..], String::from_utf8_lossy(&bytes[good..hi]));
+    match excerpt_window(&window, 0, good - lo) {
+        Some(ex) => err.with_excerpt(ex),
+        None => err,
+    }
 }
 
 /// The key under which a file sits on the Include stack: its canonical path when it exists.
