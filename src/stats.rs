@@ -12,6 +12,14 @@ pub fn peak_rss_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
+/// Time and peak memory of one stage (loading, rendering, output).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTiming {
+    pub stage: String,
+    pub seconds: f64,
+    pub peak_rss_bytes: u64,
+}
+
 /// Times one stage: `let t = StageTimer::start("parse"); ...; timings.push(t.finish());`
 pub struct StageTimer {
     stage: &'static str,
@@ -22,8 +30,8 @@ impl StageTimer {
     pub fn start(stage: &'static str) -> Self {
         StageTimer { stage, start: Instant::now() }
     }
-    pub fn finish(self) -> crate::scene::StageTiming {
-        crate::scene::StageTiming {
+    pub fn finish(self) -> StageTiming {
+        StageTiming {
             stage: self.stage.to_string(),
             seconds: self.start.elapsed().as_secs_f64(),
             peak_rss_bytes: peak_rss_bytes(),
@@ -68,7 +76,7 @@ pub struct RenderStats {
     pub pixel_bounds: [i32; 4],
     /// Stages in order: parse, build, bvh, preprocess, render, output (and any an
     /// integrator adds).
-    pub stages: Vec<crate::scene::StageTiming>,
+    pub stages: Vec<StageTiming>,
     pub rays: RayCounts,
     pub camera_samples: u64,
     /// Samples dropped because their radiance was NaN, infinite or negative.

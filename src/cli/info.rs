@@ -4,8 +4,8 @@
 use crate::accel::cwbvh::{BuildQuality, CwBvhAccel};
 use crate::accel::Accel;
 use crate::diag::Result;
-use crate::scene::{load_scene, LoadOptions, SceneCounts, StageTiming};
-use crate::stats::StageTimer;
+use crate::scene::{load_scene, LoadOptions, SceneCounts};
+use crate::stats::{StageTimer, StageTiming};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]

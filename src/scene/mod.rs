@@ -6,6 +6,7 @@
 
 use crate::diag::{FileLoc, Warning};
 use crate::geometry::{Bounds3, Mat4, Rgb, Vec2, Vec3};
+use crate::stats::StageTiming;
 use std::sync::Arc;
 
 pub mod builder;
@@ -251,14 +252,6 @@ pub struct SceneCounts {
     pub lights: u64,
     pub materials: u64,
     pub textures: u64,
-}
-
-/// Time and peak memory of one loading stage.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
-pub struct StageTiming {
-    pub stage: String,
-    pub seconds: f64,
-    pub peak_rss_bytes: u64,
 }
 
 /// A loaded scene.
