@@ -5,7 +5,8 @@
 //!
 //! `cargo bench --bench accel`; throughput is reported as elements (rays) per second.
 
-use bicluster::accel::cwbvh::{BuildQuality, CwBvhAccel};
+use bicluster::accel::cwbvh::CwBvhAccel;
+use bicluster::accel::policy::BuildQuality;
 use bicluster::accel::Accel;
 use bicluster::geometry::{offset_ray_origin, Frame, Ray, Vec3};
 use bicluster::scene::shapes::{load_ply_mesh, scene_from_meshes};

@@ -1,7 +1,8 @@
 //! CwBvhAccel against brute force on a real mesh (the Stanford bunny, read through our PLY
 //! code), interval edges, occlusion/closest-hit agreement and extreme scales.
 
-use bicluster::accel::cwbvh::{BuildQuality, CwBvhAccel};
+use bicluster::accel::cwbvh::CwBvhAccel;
+use bicluster::accel::policy::BuildQuality;
 use bicluster::accel::Accel;
 use bicluster::geometry::{Ray, Vec3};
 use bicluster::scene::shapes::{load_ply_mesh, scene_from_meshes};

@@ -6,7 +6,7 @@
 //! triangle is binned once per binary level and nothing is collapsed afterwards. It takes
 //! about 0.7 of the PLOC build's CPU time on the San Miguel subset.
 //!
-//! It is the default only where few triangles are large ([`super::cwbvh::choose_builder`]),
+//! It is the default only where few triangles are large ([`super::policy::choose_builder`]),
 //! because its trees are not always as good. Traversal work per ray
 //! (wide nodes tested + 0.3 x triangles tested, the same 2^17 rays, closest hit /
 //! occlusion) relative to the PLOC build: San Miguel 1.00 / 1.00, bunny 0.99 / 0.96,

@@ -8,6 +8,7 @@ use crate::geometry::{Ray, Vec2, Vec3};
 pub mod binned;
 pub mod collapse;
 pub mod paired;
+pub mod policy;
 mod wide;
 pub mod cwbvh;
 

@@ -1,7 +1,7 @@
 //! PLOC over pairs of triangles: the PLOC build of [`super::collapse`] with half the input.
 //!
 //! Why: on scenes with many large triangles (where the binned builder's trees are worse, see
-//! [`super::cwbvh::choose_builder`]) the PLOC build, its reinsertion and the collapse are
+//! [`super::policy::choose_builder`]) the PLOC build, its reinsertion and the collapse are
 //! most of the load. Small triangles that are neighbours in Morton order are paired first
 //! (the leaves of a binary radix tree over their Morton codes with at most two triangles
 //! each), and PLOC clusters the pairs; a pair is one binary leaf, which the SAH-optimal
@@ -14,21 +14,17 @@
 //! instead of 0.090 s, reinsertion 0.030 instead of 0.047 s, collapse 0.053 instead of 0.062
 //! s (one run each), and the whole BVH stage 0.148 instead of 0.172 s (medians of 5, alternated).
 //!
-//! Below [`MIN_PAIRED`] triangles the accelerator builds plain PLOC: the build takes tens of
+//! Below [`super::policy::MIN_PAIRED`] triangles the accelerator builds plain PLOC: the build takes tens of
 //! milliseconds there, and pairs cost up to 2% more work per ray on Sibenik (74 k triangles) and 4% / 8%
 //! on the small room (6,804).
 
 use super::collapse::{collapse, ploc_bvh2};
-use super::cwbvh::large_triangle_limit;
+use super::policy::large_triangle_limit;
 use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::BvhBuildParams;
 use rayon::prelude::*;
-
-/// Scenes with fewer triangles than this are built by plain PLOC (the accelerator resolves
-/// `Paired` to `Medium` there; this module pairs whatever it is given).
-pub const MIN_PAIRED: usize = 100_000;
 
 /// Builds a CWBVH over the triangles' `boxes` (non-empty); `primitive_indices` index `boxes`.
 pub fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {

@@ -1,7 +1,8 @@
 //! `bicluster info`: loads a scene (parse, build, BVH) and prints its counts, the warnings
 //! and the time and peak memory of each stage.
 
-use crate::accel::cwbvh::{BuildQuality, CwBvhAccel};
+use crate::accel::cwbvh::CwBvhAccel;
+use crate::accel::policy::BuildQuality;
 use crate::accel::Accel;
 use crate::diag::Result;
 use crate::scene::{load_scene, LoadOptions, SceneCounts};
