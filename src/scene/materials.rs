@@ -256,7 +256,7 @@ mod tests {
         // Displacement d(u, v) = 0.1 u on the z = 0 plane with dpdu = x, dpdv = y:
         // bumped dpdu = x + 0.1 z, dpdv = y, normal ∝ (-0.1, 0, 1). Finite differences of a
         // linear function are exact up to f32 rounding of d over du = 5e-4 (~1e-3 relative).
-        let uv_img = super::super::textures::TexImage {
+        let uv_img = super::super::TexImage {
             width: 2,
             height: 1,
             texels: vec![Rgb::splat(0.0), Rgb::splat(0.1)],

@@ -66,7 +66,16 @@ pub enum Texture<T> {
     /// 2D `checkerboard` (no antialiasing: the film filter does that for us).
     Checkerboard { tex1: TexRef<T>, tex2: TexRef<T>, mapping: UvMapping },
     /// `imagemap`: bilinear lookup with pbrt-v3's wrap modes.
-    Image { image: Arc<textures::TexImage>, mapping: UvMapping, wrap: WrapMode, scale: f32, invert: bool },
+    Image { image: Arc<TexImage>, mapping: UvMapping, wrap: WrapMode, scale: f32, invert: bool },
+}
+
+/// A decoded texture image: linear RGB, rows top to bottom. Read and looked up by
+/// [`textures`]; also an infinite light's environment map.
+#[derive(Clone, Debug)]
+pub struct TexImage {
+    pub width: u32,
+    pub height: u32,
+    pub texels: Vec<Rgb>,
 }
 
 /// A texture argument: a constant, or the id of a texture of the same value type
@@ -133,7 +142,7 @@ pub enum Light {
     Distant { dir_to_light: Vec3, radiance: Rgb },
     /// `infinite`: constant L * scale, or an environment map (equirectangular, pbrt-v3's
     /// layout) in light space; `light_to_world` is the CTM at the LightSource directive.
-    Infinite { radiance: Rgb, map: Option<Arc<textures::TexImage>>, light_to_world: Mat4 },
+    Infinite { radiance: Rgb, map: Option<Arc<TexImage>>, light_to_world: Mat4 },
 }
 
 /// Camera projection as declared; the renderer builds the ray generator from it.

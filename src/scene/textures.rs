@@ -14,13 +14,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// A decoded texture image: linear RGB, rows top to bottom.
-#[derive(Clone, Debug)]
-pub struct TexImage {
-    pub width: u32,
-    pub height: u32,
-    pub texels: Vec<Rgb>,
-}
+/// Defined with the other texture types in [`super`]; read and looked up here.
+pub use super::TexImage;
 
 /// Where a texture is looked up.
 #[derive(Clone, Copy, Debug, Default)]

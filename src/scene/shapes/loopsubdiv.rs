@@ -7,7 +7,7 @@
 //! input must be an edge-manifold, consistently wound mesh; anything else is an error
 //! (pbrt-v3 would crash or loop on it).
 
-use super::{checked_indices, ObjectMesh, ShapeContext};
+use super::object::{checked_indices, ObjectMesh, ShapeContext};
 use crate::diag::{Diagnostics, Error, Result};
 use crate::geometry::Vec3;
 use crate::scene::ParamSet;

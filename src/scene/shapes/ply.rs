@@ -7,7 +7,7 @@
 //! Hostile files (truncated, lying element counts, unknown types) give an error naming the
 //! file; element counts are checked against the file size before anything is allocated.
 
-use super::{ObjectMesh, ShapeContext};
+use super::object::{ObjectMesh, ShapeContext};
 use crate::diag::{Diagnostics, Error, Result};
 use crate::geometry::{Vec2, Vec3};
 use crate::scene::ParamSet;

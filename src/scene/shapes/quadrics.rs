@@ -6,7 +6,7 @@
 //! for the disk. A grid cell (u, v)-(u+du, v+dv) is wound so that its normal is pbrt-v3's
 //! dp/du x dp/dv: outward for the sphere and cylinder, +z for the disk.
 
-use super::ObjectMesh;
+use super::object::ObjectMesh;
 use crate::diag::Result;
 use crate::geometry::{Vec2, Vec3};
 use crate::scene::ParamSet;

@@ -3,7 +3,7 @@
 //! `S` and `faceIndices` are deliberately not read, so the unused-parameter report names
 //! them; `alpha`/`shadowalpha` belong to the builder.
 
-use super::{checked_indices, ObjectMesh, ShapeContext};
+use super::object::{checked_indices, ObjectMesh, ShapeContext};
 use crate::diag::{Diagnostics, Error, Result};
 use crate::scene::ParamSet;
 
