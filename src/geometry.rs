@@ -77,6 +77,11 @@ impl Frame {
     }
 }
 
+/// Does the linear part of `m` change handedness (pbrt-v3's `SwapsHandedness`)?
+pub fn swaps_handedness(m: &Mat4) -> bool {
+    Mat3::from_mat4(*m).determinant() < 0.0
+}
+
 /// Offsets a ray origin along the geometric normal so that it does not re-hit its own
 /// surface. The offset scales with the magnitude of the point (float spacing), which keeps
 /// scenes at 1e-6 and 1e6 scale working.

@@ -12,7 +12,7 @@ use super::shapes::{create_shape, ShapeContext, ShapeMesh};
 use super::textures::{float_param_opt, make_texture, spectrum_param_opt, NamedTextures, TextureStore};
 use super::*;
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
-use crate::geometry::{Mat3, Mat4, Rgb, Vec3};
+use crate::geometry::{swaps_handedness, Mat3, Mat4, Rgb, Vec3};
 use crate::parse::{Directive, DirectiveKind, EntityDirective, ParseOptions, RawParam};
 use crate::stats::StageTimer;
 use rayon::prelude::*;
@@ -184,10 +184,6 @@ fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
         loc: src.loc.clone(),
         ..Default::default()
     }
-}
-
-fn swaps_handedness(m: &Mat4) -> bool {
-    Mat3::from_mat4(*m).determinant() < 0.0
 }
 
 /// Directives allowed only inside WorldBegin/WorldEnd, and only outside (pbrt-v3's

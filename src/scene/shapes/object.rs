@@ -3,7 +3,7 @@
 //! makes the [`ShapeMesh`] the builder receives.
 
 use crate::diag::{FileLoc, Result};
-use crate::geometry::{Mat3, Mat4, Vec2, Vec3};
+use crate::geometry::{swaps_handedness, Mat3, Mat4, Vec2, Vec3};
 use crate::scene::Mesh;
 use std::path::PathBuf;
 
@@ -47,11 +47,6 @@ pub(crate) struct ObjectMesh {
     /// from world-space edges. The two differ under a mirroring transform; a quadric
     /// therefore reverses its winding there so that the shared triangle rule reproduces it.
     pub quadric: bool,
-}
-
-/// Does the linear part of `m` change handedness (pbrt-v3's `SwapsHandedness`)?
-fn swaps_handedness(m: &Mat4) -> bool {
-    Mat3::from_mat4(*m).determinant() < 0.0
 }
 
 impl ObjectMesh {
