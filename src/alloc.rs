@@ -11,7 +11,6 @@
 //! The advice is only advice: if the kernel declines, nothing changes.
 //! [`configure_malloc`] also makes malloc keep freed memory for reuse.
 
-use rayon::prelude::*;
 use std::alloc::{GlobalAlloc, Layout, System};
 
 /// Blocks at least this large are advised (smaller ones cannot hold a whole huge page).
@@ -136,79 +135,9 @@ fn advise(p: *mut u8, size: usize) {
     }
 }
 
-/// The concatenation of parts `0..parts`, part `i` being the `len(i)` items of `part(i)`.
-/// Runs of consecutive parts of at least `MIN_TASK` items each are produced on parallel
-/// tasks, straight into their own slice of the result.
-///
-/// Why: `vec![x; n]` followed by parallel writes first fills the whole vector on one
-/// thread, and that pass is where the fresh memory is faulted in (0.4 ms per MiB here). On
-/// the San Miguel subset the instance expansion and the accelerator's gather were mostly
-/// that pass. Lengths come from a function and the bookkeeping is per task, not per part:
-/// a length and a slice per part were 24 bytes each, 1.3 MB per array over the instance
-/// expansion's 55 k equal parts.
-///
-/// Panics if a part yields fewer than `len(i)` items (extra items are ignored).
-pub fn par_concat<T, I>(parts: usize, len: impl Fn(usize) -> usize + Sync, part: impl Fn(usize) -> I + Sync) -> Vec<T>
-where
-    T: Copy + Send,
-    I: Iterator<Item = T>,
-{
-    const MIN_TASK: usize = 4096;
-    // (first part, end part, items) of each task.
-    let mut tasks = Vec::new();
-    let (mut first, mut items, mut total) = (0, 0, 0);
-    for i in 0..parts {
-        items += len(i);
-        if items >= MIN_TASK || i + 1 == parts {
-            tasks.push((first, i + 1, items));
-            total += items;
-            (first, items) = (i + 1, 0);
-        }
-    }
-    let mut out: Vec<T> = Vec::with_capacity(total);
-    let mut jobs = Vec::with_capacity(tasks.len());
-    let mut free = &mut out.spare_capacity_mut()[..total];
-    for (first, end, items) in tasks {
-        let (mine, rest) = free.split_at_mut(items);
-        jobs.push((first, end, mine));
-        free = rest;
-    }
-    jobs.into_par_iter().for_each(|(first, end, slots)| {
-        let mut slots = slots.iter_mut();
-        for i in first..end {
-            let mut items = part(i);
-            for slot in slots.by_ref().take(len(i)) {
-                slot.write(items.next().expect("par_concat: a part is shorter than its length"));
-            }
-        }
-    });
-    // SAFETY: the tasks' slices partition the first `total` slots of `out`, and each task
-    // wrote its slice completely above: its parts' lengths sum to its slice's length (a
-    // short part panics before this point). `T: Copy`, so nothing written is leaked in a
-    // way that matters if a task panics.
-    unsafe { out.set_len(total) };
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn par_concat_matches_a_serial_concat() {
-        let lens: Vec<usize> = (0..5000).map(|i| (i * 7919) % 13).collect();
-        let part = |i: usize| (0..lens[i]).map(move |k| (i * 100 + k) as u32);
-        let serial: Vec<u32> = (0..lens.len()).flat_map(part).collect();
-        assert_eq!(par_concat(lens.len(), |i| lens[i], part), serial);
-        assert!(par_concat(0, |_| 0, |_| std::iter::empty::<u8>()).is_empty());
-        assert_eq!(par_concat(2, |_| 0, |_| std::iter::empty::<u8>()), Vec::<u8>::new());
-    }
-
-    #[test]
-    #[should_panic(expected = "shorter than its length")]
-    fn par_concat_rejects_a_short_part() {
-        par_concat(1, |_| 3, |_| [1u8, 2].into_iter());
-    }
 
     #[test]
     fn large_and_small_blocks_round_trip() {

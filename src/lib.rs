@@ -2,6 +2,7 @@
 //! clustering (Jarabo et al. 2015) for pbrt-v3 scenes. See ARCHITECTURE.md for the map.
 
 pub mod alloc;
+pub mod parallel;
 pub mod textfile;
 pub mod diag;
 pub mod parse;

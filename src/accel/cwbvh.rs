@@ -250,7 +250,7 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
 /// builders' input. Each mesh's part is written on a parallel task (rayon's `flat_map_iter`
 /// + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
 fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
-    use crate::alloc::par_concat;
+    use crate::parallel::par_concat;
     let (parts, len) = (scene.meshes.len(), |mi: usize| scene.meshes[mi].indices.len());
     let boxes = par_concat(parts, len, |mi| {
         scene.meshes[mi].indices.iter().map(move |&idx| {

@@ -158,7 +158,7 @@ pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
 /// independently, in parallel chunks, with the same arithmetic as a serial loop, so the
 /// result does not depend on the thread count.
 fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
-    use crate::alloc::par_concat;
+    use crate::parallel::par_concat;
     let k = instances.len();
     let p = par_concat(k, |_| src.p.len(), |i| src.p.iter().map(move |&q| instances[i].transform_point3(q)));
     let n = src.n.as_ref().map(|sn| {
