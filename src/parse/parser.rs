@@ -10,8 +10,8 @@
 use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
 use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam, TextureDirective};
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
+use crate::parallel::par_concat_vecs;
 use crate::textfile::ReadError;
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -65,16 +65,9 @@ impl Directives {
     pub fn runs(&self) -> &[Vec<Directive>] {
         &self.runs
     }
-    /// One vector (copies the directives unless there is a single run).
-    pub fn into_vec(mut self) -> Vec<Directive> {
-        if self.runs.len() <= 1 {
-            return self.runs.pop().unwrap_or_default();
-        }
-        let mut v = Vec::with_capacity(self.len());
-        for r in self.runs {
-            v.extend(r);
-        }
-        v
+    /// One vector (moves the directives unless there is a single run).
+    pub fn into_vec(self) -> Vec<Directive> {
+        par_concat_vecs(self.runs)
     }
 }
 
@@ -679,49 +672,25 @@ fn interleave<T>(own: Vec<Vec<T>>, own_end: usize, at: &[usize], children: Vec<V
     out
 }
 
-/// `own[..own_end]` with `children[i]` inserted before `own[at[i]]`, in one vector.
-///
-/// Filling the fresh memory of the result (page faults, copying) costs about as much as
-/// parsing a fraction of it, so the children's items are moved on the rayon threads, each
-/// child into its own disjoint slice of the result.
-fn splice<T: Send>(own: Vec<T>, own_end: usize, at: &[usize], children: Vec<Vec<T>>) -> Vec<T> {
+/// `own[..own_end]` with `children[i]` inserted before `own[at[i]]` (`at` non-decreasing),
+/// in one vector.
+fn splice<T: Send>(mut own: Vec<T>, own_end: usize, at: &[usize], children: Vec<Vec<T>>) -> Vec<T> {
     assert!(own_end <= own.len());
-    let total = own_end + children.iter().map(Vec::len).sum::<usize>();
-    let mut out: Vec<T> = Vec::with_capacity(total);
-    let mut own = own.into_iter();
-    let mut jobs = Vec::with_capacity(children.len());
-    let mut free = &mut out.spare_capacity_mut()[..total];
-    let mut done = 0;
-    for (&at, child) in at.iter().zip(children) {
-        let (mine, rest) = free.split_at_mut(at - done);
-        // Zip asks `mine` first, so `own` gives up exactly `mine.len()` items.
-        mine.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
-            slot.write(x);
-        });
-        let (theirs, rest) = rest.split_at_mut(child.len());
-        jobs.push((theirs, child));
-        (free, done) = (rest, at);
+    own.truncate(own_end);
+    let inserts: Vec<(usize, Vec<T>)> = at.iter().copied().zip(children).collect();
+    // `own` cut at the insertion points, from the back: each item is moved out once.
+    let mut segments = Vec::with_capacity(inserts.len() + 1);
+    for &(at, _) in inserts.iter().rev() {
+        segments.push(own.split_off(at));
     }
-    assert_eq!(free.len(), own_end - done);
-    free.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
-        slot.write(x);
-    });
-    let fill = |(slots, child): (&mut [std::mem::MaybeUninit<T>], Vec<T>)| {
-        slots.iter_mut().zip(child).for_each(|(slot, x)| {
-            slot.write(x);
-        });
-    };
-    if jobs.len() >= 2 {
-        jobs.into_par_iter().for_each(fill);
-    } else {
-        jobs.into_iter().for_each(fill);
+    segments.push(own);
+    let mut parts = Vec::with_capacity(2 * inserts.len() + 1);
+    for (_, child) in inserts {
+        parts.push(segments.pop().unwrap_or_default());
+        parts.push(child);
     }
-    // SAFETY: the slices filled above partition the first `total` slots of `out`, and each
-    // was filled completely: own segments hold `at[i] - at[i-1]` and `own_end - at[last]`
-    // items (`at` is non-decreasing and at most `own_end <= own.len()`), child slices are
-    // exactly as long as the child.
-    unsafe { out.set_len(total) };
-    out
+    parts.extend(segments.pop());
+    par_concat_vecs(parts)
 }
 
 /// An error at the Include at `pos` of `text`, with its excerpt.
@@ -952,6 +921,17 @@ mod tests {
     fn parse(text: &str) -> Result<Vec<Directive>> {
         let mut d = Diagnostics::new(false);
         parse_str(text, "t.pbrt", Path::new("/nonexistent-dir"), &ParseOptions::default(), &mut d)
+    }
+
+    /// Children go before `own[at[i]]`, in order (several at one point too); `own` past
+    /// `own_end` is dropped.
+    #[test]
+    fn splice_inserts_in_order() {
+        let own: Vec<u32> = (0..10).collect();
+        let children = vec![vec![100, 101], vec![], vec![200], vec![300]];
+        assert_eq!(splice(own.clone(), 8, &[0, 3, 3, 8], children), [100, 101, 0, 1, 2, 200, 3, 4, 5, 6, 7, 300]);
+        assert_eq!(splice(own.clone(), 10, &[], Vec::new()), own);
+        assert_eq!(splice(own, 2, &[1], vec![vec![9]]), [0, 9, 1]);
     }
 
     #[test]

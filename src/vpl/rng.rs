@@ -51,12 +51,7 @@ pub fn par_chunks_ordered_multi<T: Send>(n: usize, f: impl Fn(usize, &mut Vec<T>
             out
         })
         .collect();
-    let total = parts.iter().map(|p| p.len()).sum();
-    let mut v = Vec::with_capacity(total);
-    for p in parts {
-        v.extend(p);
-    }
-    v
+    crate::parallel::par_concat_vecs(parts)
 }
 
 #[cfg(test)]
