@@ -1,6 +1,7 @@
-//! Hand-written image readers shared by the scene (image textures, environment maps) and the
-//! film (reading references back), so the scene layer does not depend on `film`. Errors are
-//! plain messages; callers prefix the file (and the scene location) to keep them located.
+//! Image readers shared by the scene (image textures, environment maps) and the film
+//! (reading references back), so the scene layer does not depend on `film`: PFM by hand,
+//! EXR through the `exr` crate. Errors are plain messages; callers prefix the file (and the
+//! scene location) to keep them located.
 
 use crate::geometry::Rgb;
 use std::path::Path;
@@ -11,6 +12,34 @@ pub struct RgbPixels {
     pub width: usize,
     pub height: usize,
     pub pixels: Vec<Rgb>,
+}
+
+/// Most pixels an EXR may have: its header's size is allocated before any pixel is read,
+/// so a corrupt header must not be able to ask for unbounded memory.
+pub const MAX_EXR_PIXELS: u64 = 1 << 28;
+
+/// Reads the first RGB(A) layer of an EXR file (alpha dropped).
+pub fn read_exr(path: &Path) -> Result<RgbPixels, String> {
+    let image = exr::prelude::read_first_rgba_layer_from_file(
+        path,
+        |res, _| {
+            let (w, h) = (res.width(), res.height());
+            let n = if (w as u64).saturating_mul(h as u64) <= MAX_EXR_PIXELS { w * h } else { 0 };
+            RgbPixels { width: w, height: h, pixels: vec![Rgb::ZERO; n] }
+        },
+        |im: &mut RgbPixels, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            let w = im.width;
+            if let Some(p) = im.pixels.get_mut(pos.y() * w + pos.x()) {
+                *p = Rgb::new(r, g, b);
+            }
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let im = image.layer_data.channel_data.pixels;
+    if im.pixels.len() != im.width * im.height {
+        return Err(format!("EXR size {}x{} out of range", im.width, im.height));
+    }
+    Ok(im)
 }
 
 /// Reads a PFM file; see [`parse_pfm`].

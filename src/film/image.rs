@@ -159,16 +159,8 @@ pub fn read_pfm(path: &Path) -> Result<Image> {
 
 /// Reads the first RGB(A) layer of an EXR file.
 pub fn read_exr(path: &Path) -> Result<Image> {
-    let img = exr::prelude::read_first_rgba_layer_from_file(
-        path,
-        |res, _| Image::new(res.width(), res.height()),
-        |im: &mut Image, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            let w = im.width;
-            im.pixels[pos.y() * w + pos.x()] = Rgb::new(r, g, b);
-        },
-    )
-    .map_err(|e| Error::new(format!("{}: cannot read EXR: {}", path.display(), e)))?;
-    Ok(img.layer_data.channel_data.pixels)
+    let im = crate::imageio::read_exr(path).map_err(|m| Error::new(format!("{}: cannot read EXR: {}", path.display(), m)))?;
+    Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
 }
 
 /// Reads the text attributes of an EXR file's first layer (for checking metadata).

@@ -148,26 +148,8 @@ fn read_pfm(path: &Path) -> std::result::Result<TexImage, String> {
 }
 
 fn read_exr(path: &Path) -> std::result::Result<TexImage, String> {
-    use exr::prelude::*;
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |res, _| {
-            let (w, h) = (res.width(), res.height());
-            (w, h, vec![Rgb::ZERO; if (w as u64 * h as u64) <= MAX_TEXELS { w * h } else { 0 }])
-        },
-        |px: &mut (usize, usize, Vec<Rgb>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            let w = px.0;
-            if let Some(t) = px.2.get_mut(pos.y() * w + pos.x()) {
-                *t = Rgb::new(r, g, b);
-            }
-        },
-    )
-    .map_err(|e| e.to_string())?;
-    let (w, h, texels) = image.layer_data.channel_data.pixels;
-    if texels.len() != w * h {
-        return Err(format!("EXR size {}x{} out of range", w, h));
-    }
-    Ok(TexImage { width: w as u32, height: h as u32, texels })
+    let im = crate::imageio::read_exr(path)?;
+    Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
 }
 
 // ---------------------------------------------------------------------------------------------
