@@ -62,6 +62,10 @@ impl Error {
     pub fn at(loc: &FileLoc, message: impl Into<String>) -> Self {
         Error { loc: Some(loc.clone()), message: message.into(), excerpt: None }
     }
+    /// At `loc` where there is one, else unlocated.
+    pub fn at_opt(loc: Option<&FileLoc>, message: impl Into<String>) -> Self {
+        Error { loc: loc.cloned(), message: message.into(), excerpt: None }
+    }
     pub fn with_excerpt(mut self, excerpt: String) -> Self {
         self.excerpt = Some(excerpt);
         self

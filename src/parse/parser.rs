@@ -182,10 +182,7 @@ impl<'o> Shared<'o> {
         if total > self.opts.max_total_bytes {
             self.exceeded.store(true, Ordering::Relaxed);
             let msg = format!("scene text exceeds {} bytes over all Included files", self.opts.max_total_bytes);
-            return Err(match at {
-                Some(l) => Error::at(l, msg),
-                None => Error::new(msg),
-            });
+            return Err(Error::at_opt(at, msg));
         }
         Ok(())
     }

@@ -52,10 +52,7 @@ impl SamplerKind {
                     "unknown sampler \"{}\" (known: sobol, random, halton, 02sequence, lowdiscrepancy, zerotwosequence, maxmindist, stratified)",
                     name
                 );
-                Err(match loc {
-                    Some(l) => Error::at(l, msg),
-                    None => Error::new(msg),
-                })
+                Err(Error::at_opt(loc, msg))
             }
         }
     }

@@ -844,10 +844,7 @@ impl Builder {
         let loc = e.as_ref().map(|e| e.loc.clone());
         if !(1..=1 << 16).contains(&xres) || !(1..=1 << 16).contains(&yres) {
             let msg = format!("film resolution {}x{} out of range (1 to 65536)", xres, yres);
-            return Err(match &loc {
-                Some(l) => Error::at(l, msg),
-                None => Error::new(msg),
-            });
+            return Err(Error::at_opt(loc.as_ref(), msg));
         }
         let crop_window = match p.floats("cropwindow")? {
             Some(c) if c.len() == 4 => {
@@ -861,10 +858,7 @@ impl Builder {
             }
             Some(c) => {
                 let msg = format!("\"cropwindow\" needs 4 values, found {}", c.len());
-                return Err(match &loc {
-                    Some(l) => Error::at(l, msg),
-                    None => Error::new(msg),
-                });
+                return Err(Error::at_opt(loc.as_ref(), msg));
             }
             None => [0.0, 1.0, 0.0, 1.0],
         };
