@@ -2,14 +2,13 @@
 //! pages (`madvise(MADV_HUGEPAGE)`) on Linux.
 //!
 //! Why: loading a large scene first-touches a few hundred MiB (directives, meshes, BVH
-//! build buffers), and with 4 KiB pages the kernel's page-fault path was about a tenth of
-//! the San Miguel load's samples. Kernels set to `madvise` (Debian's default) only back
-//! memory with 2 MiB pages when asked. Smaller blocks are left alone: most come from the
-//! heap that malloc reuses. (glibc's `glibc.malloc.hugetlb=1` tunable, which also advises
-//! that heap, was about 5% faster still on San Miguel, but it can only be set in the
-//! environment before the process starts.)
-//! The advice is only advice: if the kernel declines, nothing changes.
-//! [`configure_malloc`] also makes malloc keep freed memory for reuse.
+//! build buffers), and with 4 KiB pages the kernel's page-fault path is a sizeable part of
+//! the load. Kernels set to `madvise` (Debian's default) only back memory with 2 MiB pages
+//! when asked. Smaller blocks are left alone: most come from the heap that malloc reuses.
+//! (glibc's `glibc.malloc.hugetlb=1` tunable also advises that heap, but it can only be set
+//! in the environment before the process starts.) The advice is only advice: if the kernel
+//! declines, nothing changes. [`configure_malloc`] also makes malloc keep freed memory for
+//! reuse. The figures behind these choices: ARCHITECTURE.md, "Measured figures".
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
@@ -51,10 +50,8 @@ unsafe impl GlobalAlloc for HugePageAlloc {
 /// the start of `main`, before the large allocations.
 ///
 /// Why: with the defaults every large block freed during a load (parse buffers, directive
-/// lists, shape arrays, build scratch) went back to the kernel, and the next one was faulted
-/// in again, page by page (first touches are about 0.4 ms per MiB on these VMs). Measured on
-/// the San Miguel subset, `info`, 15 alternated runs: 5% less wall time, peak 86 -> 91 MiB;
-/// conference room 6.5% less, 77 -> 82 MiB.
+/// lists, shape arrays, build scratch) goes back to the kernel, and the next one is faulted
+/// in again, page by page. Keeping them costs a few MiB of peak memory.
 pub fn configure_malloc() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes malloc's tuning parameters; both are documented ones.
@@ -66,8 +63,7 @@ pub fn configure_malloc() {
 
 /// How much of its malloc arena the main thread prepares ([`prepare_thread_heap`]).
 pub const MAIN_THREAD_HEAP: usize = 120 << 20;
-/// How much each worker thread prepares (within the first of glibc's 64 MiB thread heaps;
-/// 60 MiB measured no better on San Miguel).
+/// How much each worker thread prepares (within the first of glibc's 64 MiB thread heaps).
 pub const WORKER_THREAD_HEAP: usize = 30 << 20;
 
 /// Grows the calling thread's malloc arena by about `bytes`, advises that memory for
@@ -76,11 +72,10 @@ pub const WORKER_THREAD_HEAP: usize = 30 << 20;
 /// Call it at the start of `main` and of each worker thread (rayon's `start_handler`).
 ///
 /// Why: [`HugePageAlloc`] only advises blocks of 2 MiB or more, and most of a load's memory
-/// comes in smaller blocks: meshes, directive lists, build buffers. Each of their 4 KiB
-/// first touches cost about 4 us in these VMs (page fault, zeroing, cgroup charge), and on
-/// the San Miguel subset they were about 60 ms of CPU. Measured there (`info`, alternated
-/// runs): 15,150 page faults -> 6,600, wall time 3-5% less, peak memory +4 MiB (a huge
-/// page is faulted in whole). Only virtual memory is reserved; nothing is touched here.
+/// comes in smaller blocks (meshes, directive lists, build buffers), each 4 KiB page of
+/// them faulted in on its own (fault, zeroing, cgroup charge). The price is a little peak
+/// memory: a huge page is faulted in whole. Only virtual memory is reserved; nothing is
+/// touched here.
 pub fn prepare_thread_heap(bytes: usize) {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -88,10 +83,8 @@ pub fn prepare_thread_heap(bytes: usize) {
         // heap rather than mapping them apart (a mapping would be returned on free).
         const BLOCK: usize = 30 << 20;
         // The first 6 MiB of the arena stay on small pages: a small scene's few MiB would
-        // otherwise fault in whole huge pages. The small room's peak (pbrt-v3: 18.9 MiB) was
-        // 18.4-18.8 MiB without this preparation, up to 20.5 with all of it advised, up to 20
-        // with 4 MiB left out, and 18.5-18.6 with 6 (once 19.1 in 12 runs). San Miguel then
-        // has 6,600 page faults instead of 2,300.
+        // otherwise fault in whole huge pages, and its peak memory rise above pbrt-v3's (6
+        // is the least that kept the small room's there).
         const UNADVISED: usize = 6 << 20;
         let (Ok(layout), Ok(low)) = (Layout::from_size_align(BLOCK, 16), Layout::from_size_align(UNADVISED, 16)) else {
             return;

@@ -29,8 +29,8 @@ fn mesh_triangles_match_pbrt_v3() {
         let stages: Vec<&str> = j["timings"].as_array().unwrap().iter().map(|t| t["stage"].as_str().unwrap()).collect();
         assert_eq!(stages, ["parse", "build", "bvh"]);
         assert!(j["timings"][2]["peak_rss_bytes"].as_u64().unwrap() > 0);
-        // `--bvh auto` builds binned only where at most 1% of the triangles are large: San
-        // Miguel (0.0005%) and the bunny (0.13%); the next lowest share is Sponza's 6.6%.
+        // `--bvh auto` builds binned only where at most 1% of the triangles are large (San
+        // Miguel and the bunny; the shares are in ARCHITECTURE.md, "Measured figures").
         // Elsewhere PLOC, over pairs from 100 k triangles on (the conference room).
         let want = if file.contains("sanmiguel") || file.contains("bunny") {
             "binned"

@@ -3,18 +3,14 @@
 //! Why: the PLOC build plus the SAH-optimal collapse ([`super::collapse`]) is most of the
 //! load of a large scene. This builder does what Embree's BVH8 builder does (Wald 2007's
 //! binned SAH; a wide node is grown by splitting its largest child until it has 8): every
-//! triangle is binned once per binary level and nothing is collapsed afterwards. It takes
-//! about 0.7 of the PLOC build's CPU time on the San Miguel subset.
+//! triangle is binned once per binary level and nothing is collapsed afterwards, which makes
+//! it the quickest builder.
 //!
 //! It is the default only where few triangles are large ([`super::policy::choose_builder`]),
-//! because its trees are not always as good. Traversal work per ray
-//! (wide nodes tested + 0.3 x triangles tested, the same 2^17 rays, closest hit /
-//! occlusion) relative to the PLOC build: San Miguel 1.00 / 1.00, bunny 0.99 / 0.96,
-//! Sibenik 1.05 / 1.10, conference room 1.30 / 1.24. On the conference room about half of
-//! the gap is the greedy growth of wide nodes (the same splits made into a binary tree and
-//! collapsed SAH-optimally need 1.18 / 1.14) and half the splits themselves: agglomerative
-//! clustering copes better with its mix of large and small triangles. Other growth rules
-//! (largest area x count first; children above the leaf size first) were no better.
+//! because its trees are not always as good: where large and small triangles mix, both the
+//! greedy growth of wide nodes and the top-down centroid splits lose against PLOC's
+//! agglomerative clustering. (Figures, and the growth rules tried: ARCHITECTURE.md,
+//! "Measured figures".)
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis
@@ -22,7 +18,7 @@
 //! them, see [`SAMPLE_FROM`]), until there are 8 children or none can be split. Children
 //! of at most three triangles become leaf slots, the others wide nodes of their own. A wide
 //! node over at most 8 triangles takes one per child straight away, which is where growing
-//! would end (on San Miguel that skips 46% of the splits). The partition is in place on one
+//! would end (a large share of the splits). The partition is in place on one
 //! array of references. Large ranges are binned on parallel tasks (bin bounds and counts
 //! are min/max/sums, exact in any order), and the top wide levels' subtrees are built on
 //! parallel tasks laid out in a fixed order ([`super::wide::layout`]), so the tree is the
@@ -135,8 +131,7 @@ impl<'a> WideSource for Builder<'a> {
         let mut kids = [Kid { start: 0, end: refs.len(), bounds, cent, area: half_area(&bounds) }; 8];
         let mut n = 1;
         if refs.len() <= 8 {
-            // Growing would end with one triangle per child anyway: skip the splits (on San
-            // Miguel 58% of the wide nodes).
+            // Growing would end with one triangle per child anyway: skip the splits.
             for (i, (k, r)) in kids.iter_mut().zip(refs.iter()).enumerate() {
                 let (b, c) = (r.aabb(), r.centroid());
                 *k = Kid { start: i, end: i + 1, bounds: b, cent: Aabb { min: c, max: c }, area: half_area(&b) };
@@ -202,30 +197,19 @@ impl<'a> WideSource for Builder<'a> {
 }
 
 /// Ranges up to this size are split by a full sweep over sorted centroids (exact SAH).
-/// Larger ones are binned: measured on San Miguel, sweeping up to 24 was 10% slower and
-/// the trees no better (traversal work per ray within 0.2%).
+/// Larger ones are binned: sweeping larger ranges was slower and gave no better trees.
 const SWEEP_MAX: usize = 4;
 /// Ranges below this are binned into `BINS / 4` bins: the bins' set-up and sweep cost
 /// more than the binning itself on small ranges, and the trees were no worse.
 const FEW_BINS_BELOW: usize = 1024;
-/// Ranges below this are binned into `BINS / 8` bins. On San Miguel: 8% fewer instructions
-/// in the build (callgrind), traversal work per ray 0.2% more.
+/// Ranges below this are binned into `BINS / 8` bins: fewer instructions in the build for
+/// trees about as good.
 const FEWEST_BINS_BELOW: usize = 32;
 
 /// Ranges at least this large choose their split from the bins of every `SAMPLE_STRIDE`-th
-/// reference only; the partition then gathers the exact boxes of both sides. Measured
-/// (callgrind instructions of the San Miguel build; traversal work per ray, closest hit /
-/// occlusion, San Miguel and bunny):
-///
-/// | from | instructions | San Miguel | bunny |
-/// |---|---|---|---|
-/// | never | 1.224 G | 7.49 / 8.51 | 1.25 / 1.60 |
-/// | 8,192 | 1.109 G | 7.54 / 8.50 | 1.25 / 1.64 |
-/// | 1,024 | 1.063 G | 7.54 / 8.51 | 1.25 / 1.65 |
-/// | 256 | 1.059 G | 7.55 / 8.52 | 1.27 / 1.81 |
-///
-/// The bunny's loss is its 90 large ground triangles, binned by the boxes of the sampled
-/// ones, which changes its first split (and gives it 17% more wide nodes).
+/// reference only; the partition then gathers the exact boxes of both sides. Sampling saves
+/// build instructions at the cost of slightly worse trees where a few large triangles go
+/// unsampled (the bunny's ground); 1,024 is where the saving levels off.
 const SAMPLE_FROM: usize = 1024;
 const SAMPLE_STRIDE: usize = 4;
 
@@ -437,8 +421,8 @@ fn binned_split<const N: usize>(refs: &mut [Ref], cent: &Aabb) -> Option<Split> 
     let (_, axis, at) = best?;
 
     // Partition in place, gathering each side's centroid box on the way, and (when only a
-    // sample was binned) each side's box. (A branch-free Lomuto partition was tried: 10%
-    // slower; neighbours mostly go the same way.)
+    // sample was binned) each side's box. Branching, not branch-free: neighbours mostly go
+    // the same way.
     let sampled = stride > 1;
     let at = at as i32;
     let (mut i, mut j) = (0, n);

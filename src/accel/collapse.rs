@@ -1,17 +1,16 @@
 //! CWBVH construction: obvhs builds the binary BVH (PLOC plus reinsertion, in parallel),
 //! and this module collapses it into obvhs' compressed 8-wide node format, in parallel.
 //!
-//! Why our own collapse: obvhs' BVH2-to-CWBVH conversion is single-threaded and took half
-//! of the build on large scenes (0.15 of 0.31 s on the San Miguel subset's 443 k
-//! triangles). This one computes the same thing, the SAH-optimal collapse of Ylitie, Karras
+//! Why our own collapse: obvhs' BVH2-to-CWBVH conversion is single-threaded and was half of
+//! the build on large scenes. This one computes the same thing, the SAH-optimal collapse of Ylitie, Karras
 //! and Laine (2017, section 3: per binary node, the cost of the subtree spread over 1..7 wide
 //! children, a leaf slot holding at most three triangles), bottom-up on parallel tasks; then
 //! [`super::wide::layout`] lays the wide nodes out top-down, the top levels' subtrees again
 //! on parallel tasks, in a fixed order, so the result does not depend on the thread count.
 //! Children go into the slots that make front-to-back order cheap for obvhs' traversal. The test
 //! `matches_obvhs_conversion` checks that both give the same node count and node areas.
-//! (A greedy collapse that opens the largest child was tried first: 5 to 10% fewer rays
-//! per second on San Miguel.)
+//! SAH-optimal rather than greedy (opening the largest child): the greedy trees traced
+//! slower.
 
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::node::Bvh2Node;

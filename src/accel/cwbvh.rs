@@ -247,8 +247,9 @@ fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
 }
 
 /// The box of every valid triangle of the scene, in mesh order, and where it came from: the
-/// builders' input. Each mesh's part is written on a parallel task (rayon's `flat_map_iter`
-/// + `unzip` over San Miguel's 55 k meshes took 25 ms, a tenth of the BVH stage).
+/// builders' input. Each mesh's part is written on a parallel task, in place
+/// ([`crate::parallel::par_concat`]), which is quicker than collecting and unzipping them
+/// where a scene has many meshes.
 fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
     use crate::parallel::par_concat;
     let (parts, len) = (scene.meshes.len(), |mi: usize| scene.meshes[mi].indices.len());

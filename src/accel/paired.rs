@@ -7,16 +7,12 @@
 //! each), and PLOC clusters the pairs; a pair is one binary leaf, which the SAH-optimal
 //! collapse may still merge with its neighbours into a three-triangle leaf slot. Large
 //! triangles (box diagonal above 1% of the scene's) stay single: paired with a neighbour they
-//! would inflate its box.
+//! would inflate its box. The trees trace as well as plain PLOC's, and every stage of the
+//! build has half the input.
 //!
-//! On the conference room (277 k triangles): traversal work per ray against plain PLOC medium
-//! (wide nodes + 0.3 x triangles tested, closest hit / occlusion) 1.00 / 0.99; PLOC 0.067
-//! instead of 0.090 s, reinsertion 0.030 instead of 0.047 s, collapse 0.053 instead of 0.062
-//! s (one run each), and the whole BVH stage 0.148 instead of 0.172 s (medians of 5, alternated).
-//!
-//! Below [`super::policy::MIN_PAIRED`] triangles the accelerator builds plain PLOC: the build takes tens of
-//! milliseconds there, and pairs cost up to 2% more work per ray on Sibenik (74 k triangles) and 4% / 8%
-//! on the small room (6,804).
+//! Below [`super::policy::MIN_PAIRED`] triangles the accelerator builds plain PLOC: the
+//! build takes tens of milliseconds there, and pairs cost a few percent more work per ray.
+//! (Figures: ARCHITECTURE.md, "Measured figures".)
 
 use super::collapse::{collapse, ploc_bvh2};
 use super::policy::large_triangle_limit;

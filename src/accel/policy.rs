@@ -11,8 +11,8 @@ use rayon::prelude::*;
 /// [`super::collapse`]; `Paired`, the `Medium` preset over pairs of neighbouring small
 /// triangles ([`super::paired`], as good and quicker); or the binned-SAH wide builder of
 /// [`super::binned`] (the quickest to build; its trees are as good as `Medium`'s on some
-/// scenes and up to 30% slower to traverse on others, see that module). `Auto` (the
-/// default) picks `Binned` or `Paired` per scene, see [`choose_builder`].
+/// scenes and slower to traverse on others). `Auto` (the default) picks `Binned` or `Paired`
+/// per scene, see [`choose_builder`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BuildQuality {
     Auto,
@@ -72,22 +72,9 @@ const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 ///
 /// Why: the binned builder places each triangle by its centroid and splits top-down, which
 /// goes wrong where large triangles straddle the splits; PLOC merges boxes bottom-up and
-/// does not suffer from them. Measured as traversal work per ray (wide nodes tested + 0.3 x
-/// triangles tested, 2^17 closest-hit and occlusion rays from surface points), binned
-/// against PLOC medium, with the share of large triangles:
-///
-/// | scene | large | work, binned ÷ medium (closest hit / occlusion) |
-/// |---|---|---|
-/// | San Miguel | 0.0005% | 1.00 / 1.00 |
-/// | bunny | 0.13% | 0.99 / 0.96 |
-/// | Sponza | 6.6% | 1.13 / 1.13 |
-/// | conference | 7.2% | 1.30 / 1.24 |
-/// | Sibenik | 28% | 1.05 / 1.10 |
-/// | small room | 35% | 1.15 / 1.24 |
-/// | Cornell box | 100% | 1.03 / 1.05 |
-///
-/// The 1% threshold sits between the scenes where binned trees are as good (up to 0.13%)
-/// and those where they are not (from 6.6%).
+/// does not suffer from them. The 1% threshold sits between the shared scenes whose binned
+/// trees trace as well as PLOC's and those whose trees do not (the table of traversal work
+/// by share of large triangles: ARCHITECTURE.md, "Measured figures").
 pub fn choose_builder(boxes: &[Aabb]) -> BuildQuality {
     if boxes.is_empty() {
         return BuildQuality::Binned;

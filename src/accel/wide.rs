@@ -161,7 +161,7 @@ fn emit<S: WideSource>(src: &S, n: S::Node, at: usize, nodes: &mut Vec<CwBvhNode
 ///
 /// `all_leaves`: every child is a leaf slot. The slot order only decides in which order the
 /// traversal visits internal children (a node's hit leaves are all tested), so such children
-/// keep their given order; on San Miguel that skips the ordering for 58% of the nodes.
+/// keep their given order (the majority of a large scene's nodes).
 pub(super) fn quantise(parent: &Aabb, boxes: &[Aabb], all_leaves: bool) -> (CwBvhNode, [u8; 8]) {
     let by_slot = if all_leaves {
         std::array::from_fn(|s| if s < boxes.len() { s as u8 } else { u8::MAX })

@@ -48,7 +48,7 @@ const RUN_CAPACITY: usize = 4096;
 /// Directives in document order, held as the runs they were parsed in. The directives of an
 /// Include parsed on another thread are handed over as runs and put in place without copying
 /// them (one contiguous vector would cost a copy of every directive, and the page faults of
-/// the fresh memory, about a third of the parse on San Miguel).
+/// the fresh memory, a large part of the parse of a big scene).
 #[derive(Debug, Default)]
 pub struct Directives {
     runs: Vec<Vec<Directive>>,
@@ -620,8 +620,8 @@ impl<'s, 'o> Ctx<'s, 'o> {
 /// One worker (this thread) takes the files in document order, as the sequential reader
 /// would: the first unfinished Include is then always being parsed, so an error in it stops
 /// the later ones early (see [`Siblings`]) even on one thread. The workers on the other rayon
-/// threads take the biggest file not yet taken: rayon's halving of the list put the three
-/// biggest San Miguel files on one thread, which then parsed 7 MB while the other parsed 3.
+/// threads take the biggest file not yet taken: rayon's halving of the list could put the
+/// biggest files all on one thread (on San Miguel it did).
 fn largest_first<F>(pending: &[Pending], run: F) -> Vec<Parsed>
 where
     F: Fn((usize, &Pending)) -> Parsed + Sync,
