@@ -179,11 +179,6 @@ impl<'a> SceneLights<'a> {
     pub fn is_empty(&self) -> bool {
         self.kinds.is_empty()
     }
-    /// Scene bounding sphere used by distant and infinite lights.
-    pub fn bounding_sphere(&self) -> (Vec3, f32) {
-        (self.center, self.radius)
-    }
-
     /// Picks a light; `None` if the scene has none.
     pub fn choose(&self, u: f32) -> Option<(u32, f32)> {
         if self.kinds.is_empty() {

@@ -41,13 +41,6 @@ pub trait Accel: Send + Sync {
     fn intersect(&self, ray: &Ray) -> Option<Hit>;
     /// True if anything blocks `ray` in `(0, ray.tmax)`, honouring alpha cut-outs.
     fn occluded(&self, ray: &Ray) -> bool;
-    /// Occlusion for many segments at once (results written to `blocked`); backends may
-    /// sort or packetise. The default loops.
-    fn occluded_batch(&self, rays: &[Ray], blocked: &mut [bool]) {
-        for (r, b) in rays.iter().zip(blocked.iter_mut()) {
-            *b = self.occluded(r);
-        }
-    }
     /// Number of triangles.
     fn triangle_count(&self) -> usize;
     /// Vertices, material and emission of triangle `prim` (BVH order), for sampling surfaces.
