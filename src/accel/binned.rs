@@ -81,7 +81,7 @@ fn half_area(b: &Aabb) -> f32 {
 
 /// Builds a CWBVH over the primitive `boxes` (non-empty, finite); `primitive_indices` index
 /// `boxes`.
-pub fn build_cwbvh(boxes: &[Aabb]) -> CwBvh {
+pub(super) fn build_cwbvh(boxes: &[Aabb]) -> CwBvh {
     let mut refs: Vec<Ref> = boxes.par_iter().enumerate().map(|(i, b)| Ref::new(i as u32, b.min, b.max)).collect();
     let (bounds, cent) = refs
         .par_chunks(PAR_BIN / 4)

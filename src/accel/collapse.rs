@@ -28,13 +28,13 @@ const MAX_LEAF: u32 = 3;
 const PAR_LEVELS: u32 = 2;
 
 /// Builds a CWBVH over the primitive `boxes` (non-empty); `primitive_indices` index `boxes`.
-pub fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
+pub(super) fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
     collapse(&ploc_bvh2(boxes, params))
 }
 
 /// obvhs' PLOC build over `prims` (one leaf each, ids their indices) and its reinsertion
 /// pass, with `params`' settings.
-pub fn ploc_bvh2<T: Boundable>(prims: &[T], params: BvhBuildParams) -> Bvh2 {
+pub(super) fn ploc_bvh2<T: Boundable>(prims: &[T], params: BvhBuildParams) -> Bvh2 {
     let mut bvh2 = PlocBuilder::with_capacity(prims.len()).build(
         params.ploc_search_distance,
         prims,
@@ -47,7 +47,7 @@ pub fn ploc_bvh2<T: Boundable>(prims: &[T], params: BvhBuildParams) -> Bvh2 {
 }
 
 /// Collapses a binary BVH into a CWBVH whose `primitive_indices` are the BVH2's primitive ids.
-pub fn collapse(bvh2: &Bvh2) -> CwBvh {
+pub(super) fn collapse(bvh2: &Bvh2) -> CwBvh {
     let Some(root) = bvh2.nodes.first() else {
         return CwBvh::default();
     };

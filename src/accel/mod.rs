@@ -5,9 +5,9 @@
 
 use crate::geometry::{Ray, Vec2, Vec3};
 
-pub mod binned;
-pub mod collapse;
-pub mod paired;
+mod binned;
+mod collapse;
+mod paired;
 pub mod policy;
 mod wide;
 pub mod cwbvh;

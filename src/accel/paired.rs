@@ -23,7 +23,7 @@ use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 /// Builds a CWBVH over the triangles' `boxes` (non-empty); `primitive_indices` index `boxes`.
-pub fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
+pub(super) fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
     let scene = boxes.par_iter().copied().reduce(Aabb::empty, |a, b| a.union(&b));
     let limit = large_triangle_limit(&scene);
     // Sort keys: the Morton code of each small triangle's centroid above its index (unique

@@ -1,18 +1,18 @@
 //! The BVH build policy: which builder makes the tree ([`BuildQuality`]), what `Auto`
-//! chooses per scene ([`choose_builder`]), and what counts as a large triangle (which the
-//! choice and the paired builder both go by). The builders themselves are
-//! [`super::binned`], [`super::collapse`] and [`super::paired`]; [`super::cwbvh`] runs the
+//! chooses per scene (`choose_builder`), and what counts as a large triangle (which the
+//! choice and the paired builder both go by). The builders themselves are the private
+//! modules `accel::binned`, `accel::collapse` and `accel::paired`; [`super::cwbvh`] runs the
 //! one chosen here.
 
 use obvhs::aabb::Aabb;
 use rayon::prelude::*;
 
-/// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by
-/// [`super::collapse`]; `Paired`, the `Medium` preset over pairs of neighbouring small
-/// triangles ([`super::paired`], as good and quicker); or the binned-SAH wide builder of
-/// [`super::binned`] (the quickest to build; its trees are as good as `Medium`'s on some
-/// scenes and slower to traverse on others). `Auto` (the default) picks `Binned` or `Paired`
-/// per scene, see [`choose_builder`].
+/// How the BVH is built: obvhs' PLOC presets (fastest to best) collapsed by our parallel
+/// collapse (`accel::collapse`); `Paired`, the `Medium` preset over pairs of neighbouring
+/// small triangles (`accel::paired`, as good and quicker); or the binned-SAH wide builder of
+/// `accel::binned` (the quickest to build; its trees are as good as `Medium`'s on some scenes
+/// and slower to traverse on others). `Auto` (the default) picks `Binned` or `Paired` per
+/// scene: binned unless more than 1% of the triangles are large.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BuildQuality {
     Auto,
@@ -54,7 +54,7 @@ impl BuildQuality {
 
 /// Scenes with fewer triangles than this are built by plain PLOC: `Paired` resolves to
 /// `Medium` there ([`super::paired`] pairs whatever it is given).
-pub const MIN_PAIRED: usize = 100_000;
+const MIN_PAIRED: usize = 100_000;
 
 /// A triangle is large when its box's diagonal exceeds this share of the scene box's.
 const LARGE_TRIANGLE: f32 = 0.01;
@@ -75,7 +75,7 @@ const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 /// does not suffer from them. The 1% threshold sits between the shared scenes whose binned
 /// trees trace as well as PLOC's and those whose trees do not (the table of traversal work
 /// by share of large triangles: ARCHITECTURE.md, "Measured figures").
-pub fn choose_builder(boxes: &[Aabb]) -> BuildQuality {
+fn choose_builder(boxes: &[Aabb]) -> BuildQuality {
     if boxes.is_empty() {
         return BuildQuality::Binned;
     }

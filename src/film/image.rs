@@ -80,7 +80,7 @@ impl Image {
         r.map_err(|e| Error::new(format!("{}: cannot write image: {}", path.display(), e.message)))
     }
 
-    pub fn write_pfm(&self, path: &Path) -> Result<()> {
+    fn write_pfm(&self, path: &Path) -> Result<()> {
         let f = std::fs::File::create(path)?;
         let mut w = BufWriter::new(f);
         // Negative scale = little endian; rows bottom to top.
@@ -108,7 +108,7 @@ impl Image {
             .map_err(|e| Error::new(e.to_string()))
     }
 
-    pub fn write_exr(&self, path: &Path, metadata: &ImageMetadata) -> Result<()> {
+    fn write_exr(&self, path: &Path, metadata: &ImageMetadata) -> Result<()> {
         use exr::meta::attribute::{AttributeValue, Text};
         use exr::prelude::*;
         let (w, h) = (self.width.max(1), self.height.max(1));
@@ -140,7 +140,7 @@ impl Image {
 }
 
 /// sRGB transfer function.
-pub fn linear_to_srgb(v: f32) -> f32 {
+fn linear_to_srgb(v: f32) -> f32 {
     if v.is_nan() {
         return 0.0;
     }
@@ -158,7 +158,7 @@ pub fn read_pfm(path: &Path) -> Result<Image> {
 }
 
 /// Reads the first RGB(A) layer of an EXR file.
-pub fn read_exr(path: &Path) -> Result<Image> {
+fn read_exr(path: &Path) -> Result<Image> {
     let im = crate::imageio::read_exr(path).map_err(|m| Error::new(format!("{}: cannot read EXR: {}", path.display(), m)))?;
     Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
 }

@@ -66,7 +66,7 @@ impl Bounds2i {
 }
 
 /// pbrt-v3's cropped pixel bounds: [ceil(res * x0), ceil(res * x1)) per axis.
-pub fn crop_pixel_bounds(xres: u32, yres: u32, crop: [f32; 4]) -> Bounds2i {
+fn crop_pixel_bounds(xres: u32, yres: u32, crop: [f32; 4]) -> Bounds2i {
     // In f32 as pbrt-v3 does: 40 * 0.1f rounds to exactly 4 in f32 (ceil 4), but is
     // 4.00000006 in f64 (ceil 5).
     let c = |res: u32, f: f32| (res as f32 * f.clamp(0.0, 1.0)).ceil() as i32;
@@ -108,7 +108,7 @@ pub struct FilmTile {
     pixels: Vec<Pixel>,
     radius: Vec2,
     /// Samples rejected because their radiance was NaN, infinite or negative.
-    pub rejected: u64,
+    rejected: u64,
 }
 
 impl FilmTile {

@@ -265,7 +265,7 @@ impl<'a> Tokenizer<'a> {
 /// `diag::excerpt_of` applied to a window of a few hundred bytes around `offset` (on the line
 /// starting at `line_start`) rather than the whole line: the excerpt shows 80 characters
 /// either side, and a hostile multi-gigabyte line must not be copied to show them.
-pub fn excerpt_window(text: &str, line_start: usize, offset: usize) -> Option<String> {
+pub(super) fn excerpt_window(text: &str, line_start: usize, offset: usize) -> Option<String> {
     const REACH: usize = 400; // > 80 characters of up to 4 bytes
     let offset = offset.min(text.len());
     let mut lo = offset.saturating_sub(REACH).max(line_start.min(offset));
@@ -296,7 +296,7 @@ const POW10: [f64; 23] = [
 /// exact integer conversion and one correctly rounded division, so the result is exactly
 /// what a correct parser gives); the rest goes to std's correctly rounded parser.
 #[inline]
-pub fn parse_number(s: &str) -> Option<f64> {
+fn parse_number(s: &str) -> Option<f64> {
     let b = s.as_bytes();
     if let Some((v, len)) = fast_decimal(b) {
         if len == b.len() {

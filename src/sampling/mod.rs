@@ -6,7 +6,7 @@
 //! function of (seed, pixel, sample index, dimension), so the image does not depend on how
 //! pixels are split among threads.
 
-pub mod distrib;
+mod distrib;
 pub mod rng;
 pub mod sobol;
 pub mod warp;

@@ -26,14 +26,14 @@ pub fn hash_words(words: &[u64]) -> u64 {
 
 /// The seed of one pixel's streams.
 #[inline]
-pub fn pixel_seed(seed: u64, x: i32, y: i32) -> u64 {
+pub(super) fn pixel_seed(seed: u64, x: i32, y: i32) -> u64 {
     hash_words(&[seed, (x as u32 as u64) | ((y as u32 as u64) << 32)])
 }
 
 /// Maps 32 random bits to [0, 1): the top 24 bits, so the result is exactly representable
 /// and strictly below 1.
 #[inline]
-pub fn u32_to_unit_f32(u: u32) -> f32 {
+fn u32_to_unit_f32(u: u32) -> f32 {
     (u >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 

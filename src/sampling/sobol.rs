@@ -7,14 +7,14 @@
 
 /// Sobol dimension 0: the van der Corput sequence in base 2 (bits reversed).
 #[inline]
-pub fn sobol_dim0(i: u32) -> u32 {
+fn sobol_dim0(i: u32) -> u32 {
     i.reverse_bits()
 }
 
 /// Sobol dimension 1 (primitive polynomial x + 1, all m_k = 1): direction numbers
 /// v_0 = 2^31, v_k = v_{k-1} ^ (v_{k-1} >> 1).
 #[inline]
-pub fn sobol_dim1(mut i: u32) -> u32 {
+fn sobol_dim1(mut i: u32) -> u32 {
     let mut v = 1u32 << 31;
     let mut r = 0u32;
     while i != 0 {
@@ -42,7 +42,7 @@ fn laine_karras_permutation(mut x: u32, seed: u32) -> u32 {
 
 /// Nested uniform scramble of a 32-bit fixed-point value in [0,1) (Owen scrambling).
 #[inline]
-pub fn nested_uniform_scramble(x: u32, seed: u32) -> u32 {
+fn nested_uniform_scramble(x: u32, seed: u32) -> u32 {
     laine_karras_permutation(x.reverse_bits(), seed).reverse_bits()
 }
 
@@ -54,7 +54,7 @@ fn to_unit(x: u32) -> f32 {
 
 /// One Owen-scrambled 1D value: sample `index` of the stream keyed by `seed`.
 #[inline]
-pub fn owen_1d(index: u32, seed: u64) -> f32 {
+pub(super) fn owen_1d(index: u32, seed: u64) -> f32 {
     let s0 = seed as u32;
     let s1 = (seed >> 32) as u32;
     let i = nested_uniform_scramble(index, s0);
@@ -63,7 +63,7 @@ pub fn owen_1d(index: u32, seed: u64) -> f32 {
 
 /// One Owen-scrambled 2D point: sample `index` of the stream keyed by `seed`.
 #[inline]
-pub fn owen_2d(index: u32, seed: u64) -> [f32; 2] {
+pub(super) fn owen_2d(index: u32, seed: u64) -> [f32; 2] {
     let h = super::rng::mix64(seed);
     let i = nested_uniform_scramble(index, seed as u32);
     let x = nested_uniform_scramble(sobol_dim0(i), (seed >> 32) as u32);

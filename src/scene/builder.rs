@@ -141,7 +141,7 @@ fn mat_from_pbrt(m: &[f64; 16]) -> Mat4 {
 
 /// pbrt-v3's LookAt: the world-to-camera transform of a camera at `eye` looking at `look`.
 /// Returns `None` when `up` and the view direction are parallel (pbrt-v3 errors and uses identity).
-pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
+fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
     let dir = (look - eye).normalize_or_zero();
     let right = up.normalize_or_zero().cross(dir);
     if dir == Vec3::ZERO || right.length() == 0.0 {

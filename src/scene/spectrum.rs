@@ -36,7 +36,7 @@ fn lobe(l: f64, mu: f64, s1: f64, s2: f64) -> f64 {
 }
 
 /// CIE 1931 x̄ ȳ z̄ at wavelength `l` (nm), multi-lobe fit (Wyman, Sloan & Shirley 2013, eq. 2).
-pub fn cie_xyz_fit(l: f64) -> [f64; 3] {
+fn cie_xyz_fit(l: f64) -> [f64; 3] {
     let x = 1.056 * lobe(l, 599.8, 37.9, 31.0) + 0.362 * lobe(l, 442.0, 16.0, 26.7) - 0.065 * lobe(l, 501.1, 20.4, 26.2);
     let y = 0.821 * lobe(l, 568.8, 46.9, 40.5) + 0.286 * lobe(l, 530.9, 16.3, 31.1);
     let z = 1.217 * lobe(l, 437.0, 11.8, 36.0) + 0.681 * lobe(l, 459.0, 26.0, 13.8);

@@ -25,7 +25,7 @@ pub struct TexCoord {
 }
 
 /// pbrt-v3's InverseGammaCorrect (the sRGB transfer curve).
-pub fn srgb_to_linear(v: f32) -> f32 {
+fn srgb_to_linear(v: f32) -> f32 {
     if v <= 0.04045 {
         v / 12.92
     } else {
@@ -89,7 +89,7 @@ impl TexImage {
 
     /// The texel at integer (x, y) (x right, y down from the top row), with pbrt-v3's wrap modes.
     #[inline]
-    pub fn texel(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
+    fn texel(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
         let (w, h) = (self.width as i64, self.height as i64);
         let (x, y) = match wrap {
             WrapMode::Repeat => (x.rem_euclid(w), y.rem_euclid(h)),
@@ -276,10 +276,6 @@ impl TextureStore {
         Ok(img)
     }
 
-    pub fn image_count(&self) -> usize {
-        self.images.len()
-    }
-
     pub fn add_float(&mut self, t: Texture<f32>) -> u32 {
         self.float_textures.push(t);
         (self.float_textures.len() - 1) as u32
@@ -292,7 +288,7 @@ impl TextureStore {
 
 /// pbrt-v3's TextureParams::GetFloatTexture: `"texture name" "tex"` naming a float texture,
 /// or `"float name" v`, or the default. An unknown texture name warns and uses the default.
-pub fn float_param(
+fn float_param(
     params: &ParamSet,
     name: &str,
     default: f32,
@@ -581,7 +577,7 @@ mod tests {
         let e = make_texture::<Rgb>("imagemap", &ps, &named, &mut store, &loc, &mut d).unwrap_err();
         assert!(e.loc.is_some() && e.message.contains("nope.png"));
         // The same file with the same conversion is decoded once.
-        assert_eq!(store.image_count(), 2);
+        assert_eq!(store.images.len(), 2);
     }
 
     fn eval_image(t: &Texture<Rgb>, at: &TexCoord) -> f32 {

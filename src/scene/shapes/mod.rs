@@ -3,9 +3,9 @@
 //! the individual shapes.
 //!
 //! Orientation follows pbrt-v3 exactly (see [`Mesh`]): every shape produces an object-space
-//! [`object::ObjectMesh`] whose winding gives pbrt-v3's geometric normal *before* its
-//! `reverseOrientation ^ transformSwapsHandedness` flip; [`object::ObjectMesh::into_world`]
-//! transforms it, sets `flip_normal` and drops degenerate triangles.
+//! mesh (`object::ObjectMesh`) whose winding gives pbrt-v3's geometric normal *before* its
+//! `reverseOrientation ^ transformSwapsHandedness` flip; `ObjectMesh::into_world` transforms
+//! it, sets `flip_normal` and drops degenerate triangles.
 
 use super::{Mesh, ParamSet};
 use crate::diag::{Diagnostics, FileLoc, Result};
@@ -15,8 +15,8 @@ use std::path::PathBuf;
 
 mod loopsubdiv;
 mod object;
-pub mod ply;
-pub mod quadrics;
+mod ply;
+mod quadrics;
 mod trianglemesh;
 
 pub use object::{ShapeContext, ShapeMesh};

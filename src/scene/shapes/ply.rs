@@ -52,7 +52,7 @@ pub fn resolve(name: &str, dirs: &[PathBuf]) -> Option<PathBuf> {
 
 /// A PLY mesh in the file's own space.
 #[derive(Clone, Debug, Default)]
-pub struct PlyData {
+pub(super) struct PlyData {
     pub p: Vec<Vec3>,
     pub n: Option<Vec<Vec3>>,
     pub uv: Option<Vec<Vec2>>,
@@ -221,13 +221,13 @@ fn has(e: &ElementDef, name: &str) -> bool {
 }
 
 /// Reads a PLY file. Errors are plain messages; the caller adds the location and file name.
-pub fn read_ply(path: &Path) -> std::result::Result<PlyData, String> {
+pub(super) fn read_ply(path: &Path) -> std::result::Result<PlyData, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {}", e))?;
     parse_ply(&bytes)
 }
 
 /// Parses PLY bytes (see [`read_ply`]).
-pub fn parse_ply(bytes: &[u8]) -> std::result::Result<PlyData, String> {
+fn parse_ply(bytes: &[u8]) -> std::result::Result<PlyData, String> {
     parse_ply_with(bytes, true)
 }
 
