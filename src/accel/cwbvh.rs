@@ -1,7 +1,7 @@
 //! The obvhs CWBVH backend: one compressed 8-wide BVH over every triangle of the scene.
 //!
 //! Triangles are stored in BVH leaf order (obvhs' `primitive_indices` applied once), so a
-//! leaf's primitive id indexes them directly. Node tests are our own (see [`node_hits`]):
+//! leaf's primitive id indexes them directly. Node tests are our own (see `node_hits`):
 //! obvhs' built-in one clamps the entry distance to 1e-4, which would lose hits near the
 //! origin in small scenes; ours honours the ray's `(0, tmax)` interval at any scale.
 //! Triangle tests are watertight (Woop et al. 2013, the test pbrt-v3 uses), so shadow rays
@@ -57,7 +57,6 @@ pub struct CwBvhAccel {
     any_alpha: bool,
     /// The builder used (never `Auto`).
     builder: BuildQuality,
-    build_seconds: f64,
 }
 
 /// A ray prepared for traversal: the watertight test's shear and the slab test's
@@ -290,7 +289,6 @@ impl CwBvhAccel {
     }
 
     pub fn build_with(scene: &Scene, quality: BuildQuality) -> CwBvhAccel {
-        let start = std::time::Instant::now();
         let (boxes, refs) = gather(scene);
         let builder = quality.resolve(&boxes);
         let bvh = if boxes.is_empty() { CwBvh::default() } else { build_tree(builder, &boxes) };
@@ -313,7 +311,6 @@ impl CwBvhAccel {
             float_textures: scene.float_textures.clone(),
             any_alpha,
             builder,
-            build_seconds: start.elapsed().as_secs_f64(),
         }
     }
 
@@ -325,11 +322,6 @@ impl CwBvhAccel {
     /// The builder that made the tree (`Auto` resolved).
     pub fn builder(&self) -> BuildQuality {
         self.builder
-    }
-
-    /// Wall time of the build, gathering included.
-    pub fn build_seconds(&self) -> f64 {
-        self.build_seconds
     }
 
     #[inline]
