@@ -186,10 +186,7 @@ impl ParamSet {
         }
     }
     pub fn floats(&self, name: &str) -> Result<Option<&[f64]>> {
-        match self.find(name, &[ParamType::Float])? {
-            Some(p) => Ok(Some(self.numbers(p)?)),
-            None => Ok(None),
-        }
+        self.all_numbers(name, ParamType::Float)
     }
     pub fn int(&self, name: &str, default: i32) -> Result<i32> {
         match self.find(name, &[ParamType::Integer])? {
@@ -199,7 +196,10 @@ impl ParamSet {
     }
     /// All values of an integer parameter (e.g. `indices`), already checked to be integers.
     pub fn ints(&self, name: &str) -> Result<Option<&[f64]>> {
-        match self.find(name, &[ParamType::Integer])? {
+        self.all_numbers(name, ParamType::Integer)
+    }
+    fn all_numbers(&self, name: &str, ty: ParamType) -> Result<Option<&[f64]>> {
+        match self.find(name, &[ty])? {
             Some(p) => Ok(Some(self.numbers(p)?)),
             None => Ok(None),
         }
@@ -217,20 +217,17 @@ impl ParamSet {
         Ok(self.string_opt(name)?.unwrap_or_else(|| default.to_string()))
     }
     pub fn string_opt(&self, name: &str) -> Result<Option<String>> {
-        match self.find(name, &[ParamType::String])? {
-            Some(p) => match &p.values {
-                ParamValues::Strings(v) if v.len() == 1 => Ok(Some(v[0].clone())),
-                _ => Err(type_error(p, "expected one string")),
-            },
-            None => Ok(None),
-        }
+        self.one_string(name, ParamType::String, "expected one string")
     }
     /// The name of a texture given as `"texture name" "texname"`.
     pub fn texture_name(&self, name: &str) -> Result<Option<String>> {
-        match self.find(name, &[ParamType::Texture])? {
+        self.one_string(name, ParamType::Texture, "expected one texture name")
+    }
+    fn one_string(&self, name: &str, ty: ParamType, expected: &str) -> Result<Option<String>> {
+        match self.find(name, &[ty])? {
             Some(p) => match &p.values {
                 ParamValues::Strings(v) if v.len() == 1 => Ok(Some(v[0].clone())),
-                _ => Err(type_error(p, "expected one texture name")),
+                _ => Err(type_error(p, expected)),
             },
             None => Ok(None),
         }

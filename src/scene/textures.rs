@@ -304,16 +304,10 @@ pub fn float_param_opt(
     named: &NamedTextures,
     diags: &mut Diagnostics,
 ) -> Result<Option<TexRef<f32>>> {
-    if params.is_texture(name) {
-        let tex = params.texture_name(name)?.unwrap_or_default();
-        if let Some(&id) = named.float.get(&tex) {
-            return Ok(Some(TexRef::Id(id)));
-        }
-        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
-        diags.warn(loc.as_ref(), format!("couldn't find float texture named \"{}\" for parameter \"{}\"", tex, name))?;
-        return Ok(None);
+    match named_texture(params, name, &named.float, "float", diags)? {
+        Some(r) => Ok(r),
+        None => Ok(params.float_opt(name)?.map(TexRef::Constant)),
     }
-    Ok(params.float_opt(name)?.map(TexRef::Constant))
 }
 
 /// pbrt-v3's TextureParams::GetSpectrumTexture: a named spectrum texture, or a spectrum value
@@ -336,16 +330,32 @@ pub fn spectrum_param_opt(
     base_dir: &Path,
     diags: &mut Diagnostics,
 ) -> Result<Option<TexRef<Rgb>>> {
-    if params.is_texture(name) {
-        let tex = params.texture_name(name)?.unwrap_or_default();
-        if let Some(&id) = named.spectrum.get(&tex) {
-            return Ok(Some(TexRef::Id(id)));
-        }
-        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
-        diags.warn(loc.as_ref(), format!("couldn't find spectrum texture named \"{}\" for parameter \"{}\"", tex, name))?;
+    match named_texture(params, name, &named.spectrum, "spectrum", diags)? {
+        Some(r) => Ok(r),
+        None => Ok(params.rgb_opt(name, base_dir)?.map(TexRef::Constant)),
+    }
+}
+
+/// For parameter `name` given as `texture`: `Some` of the named texture of `table` (`kind`
+/// textures), or `Some(None)` with a warning where `table` has no such name. `None` when the
+/// parameter is not a texture reference (it may then be a value).
+fn named_texture<T>(
+    params: &ParamSet,
+    name: &str,
+    table: &HashMap<String, u32>,
+    kind: &str,
+    diags: &mut Diagnostics,
+) -> Result<Option<Option<TexRef<T>>>> {
+    if !params.is_texture(name) {
         return Ok(None);
     }
-    Ok(params.rgb_opt(name, base_dir)?.map(TexRef::Constant))
+    let tex = params.texture_name(name)?.unwrap_or_default();
+    if let Some(&id) = table.get(&tex) {
+        return Ok(Some(Some(TexRef::Id(id))));
+    }
+    let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
+    diags.warn(loc.as_ref(), format!("couldn't find {} texture named \"{}\" for parameter \"{}\"", kind, tex, name))?;
+    Ok(Some(None))
 }
 
 fn uv_mapping(params: &ParamSet, what: &str, loc: &FileLoc, diags: &mut Diagnostics) -> Result<UvMapping> {
