@@ -10,7 +10,6 @@
 use super::{Mesh, ParamSet};
 use crate::diag::{Diagnostics, FileLoc, Result};
 use crate::geometry::Mat4;
-use object::ObjectMesh;
 use std::path::PathBuf;
 
 mod loopsubdiv;
@@ -60,9 +59,8 @@ pub fn load_ply_mesh(path: &std::path::Path) -> Result<ShapeMesh> {
         search_dirs: Vec::new(),
         loc: FileLoc::new(path.display().to_string().into(), 1, 1),
     };
-    let read = data.indices.len() as u64;
-    let obj = ObjectMesh { p: data.p, n: data.n, uv: data.uv, indices: data.indices, quadric: false };
-    let mut sm = obj.into_world(&ctx);
+    let read = data.mesh.indices.len() as u64;
+    let mut sm = data.mesh.into_world(&ctx);
     sm.triangles_read = read;
     Ok(sm)
 }

@@ -35,7 +35,7 @@ pub(super) fn create(params: &ParamSet, ctx: &ShapeContext, diags: &mut Diagnost
             ),
         )?;
     }
-    Ok(ObjectMesh { p: data.p, n: data.n, uv: data.uv, indices: data.indices, quadric: false })
+    Ok(data.mesh)
 }
 
 /// The first of `dirs` in which `name` exists (absolute names are taken as they are).
@@ -50,14 +50,12 @@ pub fn resolve(name: &str, dirs: &[PathBuf]) -> Option<PathBuf> {
     dirs.iter().map(|d| d.join(p)).find(|c| c.is_file())
 }
 
-/// A PLY mesh in the file's own space.
+/// A PLY file read.
 #[derive(Clone, Debug, Default)]
 pub(super) struct PlyData {
-    pub p: Vec<Vec3>,
-    pub n: Option<Vec<Vec3>>,
-    pub uv: Option<Vec<Vec2>>,
-    /// Triangles, quads already split; indices checked against the vertex count.
-    pub indices: Vec<[u32; 3]>,
+    /// The mesh in the file's own space: triangles (quads split), indices checked against
+    /// the vertex count.
+    pub mesh: ObjectMesh,
     /// Faces with other than 3 or 4 vertices, left out.
     pub skipped_faces: u64,
 }
@@ -320,7 +318,7 @@ fn finish(verts: Vec<PlyVertex>, faces: Vec<PlyFace>, has_n: bool, has_uv: bool)
     let p = verts.iter().map(|v| Vec3::from(v.p)).collect();
     let n = has_n.then(|| verts.iter().map(|v| Vec3::from(v.n)).collect());
     let uv = has_uv.then(|| verts.iter().map(|v| Vec2::from(v.uv)).collect());
-    Ok(PlyData { p, n, uv, indices, skipped_faces: skipped })
+    Ok(PlyData { mesh: ObjectMesh { p, n, uv, indices, quadric: false }, skipped_faces: skipped })
 }
 
 /// Hand-written decoder of binary (little- or big-endian) payloads, with the same results as
@@ -590,14 +588,15 @@ mod tests {
             (Ok(a), Ok(b)) => {
                 let bits3 = |v: &[Vec3]| v.iter().flat_map(|q| q.to_array().map(f32::to_bits)).collect::<Vec<_>>();
                 let bits2 = |v: &[Vec2]| v.iter().flat_map(|q| q.to_array().map(f32::to_bits)).collect::<Vec<_>>();
-                assert_eq!(bits3(&a.p), bits3(&b.p), "{}: P", what);
-                assert_eq!(a.n.as_deref().map(bits3), b.n.as_deref().map(bits3), "{}: N", what);
-                assert_eq!(a.uv.as_deref().map(bits2), b.uv.as_deref().map(bits2), "{}: uv", what);
-                assert_eq!(a.indices, b.indices, "{}: indices", what);
+                let (am, bm) = (&a.mesh, &b.mesh);
+                assert_eq!(bits3(&am.p), bits3(&bm.p), "{}: P", what);
+                assert_eq!(am.n.as_deref().map(bits3), bm.n.as_deref().map(bits3), "{}: N", what);
+                assert_eq!(am.uv.as_deref().map(bits2), bm.uv.as_deref().map(bits2), "{}: uv", what);
+                assert_eq!(am.indices, bm.indices, "{}: indices", what);
                 assert_eq!(a.skipped_faces, b.skipped_faces, "{}: skipped", what);
             }
             (Err(a), Err(b)) => assert_eq!(a, b, "{}: error", what),
-            (a, b) => panic!("{}: fast {:?} but ply-rs-bw {:?}", what, a.map(|d| d.p.len()), b.map(|d| d.p.len())),
+            (a, b) => panic!("{}: fast {:?} but ply-rs-bw {:?}", what, a.map(|d| d.mesh.p.len()), b.map(|d| d.mesh.p.len())),
         }
     }
 
@@ -713,8 +712,8 @@ mod tests {
             let header = Parser::<Skip>::new().read_header(&mut r).unwrap();
             assert!(binary::decode(&b[r.get_ref().position() as usize..], &header).is_some(), "{}", what);
             let d = parse_ply_with(&b, true).unwrap();
-            assert_eq!((d.p.len(), d.indices.len(), d.skipped_faces), (5, 3, 1), "{}", what);
-            assert!(d.n.is_some() && d.uv.is_some(), "{}", what);
+            assert_eq!((d.mesh.p.len(), d.mesh.indices.len(), d.skipped_faces), (5, 3, 1), "{}", what);
+            assert!(d.mesh.n.is_some() && d.mesh.uv.is_some(), "{}", what);
             // Every truncation is an error, the same one as ply-rs-bw's.
             for cut in (b.len() - 120..b.len()).step_by(7) {
                 same(&b[..cut], &format!("{} cut at {}", what, cut));
