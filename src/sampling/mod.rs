@@ -85,18 +85,19 @@ impl Sampler {
     /// Positions the sampler at sample `index` of pixel `(x, y)`; dimension 0 comes next.
     #[inline]
     pub fn start_pixel_sample(&mut self, x: i32, y: i32, index: u32) {
-        self.pixel_seed = rng::pixel_seed(self.seed, x, y);
-        self.index = index;
-        self.dim = 0;
-        if self.kind == SamplerKind::Random {
-            self.rng = Rng::new(self.pixel_seed, index as u64);
-        }
+        self.start(rng::pixel_seed(self.seed, x, y), index);
     }
 
     /// Positions the sampler on a stream that belongs to no pixel (e.g. VPL generation):
     /// `stream` and `index` together name the sample.
     pub fn start_stream(&mut self, stream: u64, index: u32) {
-        self.pixel_seed = rng::hash_words(&[self.seed, 0x5354_5245_414d, stream]);
+        self.start(rng::hash_words(&[self.seed, 0x5354_5245_414d, stream]), index);
+    }
+
+    /// Sample `index` of the streams seeded by `pixel_seed`, at dimension 0.
+    #[inline]
+    fn start(&mut self, pixel_seed: u64, index: u32) {
+        self.pixel_seed = pixel_seed;
         self.index = index;
         self.dim = 0;
         if self.kind == SamplerKind::Random {
