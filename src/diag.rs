@@ -22,7 +22,7 @@ impl FileLoc {
     /// The source line with a caret under the column, read back from the file.
     /// Returns `None` when the file can no longer be read (it is only an aid).
     pub fn excerpt(&self) -> Option<String> {
-        let text = crate::parse::read_source(std::path::Path::new(&*self.file)).ok()?;
+        let text = crate::textfile::read(std::path::Path::new(&*self.file)).ok()?;
         excerpt_of(&text, self.line, self.col)
     }
 }
@@ -62,7 +62,7 @@ impl Error {
     pub fn at(loc: &FileLoc, message: impl Into<String>) -> Self {
         Error { loc: Some(loc.clone()), message: message.into(), excerpt: None }
     }
-    /// At `loc` when there is one.
+    /// At `loc` where there is one, else unlocated.
     pub fn at_opt(loc: Option<&FileLoc>, message: impl Into<String>) -> Self {
         Error { loc: loc.cloned(), message: message.into(), excerpt: None }
     }

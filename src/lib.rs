@@ -3,6 +3,8 @@
 
 pub mod soa;
 pub mod alloc;
+pub mod parallel;
+pub mod textfile;
 pub mod diag;
 pub mod parse;
 pub mod scene;

@@ -10,8 +10,8 @@
 use super::tokenizer::{classify_bare, excerpt_window, Bare, Pos, Token, TokenKind, Tokenizer};
 use super::{Directive, DirectiveKind, EntityDirective, ParamValues, RawParam, TextureDirective};
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
-use rayon::prelude::*;
-use std::io::Read;
+use crate::parallel::par_concat_vecs;
+use crate::textfile::ReadError;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -36,9 +36,6 @@ impl Default for ParseOptions {
     }
 }
 
-/// Largest single (decompressed) source file accepted by [`read_source`].
-pub const MAX_SOURCE_BYTES: u64 = 4 << 30;
-
 /// Files nested deeper than this (the main file is level 1) follow their Includes in line
 /// on the current thread: the big files of real scenes hang off the first levels, and
 /// deferring deeper would only add splicing work.
@@ -51,7 +48,7 @@ const RUN_CAPACITY: usize = 4096;
 /// Directives in document order, held as the runs they were parsed in. The directives of an
 /// Include parsed on another thread are handed over as runs and put in place without copying
 /// them (one contiguous vector would cost a copy of every directive, and the page faults of
-/// the fresh memory, about a third of the parse on San Miguel).
+/// the fresh memory, a large part of the parse of a big scene).
 #[derive(Debug, Default)]
 pub struct Directives {
     runs: Vec<Vec<Directive>>,
@@ -68,16 +65,9 @@ impl Directives {
     pub fn runs(&self) -> &[Vec<Directive>] {
         &self.runs
     }
-    /// One vector (copies the directives unless there is a single run).
-    pub fn into_vec(mut self) -> Vec<Directive> {
-        if self.runs.len() <= 1 {
-            return self.runs.pop().unwrap_or_default();
-        }
-        let mut v = Vec::with_capacity(self.len());
-        for r in self.runs {
-            v.extend(r);
-        }
-        v
+    /// One vector (moves the directives unless there is a single run).
+    pub fn into_vec(self) -> Vec<Directive> {
+        par_concat_vecs(self.runs)
     }
 }
 
@@ -129,49 +119,36 @@ fn parse_main(text: &str, name: Arc<str>, id: PathBuf, dir: &Path, opts: &ParseO
     r.map(|()| Directives { runs: out })
 }
 
-/// Reads a file as UTF-8 text, decompressing gzip (detected by its magic bytes).
+/// Reads a scene file as text ([`crate::textfile::read`]: gzip decompressed, at most
+/// [`crate::textfile::MAX_BYTES`]); text that is not UTF-8 is an error at the first bad byte.
 pub fn read_source(path: &Path) -> Result<String> {
-    let shown = path.display();
-    let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: cannot open: {}", shown, e)))?;
-    // Sized from the file's length up front: through `take` the reader grows its buffer by
-    // doubling, copying the text several times and faulting in twice its size.
-    let len = f.metadata().map_or(0, |m| m.len()).min(MAX_SOURCE_BYTES + 1);
-    let mut bytes = Vec::with_capacity(len as usize + 1);
-    f.take(MAX_SOURCE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| Error::new(format!("{}: cannot read: {}", shown, e)))?;
-    if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&bytes[..])
-            .take(MAX_SOURCE_BYTES + 1)
-            .read_to_end(&mut out)
-            .map_err(|e| Error::new(format!("{}: cannot decompress gzip data: {}", shown, e)))?;
-        bytes = out;
-    }
-    if bytes.len() as u64 > MAX_SOURCE_BYTES {
-        return Err(Error::new(format!("{}: larger than {} bytes", shown, MAX_SOURCE_BYTES)));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        let good = e.utf8_error().valid_up_to();
-        let bytes = e.as_bytes();
-        let valid = std::str::from_utf8(&bytes[..good]).unwrap_or("");
-        let line = valid.matches('\n').count() as u32 + 1;
-        let line_start = valid.rfind('\n').map_or(0, |i| i + 1);
-        let col = valid[line_start..].chars().count() as u32 + 1;
-        let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
-        let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
-        // Only a window around the bad byte is decoded for the excerpt.
-        let mut lo = good.saturating_sub(400).max(line_start);
-        while !valid.is_char_boundary(lo) {
-            lo += 1;
-        }
-        let hi = (good + 400).min(bytes.len());
-        let window = format!("{}{}", &valid[lo..], String::from_utf8_lossy(&bytes[good..hi]));
-        match excerpt_window(&window, 0, good - lo) {
-            Some(ex) => err.with_excerpt(ex),
-            None => err,
-        }
+    crate::textfile::read(path).map_err(|e| match e {
+        ReadError::Io(message) => Error::new(message),
+        ReadError::NotUtf8(e) => not_utf8(path, e),
     })
+}
+
+/// The error at the first byte of `e` that is not UTF-8, with an excerpt around it.
+fn not_utf8(path: &Path, e: std::string::FromUtf8Error) -> Error {
+    let good = e.utf8_error().valid_up_to();
+    let bytes = e.as_bytes();
+    let valid = std::str::from_utf8(&bytes[..good]).unwrap_or("");
+    let line = valid.matches('\n').count() as u32 + 1;
+    let line_start = valid.rfind('\n').map_or(0, |i| i + 1);
+    let col = valid[line_start..].chars().count() as u32 + 1;
+    let loc = FileLoc::new(Arc::from(path.to_string_lossy().as_ref()), line, col);
+    let err = Error::at(&loc, format!("not valid UTF-8 text (byte 0x{:02x})", bytes[good]));
+    // Only a window around the bad byte is decoded for the excerpt.
+    let mut lo = good.saturating_sub(400).max(line_start);
+    while !valid.is_char_boundary(lo) {
+        lo += 1;
+    }
+    let hi = (good + 400).min(bytes.len());
+    let window = format!("{}{}", &valid[lo..], String::from_utf8_lossy(&bytes[good..hi]));
+    match excerpt_window(&window, 0, good - lo) {
+        Some(ex) => err.with_excerpt(ex),
+        None => err,
+    }
 }
 
 /// The key under which a file sits on the Include stack: its canonical path when it exists.
@@ -205,10 +182,7 @@ impl<'o> Shared<'o> {
         if total > self.opts.max_total_bytes {
             self.exceeded.store(true, Ordering::Relaxed);
             let msg = format!("scene text exceeds {} bytes over all Included files", self.opts.max_total_bytes);
-            return Err(match at {
-                Some(l) => Error::at(l, msg),
-                None => Error::new(msg),
-            });
+            return Err(Error::at_opt(at, msg));
         }
         Ok(())
     }
@@ -646,8 +620,8 @@ impl<'s, 'o> Ctx<'s, 'o> {
 /// One worker (this thread) takes the files in document order, as the sequential reader
 /// would: the first unfinished Include is then always being parsed, so an error in it stops
 /// the later ones early (see [`Siblings`]) even on one thread. The workers on the other rayon
-/// threads take the biggest file not yet taken: rayon's halving of the list put the three
-/// biggest San Miguel files on one thread, which then parsed 7 MB while the other parsed 3.
+/// threads take the biggest file not yet taken: rayon's halving of the list could put the
+/// biggest files all on one thread (on San Miguel it did).
 fn largest_first<F>(pending: &[Pending], run: F) -> Vec<Parsed>
 where
     F: Fn((usize, &Pending)) -> Parsed + Sync,
@@ -695,49 +669,25 @@ fn interleave<T>(own: Vec<Vec<T>>, own_end: usize, at: &[usize], children: Vec<V
     out
 }
 
-/// `own[..own_end]` with `children[i]` inserted before `own[at[i]]`, in one vector.
-///
-/// Filling the fresh memory of the result (page faults, copying) costs about as much as
-/// parsing a fraction of it, so the children's items are moved on the rayon threads, each
-/// child into its own disjoint slice of the result.
-fn splice<T: Send>(own: Vec<T>, own_end: usize, at: &[usize], children: Vec<Vec<T>>) -> Vec<T> {
+/// `own[..own_end]` with `children[i]` inserted before `own[at[i]]` (`at` non-decreasing),
+/// in one vector.
+fn splice<T: Send>(mut own: Vec<T>, own_end: usize, at: &[usize], children: Vec<Vec<T>>) -> Vec<T> {
     assert!(own_end <= own.len());
-    let total = own_end + children.iter().map(Vec::len).sum::<usize>();
-    let mut out: Vec<T> = Vec::with_capacity(total);
-    let mut own = own.into_iter();
-    let mut jobs = Vec::with_capacity(children.len());
-    let mut free = &mut out.spare_capacity_mut()[..total];
-    let mut done = 0;
-    for (&at, child) in at.iter().zip(children) {
-        let (mine, rest) = free.split_at_mut(at - done);
-        // Zip asks `mine` first, so `own` gives up exactly `mine.len()` items.
-        mine.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
-            slot.write(x);
-        });
-        let (theirs, rest) = rest.split_at_mut(child.len());
-        jobs.push((theirs, child));
-        (free, done) = (rest, at);
+    own.truncate(own_end);
+    let inserts: Vec<(usize, Vec<T>)> = at.iter().copied().zip(children).collect();
+    // `own` cut at the insertion points, from the back: each item is moved out once.
+    let mut segments = Vec::with_capacity(inserts.len() + 1);
+    for &(at, _) in inserts.iter().rev() {
+        segments.push(own.split_off(at));
     }
-    assert_eq!(free.len(), own_end - done);
-    free.iter_mut().zip(own.by_ref()).for_each(|(slot, x)| {
-        slot.write(x);
-    });
-    let fill = |(slots, child): (&mut [std::mem::MaybeUninit<T>], Vec<T>)| {
-        slots.iter_mut().zip(child).for_each(|(slot, x)| {
-            slot.write(x);
-        });
-    };
-    if jobs.len() >= 2 {
-        jobs.into_par_iter().for_each(fill);
-    } else {
-        jobs.into_iter().for_each(fill);
+    segments.push(own);
+    let mut parts = Vec::with_capacity(2 * inserts.len() + 1);
+    for (_, child) in inserts {
+        parts.push(segments.pop().unwrap_or_default());
+        parts.push(child);
     }
-    // SAFETY: the slices filled above partition the first `total` slots of `out`, and each
-    // was filled completely: own segments hold `at[i] - at[i-1]` and `own_end - at[last]`
-    // items (`at` is non-decreasing and at most `own_end <= own.len()`), child slices are
-    // exactly as long as the child.
-    unsafe { out.set_len(total) };
-    out
+    parts.extend(segments.pop());
+    par_concat_vecs(parts)
 }
 
 /// An error at the Include at `pos` of `text`, with its excerpt.
@@ -968,6 +918,17 @@ mod tests {
     fn parse(text: &str) -> Result<Vec<Directive>> {
         let mut d = Diagnostics::new(false);
         parse_str(text, "t.pbrt", Path::new("/nonexistent-dir"), &ParseOptions::default(), &mut d)
+    }
+
+    /// Children go before `own[at[i]]`, in order (several at one point too); `own` past
+    /// `own_end` is dropped.
+    #[test]
+    fn splice_inserts_in_order() {
+        let own: Vec<u32> = (0..10).collect();
+        let children = vec![vec![100, 101], vec![], vec![200], vec![300]];
+        assert_eq!(splice(own.clone(), 8, &[0, 3, 3, 8], children), [100, 101, 0, 1, 2, 200, 3, 4, 5, 6, 7, 300]);
+        assert_eq!(splice(own.clone(), 10, &[], Vec::new()), own);
+        assert_eq!(splice(own, 2, &[1], vec![vec![9]]), [0, 9, 1]);
     }
 
     #[test]

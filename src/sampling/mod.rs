@@ -6,7 +6,7 @@
 //! function of (seed, pixel, sample index, dimension), so the image does not depend on how
 //! pixels are split among threads.
 
-pub mod distrib;
+mod distrib;
 pub mod rng;
 pub mod sobol;
 pub mod warp;
@@ -52,10 +52,7 @@ impl SamplerKind {
                     "unknown sampler \"{}\" (known: sobol, random, halton, 02sequence, lowdiscrepancy, zerotwosequence, maxmindist, stratified)",
                     name
                 );
-                Err(match loc {
-                    Some(l) => Error::at(l, msg),
-                    None => Error::new(msg),
-                })
+                Err(Error::at_opt(loc, msg))
             }
         }
     }
@@ -88,18 +85,19 @@ impl Sampler {
     /// Positions the sampler at sample `index` of pixel `(x, y)`; dimension 0 comes next.
     #[inline]
     pub fn start_pixel_sample(&mut self, x: i32, y: i32, index: u32) {
-        self.pixel_seed = rng::pixel_seed(self.seed, x, y);
-        self.index = index;
-        self.dim = 0;
-        if self.kind == SamplerKind::Random {
-            self.rng = Rng::new(self.pixel_seed, index as u64);
-        }
+        self.start(rng::pixel_seed(self.seed, x, y), index);
     }
 
     /// Positions the sampler on a stream that belongs to no pixel (e.g. VPL generation):
     /// `stream` and `index` together name the sample.
     pub fn start_stream(&mut self, stream: u64, index: u32) {
-        self.pixel_seed = rng::hash_words(&[self.seed, 0x5354_5245_414d, stream]);
+        self.start(rng::hash_words(&[self.seed, 0x5354_5245_414d, stream]), index);
+    }
+
+    /// Sample `index` of the streams seeded by `pixel_seed`, at dimension 0.
+    #[inline]
+    fn start(&mut self, pixel_seed: u64, index: u32) {
+        self.pixel_seed = pixel_seed;
         self.index = index;
         self.dim = 0;
         if self.kind == SamplerKind::Random {

@@ -12,7 +12,7 @@ use super::shapes::{create_shape, ShapeContext, ShapeMesh};
 use super::textures::{float_param_opt, make_texture, spectrum_param_opt, NamedTextures, TextureStore};
 use super::*;
 use crate::diag::{Diagnostics, Error, FileLoc, Result, Warning};
-use crate::geometry::{Mat3, Mat4, Rgb, Vec3};
+use crate::geometry::{swaps_handedness, Mat3, Mat4, Rgb, Vec3};
 use crate::parse::{Directive, DirectiveKind, EntityDirective, ParseOptions, RawParam};
 use crate::stats::StageTimer;
 use rayon::prelude::*;
@@ -141,7 +141,7 @@ fn mat_from_pbrt(m: &[f64; 16]) -> Mat4 {
 
 /// pbrt-v3's LookAt: the world-to-camera transform of a camera at `eye` looking at `look`.
 /// Returns `None` when `up` and the view direction are parallel (pbrt-v3 errors and uses identity).
-pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
+fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
     let dir = (look - eye).normalize_or_zero();
     let right = up.normalize_or_zero().cross(dir);
     if dir == Vec3::ZERO || right.length() == 0.0 {
@@ -158,7 +158,7 @@ pub fn look_at(eye: Vec3, look: Vec3, up: Vec3) -> Option<Mat4> {
 /// independently, in parallel chunks, with the same arithmetic as a serial loop, so the
 /// result does not depend on the thread count.
 fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
-    use crate::alloc::par_concat;
+    use crate::parallel::par_concat;
     let k = instances.len();
     let p = par_concat(k, |_| src.p.len(), |i| src.p.iter().map(move |&q| instances[i].transform_point3(q)));
     let n = src.n.as_ref().map(|sn| {
@@ -184,10 +184,6 @@ fn expand_instances(src: &Mesh, instances: &[Mat4], flip: bool) -> Mesh {
         loc: src.loc.clone(),
         ..Default::default()
     }
-}
-
-fn swaps_handedness(m: &Mat4) -> bool {
-    Mat3::from_mat4(*m).determinant() < 0.0
 }
 
 /// Directives allowed only inside WorldBegin/WorldEnd, and only outside (pbrt-v3's
@@ -848,10 +844,7 @@ impl Builder {
         let loc = e.as_ref().map(|e| e.loc.clone());
         if !(1..=1 << 16).contains(&xres) || !(1..=1 << 16).contains(&yres) {
             let msg = format!("film resolution {}x{} out of range (1 to 65536)", xres, yres);
-            return Err(match &loc {
-                Some(l) => Error::at(l, msg),
-                None => Error::new(msg),
-            });
+            return Err(Error::at_opt(loc.as_ref(), msg));
         }
         let crop_window = match p.floats("cropwindow")? {
             Some(c) if c.len() == 4 => {
@@ -865,10 +858,7 @@ impl Builder {
             }
             Some(c) => {
                 let msg = format!("\"cropwindow\" needs 4 values, found {}", c.len());
-                return Err(match &loc {
-                    Some(l) => Error::at(l, msg),
-                    None => Error::new(msg),
-                });
+                return Err(Error::at_opt(loc.as_ref(), msg));
             }
             None => [0.0, 1.0, 0.0, 1.0],
         };

@@ -6,6 +6,7 @@
 
 use crate::diag::{FileLoc, Warning};
 use crate::geometry::{Bounds3, Mat4, Rgb, Vec2, Vec3};
+use crate::stats::StageTiming;
 use std::sync::Arc;
 
 pub mod builder;
@@ -65,7 +66,16 @@ pub enum Texture<T> {
     /// 2D `checkerboard` (no antialiasing: the film filter does that for us).
     Checkerboard { tex1: TexRef<T>, tex2: TexRef<T>, mapping: UvMapping },
     /// `imagemap`: bilinear lookup with pbrt-v3's wrap modes.
-    Image { image: Arc<textures::TexImage>, mapping: UvMapping, wrap: WrapMode, scale: f32, invert: bool },
+    Image { image: Arc<TexImage>, mapping: UvMapping, wrap: WrapMode, scale: f32, invert: bool },
+}
+
+/// A decoded texture image: linear RGB, rows top to bottom. Read and looked up by
+/// [`textures`]; also an infinite light's environment map.
+#[derive(Clone, Debug)]
+pub struct TexImage {
+    pub width: u32,
+    pub height: u32,
+    pub texels: Vec<Rgb>,
 }
 
 /// A texture argument: a constant, or the id of a texture of the same value type
@@ -132,7 +142,7 @@ pub enum Light {
     Distant { dir_to_light: Vec3, radiance: Rgb },
     /// `infinite`: constant L * scale, or an environment map (equirectangular, pbrt-v3's
     /// layout) in light space; `light_to_world` is the CTM at the LightSource directive.
-    Infinite { radiance: Rgb, map: Option<Arc<textures::TexImage>>, light_to_world: Mat4 },
+    Infinite { radiance: Rgb, map: Option<Arc<TexImage>>, light_to_world: Mat4 },
 }
 
 /// Camera projection as declared; the renderer builds the ray generator from it.
@@ -251,14 +261,6 @@ pub struct SceneCounts {
     pub lights: u64,
     pub materials: u64,
     pub textures: u64,
-}
-
-/// Time and peak memory of one loading stage.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
-pub struct StageTiming {
-    pub stage: String,
-    pub seconds: f64,
-    pub peak_rss_bytes: u64,
 }
 
 /// A loaded scene.

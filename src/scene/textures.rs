@@ -14,13 +14,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// A decoded texture image: linear RGB, rows top to bottom.
-#[derive(Clone, Debug)]
-pub struct TexImage {
-    pub width: u32,
-    pub height: u32,
-    pub texels: Vec<Rgb>,
-}
+/// Defined with the other texture types in [`super`]; read and looked up here.
+pub use super::TexImage;
 
 /// Where a texture is looked up.
 #[derive(Clone, Copy, Debug, Default)]
@@ -30,7 +25,7 @@ pub struct TexCoord {
 }
 
 /// pbrt-v3's InverseGammaCorrect (the sRGB transfer curve).
-pub fn srgb_to_linear(v: f32) -> f32 {
+fn srgb_to_linear(v: f32) -> f32 {
     if v <= 0.04045 {
         v / 12.92
     } else {
@@ -94,7 +89,7 @@ impl TexImage {
 
     /// The texel at integer (x, y) (x right, y down from the top row), with pbrt-v3's wrap modes.
     #[inline]
-    pub fn texel(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
+    fn texel(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
         let (w, h) = (self.width as i64, self.height as i64);
         let (x, y) = match wrap {
             WrapMode::Repeat => (x.rem_euclid(w), y.rem_euclid(h)),
@@ -153,26 +148,8 @@ fn read_pfm(path: &Path) -> std::result::Result<TexImage, String> {
 }
 
 fn read_exr(path: &Path) -> std::result::Result<TexImage, String> {
-    use exr::prelude::*;
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |res, _| {
-            let (w, h) = (res.width(), res.height());
-            (w, h, vec![Rgb::ZERO; if (w as u64 * h as u64) <= MAX_TEXELS { w * h } else { 0 }])
-        },
-        |px: &mut (usize, usize, Vec<Rgb>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            let w = px.0;
-            if let Some(t) = px.2.get_mut(pos.y() * w + pos.x()) {
-                *t = Rgb::new(r, g, b);
-            }
-        },
-    )
-    .map_err(|e| e.to_string())?;
-    let (w, h, texels) = image.layer_data.channel_data.pixels;
-    if texels.len() != w * h {
-        return Err(format!("EXR size {}x{} out of range", w, h));
-    }
-    Ok(TexImage { width: w as u32, height: h as u32, texels })
+    let im = crate::imageio::read_exr(path)?;
+    Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -299,10 +276,6 @@ impl TextureStore {
         Ok(img)
     }
 
-    pub fn image_count(&self) -> usize {
-        self.images.len()
-    }
-
     pub fn add_float(&mut self, t: Texture<f32>) -> u32 {
         self.float_textures.push(t);
         (self.float_textures.len() - 1) as u32
@@ -315,7 +288,7 @@ impl TextureStore {
 
 /// pbrt-v3's TextureParams::GetFloatTexture: `"texture name" "tex"` naming a float texture,
 /// or `"float name" v`, or the default. An unknown texture name warns and uses the default.
-pub fn float_param(
+fn float_param(
     params: &ParamSet,
     name: &str,
     default: f32,
@@ -331,16 +304,10 @@ pub fn float_param_opt(
     named: &NamedTextures,
     diags: &mut Diagnostics,
 ) -> Result<Option<TexRef<f32>>> {
-    if params.is_texture(name) {
-        let tex = params.texture_name(name)?.unwrap_or_default();
-        if let Some(&id) = named.float.get(&tex) {
-            return Ok(Some(TexRef::Id(id)));
-        }
-        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
-        diags.warn(loc.as_ref(), format!("couldn't find float texture named \"{}\" for parameter \"{}\"", tex, name))?;
-        return Ok(None);
+    match named_texture(params, name, &named.float, "float", diags)? {
+        Some(r) => Ok(r),
+        None => Ok(params.float_opt(name)?.map(TexRef::Constant)),
     }
-    Ok(params.float_opt(name)?.map(TexRef::Constant))
 }
 
 /// pbrt-v3's TextureParams::GetSpectrumTexture: a named spectrum texture, or a spectrum value
@@ -363,16 +330,32 @@ pub fn spectrum_param_opt(
     base_dir: &Path,
     diags: &mut Diagnostics,
 ) -> Result<Option<TexRef<Rgb>>> {
-    if params.is_texture(name) {
-        let tex = params.texture_name(name)?.unwrap_or_default();
-        if let Some(&id) = named.spectrum.get(&tex) {
-            return Ok(Some(TexRef::Id(id)));
-        }
-        let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
-        diags.warn(loc.as_ref(), format!("couldn't find spectrum texture named \"{}\" for parameter \"{}\"", tex, name))?;
+    match named_texture(params, name, &named.spectrum, "spectrum", diags)? {
+        Some(r) => Ok(r),
+        None => Ok(params.rgb_opt(name, base_dir)?.map(TexRef::Constant)),
+    }
+}
+
+/// For parameter `name` given as `texture`: `Some` of the named texture of `table` (`kind`
+/// textures), or `Some(None)` with a warning where `table` has no such name. `None` when the
+/// parameter is not a texture reference (it may then be a value).
+fn named_texture<T>(
+    params: &ParamSet,
+    name: &str,
+    table: &HashMap<String, u32>,
+    kind: &str,
+    diags: &mut Diagnostics,
+) -> Result<Option<Option<TexRef<T>>>> {
+    if !params.is_texture(name) {
         return Ok(None);
     }
-    Ok(params.rgb_opt(name, base_dir)?.map(TexRef::Constant))
+    let tex = params.texture_name(name)?.unwrap_or_default();
+    if let Some(&id) = table.get(&tex) {
+        return Ok(Some(Some(TexRef::Id(id))));
+    }
+    let loc = params.iter().find(|p| p.name == name).map(|p| p.loc.clone());
+    diags.warn(loc.as_ref(), format!("couldn't find {} texture named \"{}\" for parameter \"{}\"", kind, tex, name))?;
+    Ok(Some(None))
 }
 
 fn uv_mapping(params: &ParamSet, what: &str, loc: &FileLoc, diags: &mut Diagnostics) -> Result<UvMapping> {
@@ -604,7 +587,7 @@ mod tests {
         let e = make_texture::<Rgb>("imagemap", &ps, &named, &mut store, &loc, &mut d).unwrap_err();
         assert!(e.loc.is_some() && e.message.contains("nope.png"));
         // The same file with the same conversion is decoded once.
-        assert_eq!(store.image_count(), 2);
+        assert_eq!(store.images.len(), 2);
     }
 
     fn eval_image(t: &Texture<Rgb>, at: &TexCoord) -> f32 {
