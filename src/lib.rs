@@ -10,6 +10,7 @@ pub mod geometry;
 pub mod accel;
 pub mod sampling;
 pub mod film;
+pub mod metrics;
 pub mod imageio;
 pub mod camera;
 pub mod lights;

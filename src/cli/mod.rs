@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod diff;
 pub mod info;
 pub mod render;
 pub mod integrators;
@@ -21,9 +22,12 @@ pub enum Command {
     Info(info::InfoArgs),
     /// List the integrators with their parameters and defaults.
     Integrators(integrators::IntegratorsArgs),
+    /// Compare image A with reference B: MSE, relative MSE, FLIP, ...; exit 1 if a
+    /// --fail-above gate fails, 2 on a usage or I/O error.
+    Diff(diff::DiffArgs),
 }
 
-const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "help"];
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
@@ -46,6 +50,7 @@ pub fn main() -> i32 {
         Command::Render(a) => render::run(a),
         Command::Info(a) => info::run(a),
         Command::Integrators(a) => integrators::run(a),
+        Command::Diff(a) => diff::run(a),
     };
     match result {
         Ok(code) => code,

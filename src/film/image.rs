@@ -1,7 +1,8 @@
 //! RGB float images and their files: EXR (float32, ZIP-compressed, with metadata), PFM
 //! (little-endian, rows bottom to top, as pbrt-v3 writes it) and PNG (sRGB, clamped, 8 bit).
-//! The format is chosen by the file extension. PFM and EXR can be read back (for tests
-//! against pbrt-v3's references).
+//! The format is chosen by the file extension. All three can be read back (for tests against
+//! pbrt-v3's references and for `bicluster diff`): PNG as sRGB-encoded (8 or 16 bit, alpha
+//! dropped), decoded to linear values.
 
 use crate::diag::{Error, Result};
 use crate::geometry::Rgb;
@@ -129,12 +130,12 @@ impl Image {
         exr::prelude::Image::from_layer(layer).write().to_file(path).map_err(|e| crate::diag::Error::new(e.to_string()))
     }
 
-    /// Reads a PFM or EXR image (linear RGB).
+    /// Reads a PFM, EXR or PNG image (as linear RGB; see [`read_png`]).
     pub fn read(path: &Path) -> Result<Image> {
         match ImageFormat::from_path(path)? {
             ImageFormat::Pfm => read_pfm(path),
             ImageFormat::Exr => read_exr(path),
-            ImageFormat::Png => Err(Error::new(format!("{}: reading PNG is not supported (8-bit display image)", path.display()))),
+            ImageFormat::Png => read_png(path),
         }
     }
 }
@@ -149,6 +150,28 @@ pub fn linear_to_srgb(v: f32) -> f32 {
     } else {
         1.055 * v.powf(1.0 / 2.4) - 0.055
     }
+}
+
+/// Reads a PNG as sRGB-encoded values (what [`Image::write_png`] writes): 8- or 16-bit,
+/// grey or colour, alpha dropped; each channel divided by its maximum (255 or 65535) and
+/// decoded with the sRGB curve ([`srgb_to_linear`]) to linear RGB.
+pub fn read_png(path: &Path) -> Result<Image> {
+    let bad = |e: &dyn std::fmt::Display| Error::new(format!("{}: cannot read PNG: {}", path.display(), e));
+    let img = image::ImageReader::open(path)
+        .map_err(|e| bad(&e))?
+        .with_guessed_format()
+        .map_err(|e| bad(&e))?
+        .decode()
+        .map_err(|e| bad(&e))?;
+    let rgb = img.to_rgb32f();
+    let (w, h) = rgb.dimensions();
+    let pixels = rgb.pixels().map(|p| Rgb::new(srgb_to_linear(p.0[0]), srgb_to_linear(p.0[1]), srgb_to_linear(p.0[2]))).collect();
+    Ok(Image { width: w as usize, height: h as usize, pixels })
+}
+
+/// The inverse of [`linear_to_srgb`] (pbrt-v3's InverseGammaCorrect).
+pub fn srgb_to_linear(v: f32) -> f32 {
+    crate::scene::textures::srgb_to_linear(v)
 }
 
 /// Reads a PFM (`PF` colour or `Pf` grey, either endianness), flipping rows to top first.
@@ -220,6 +243,16 @@ mod tests {
         let png = dir.path().join("a.png");
         im.write(&png, &md).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 0);
+        // PNG reads back linear, clamped to [0, 1], to within its 8-bit sRGB steps.
+        let back = Image::read(&png).unwrap();
+        assert_eq!((back.width, back.height), (im.width, im.height));
+        for (b, a) in back.pixels.iter().zip(&im.pixels) {
+            for c in 0..3 {
+                let want = a[c].clamp(0.0, 1.0);
+                // One 8-bit step of sRGB is at most 1/255 / srgb'(v) in linear terms (< 0.009 near 1).
+                assert!((b[c] - want).abs() <= 0.009, "{} vs {}", b[c], want);
+            }
+        }
         assert!(im.write(&dir.path().join("a.tif"), &md).is_err());
     }
 
@@ -237,6 +270,10 @@ mod tests {
 
     #[test]
     fn srgb_curve() {
+        for i in 0..=255 {
+            let v = i as f32 / 255.0;
+            assert!((linear_to_srgb(srgb_to_linear(v)) - v).abs() < 1e-5);
+        }
         assert_eq!(linear_to_srgb(0.0), 0.0);
         assert!((linear_to_srgb(1.0) - 1.0).abs() < 1e-6);
         assert!((linear_to_srgb(0.18) - 0.4614).abs() < 1e-3);
