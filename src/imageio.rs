@@ -1,7 +1,7 @@
 //! Image readers shared by the scene (image textures, environment maps) and the film
 //! (reading references back), so the scene layer does not depend on `film`: PFM by hand,
 //! EXR through the `exr` crate. Errors are plain messages; callers prefix the file (and the
-//! scene location) to keep them located.
+//! scene location) to keep them located. The sRGB curves live here for the same reason.
 
 use crate::geometry::Rgb;
 use std::path::Path;
@@ -133,5 +133,26 @@ mod tests {
         assert!(msg(b"PF\n100000 100000\n-1\n\0\0\0\0").starts_with("bad PFM: 4 bytes of pixels, expected"));
         assert_eq!(msg(b"PF\n99999999999999999999 1\n-1\n"), "bad PFM: bad width");
         assert_eq!(msg(b"PF\n4294967296 4294967296\n-1\n"), "bad PFM: size overflows");
+    }
+}
+
+/// The sRGB transfer function (linear to encoded; NaN to 0).
+pub fn linear_to_srgb(v: f32) -> f32 {
+    if v.is_nan() {
+        return 0.0;
+    }
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Its inverse, pbrt-v3's InverseGammaCorrect.
+pub fn srgb_to_linear(v: f32) -> f32 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
     }
 }

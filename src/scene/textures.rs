@@ -24,14 +24,7 @@ pub struct TexCoord {
     pub p: Vec3,
 }
 
-/// pbrt-v3's InverseGammaCorrect (the sRGB transfer curve).
-fn srgb_to_linear(v: f32) -> f32 {
-    if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    }
-}
+use crate::imageio::srgb_to_linear;
 
 /// pbrt-v3's luminance weights (RGBSpectrum::y).
 pub fn luminance(c: Rgb) -> f32 {
