@@ -124,11 +124,13 @@ impl Summary {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 #[serde(untagged)]
 pub enum StatValue {
     Number(f64),
     Summary(Summary),
+    /// One number per level, bucket, ...
+    List(Vec<f64>),
 }
 
 /// Recorded statistics in the order they were first recorded.
@@ -156,25 +158,29 @@ impl Counters {
         let slot = self.slot(s);
         let old = match slot {
             StatValue::Number(x) => *x,
-            StatValue::Summary(_) => 0.0,
+            _ => 0.0,
         };
         *slot = StatValue::Number(old + v);
     }
     pub fn set_summary(&mut self, s: &'static Stat, v: Summary) {
         *self.slot(s) = StatValue::Summary(v);
     }
-    pub fn get(&self, s: &'static Stat) -> Option<StatValue> {
-        self.0.iter().find(|(d, _)| std::ptr::eq(*d, s)).map(|(_, v)| *v)
+    pub fn set_list(&mut self, s: &'static Stat, v: Vec<f64>) {
+        *self.slot(s) = StatValue::List(v);
     }
-    /// The number recorded for `s` (a summary's mean).
+    pub fn get(&self, s: &'static Stat) -> Option<&StatValue> {
+        self.0.iter().find(|(d, _)| std::ptr::eq(*d, s)).map(|(_, v)| v)
+    }
+    /// The number recorded for `s` (a summary's mean, a list's sum).
     pub fn number(&self, s: &'static Stat) -> Option<f64> {
         self.get(s).map(|v| match v {
-            StatValue::Number(x) => x,
+            StatValue::Number(x) => *x,
             StatValue::Summary(m) => m.mean,
+            StatValue::List(l) => l.iter().sum(),
         })
     }
-    pub fn iter(&self) -> impl Iterator<Item = (&'static Stat, StatValue)> + '_ {
-        self.0.iter().map(|(d, v)| (*d, *v))
+    pub fn iter(&self) -> impl Iterator<Item = (&'static Stat, &StatValue)> + '_ {
+        self.0.iter().map(|(d, v)| (*d, v))
     }
 }
 

@@ -25,7 +25,9 @@ impl Cone {
             return Cone::ALL;
         }
         let theta = dirs.map(|d| angle(axis, d)).fold(0.0, f32::max);
-        Cone { axis, theta }
+        // Identical directions give an angle of float rounding (~1e-7) to their normalised
+        // mean: call that 0, so that coplanar points pass a normal-cone test at α = 0.
+        Cone { axis, theta: if theta < 1e-6 { 0.0 } else { theta } }
     }
 
     /// A cone holding the cones `parts` (around the normalised sum of their axes, weighted by
@@ -37,7 +39,7 @@ impl Cone {
             return Cone::ALL;
         }
         let theta = parts.iter().map(|(c, _)| angle(axis, c.axis) + c.theta).fold(0.0, f32::max).min(PI);
-        Cone { axis, theta }
+        Cone { axis, theta: if theta < 1e-6 { 0.0 } else { theta } }
     }
 
     /// True if no direction of the cone makes an angle below 90° with any direction within

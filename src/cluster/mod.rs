@@ -4,3 +4,4 @@
 pub mod cone;
 pub mod light_tree;
 pub mod octree;
+pub mod shading_tree;

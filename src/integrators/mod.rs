@@ -13,6 +13,7 @@
 //! To add an integrator: write `integrators/<name>.rs` with a `pub static INFO: IntegratorInfo`
 //! (parameter table at the top of the file) and add `&<name>::INFO` to [`REGISTRY`].
 
+pub mod bidir;
 pub mod direct;
 pub mod path;
 pub mod pbgi;
@@ -63,7 +64,7 @@ impl IntegratorInfo {
 }
 
 /// Every integrator bicluster has.
-pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO, &pbgi::INFO];
+pub static REGISTRY: &[&IntegratorInfo] = &[&path::INFO, &direct::INFO, &vpl::INFO, &pbgi::INFO, &bidir::INFO];
 
 /// pbrt-v3 integrator names with no bicluster counterpart, and what renders in their place.
 pub static STAND_INS: &[(&str, &str)] = &[

@@ -263,6 +263,14 @@ pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn 
     sum
 }
 
+/// The random-stream key of shading point `i` (its index in camera order), shared by every
+/// integrator that cuts the light tree at single points, so `pbgi` and `bidir` draw the same
+/// visibility samples for the same (point, node).
+#[inline]
+pub fn point_key(seed: u64, i: usize) -> u64 {
+    hash_words(&[seed, i as u64])
+}
+
 /// The light cut at shading point `i`: Σ Φ·G·V over its clusters and leaf VPLs.
 #[allow(clippy::too_many_arguments)]
 pub fn cut_at_point(
@@ -275,13 +283,31 @@ pub fn cut_at_point(
     seed: u64,
     stack: &mut Vec<u32>,
 ) -> (Rgb, CutCounts) {
+    let Some(root) = tree.root() else { return (Rgb::ZERO, CutCounts::default()) };
+    let p = Receiver { x: pts.position[i], nx: pts.normal[i], ngx: pts.ng[i], key: point_key(seed, i) };
+    cut_from(tree, cut, eval, accel, &p, &[root], stack)
+}
+
+/// A single receiving point of a light cut.
+#[derive(Clone, Copy, Debug)]
+pub struct Receiver {
+    pub x: Vec3,
+    /// Shading normal.
+    pub nx: Vec3,
+    /// Geometric normal (shadow-ray offsets).
+    pub ngx: Vec3,
+    /// [`point_key`] of the point.
+    pub key: u64,
+}
+
+/// The light cut below the nodes `starts` at receiver `p`: Σ Φ·G·V over its clusters and
+/// leaf VPLs, and what it cost.
+pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, p: &Receiver, starts: &[u32], stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
     let mut c = CutCounts::default();
     let mut sum = Rgb::ZERO;
-    let Some(root) = tree.root() else { return (sum, c) };
-    let (x, nx, ngx) = (pts.position[i], pts.normal[i], pts.ng[i]);
-    let key = hash_words(&[seed, i as u64]);
+    let (x, nx, ngx) = (p.x, p.nx, p.ngx);
     stack.clear();
-    stack.push(root);
+    stack.extend(starts.iter().rev());
     while let Some(n) = stack.pop() {
         if culled(tree, n, x, nx) {
             c.culled += 1;
@@ -291,7 +317,7 @@ pub fn cut_at_point(
         if node.len() > 1 {
             if let Some(l) = cluster_term(tree, cut, n, x, nx) {
                 c.clusters += 1;
-                if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, ngx, key, &mut c.rays) {
+                if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, ngx, p.key, &mut c.rays) {
                     sum += l;
                 }
                 continue;
