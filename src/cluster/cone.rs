@@ -11,11 +11,25 @@ pub struct Cone {
     pub axis: Vec3,
     /// Half-angle in radians, in [0, π]; π bounds every direction.
     pub theta: f32,
+    /// sin θ and cos θ, so that the hot tests below are dot products.
+    sin: f32,
+    cos: f32,
 }
+
+/// Margin of the tests in dot-product units (about 1e-4 radians near a horizon): float
+/// rounding of the cones stays on the conservative side.
+const MARGIN: f32 = 1e-4;
 
 impl Cone {
     /// The cone that bounds everything.
-    pub const ALL: Cone = Cone { axis: Vec3::Z, theta: PI };
+    pub const ALL: Cone = Cone { axis: Vec3::Z, theta: PI, sin: 0.0, cos: -1.0 };
+
+    pub fn new(axis: Vec3, theta: f32) -> Cone {
+        // Identical directions give an angle of float rounding (~1e-7) to their normalised
+        // mean: call that 0, so that coplanar points pass a normal-cone test at α = 0.
+        let theta = if theta < 1e-6 { 0.0 } else { theta.min(PI) };
+        Cone { axis, theta, sin: theta.sin(), cos: theta.cos() }
+    }
 
     /// A cone around the normalised mean of `dirs` (unit vectors) that holds all of them.
     pub fn of(dirs: impl Iterator<Item = Vec3> + Clone) -> Cone {
@@ -24,10 +38,7 @@ impl Cone {
         if axis == Vec3::ZERO {
             return Cone::ALL;
         }
-        let theta = dirs.map(|d| angle(axis, d)).fold(0.0, f32::max);
-        // Identical directions give an angle of float rounding (~1e-7) to their normalised
-        // mean: call that 0, so that coplanar points pass a normal-cone test at α = 0.
-        Cone { axis, theta: if theta < 1e-6 { 0.0 } else { theta } }
+        Cone::new(axis, dirs.map(|d| angle(axis, d)).fold(0.0, f32::max))
     }
 
     /// A cone holding the cones `parts` (around the normalised sum of their axes, weighted by
@@ -38,17 +49,33 @@ impl Cone {
         if axis == Vec3::ZERO {
             return Cone::ALL;
         }
-        let theta = parts.iter().map(|(c, _)| angle(axis, c.axis) + c.theta).fold(0.0, f32::max).min(PI);
-        Cone { axis, theta: if theta < 1e-6 { 0.0 } else { theta } }
+        Cone::new(axis, parts.iter().map(|(c, _)| angle(axis, c.axis) + c.theta).fold(0.0, f32::max))
     }
 
-    /// True if no direction of the cone makes an angle below 90° with any direction within
-    /// `spread` (radians) of the unit direction `w`, i.e. `⟨n, w'⟩ ≤ 0` for all of them:
-    /// every emitter of the cluster faces away from a receiver seen along `w`.
+    /// True if every direction of the cone has a positive dot product with the unit `w`
+    /// (θ + angle(axis, w) < 90°).
     #[inline]
-    pub fn all_face_away(&self, w: Vec3, spread: f32) -> bool {
-        // A small margin keeps float rounding of the angles on the conservative side.
-        angle(self.axis, w) > 0.5 * PI + self.theta + spread + 1e-4
+    pub fn all_above(&self, w: Vec3) -> bool {
+        self.cos > 0.0 && self.axis.dot(w) > self.sin + MARGIN
+    }
+
+    /// True if every direction of the cone has a negative dot product with the unit `w`.
+    #[inline]
+    pub fn all_below(&self, w: Vec3) -> bool {
+        self.cos > 0.0 && self.axis.dot(w) < -(self.sin + MARGIN)
+    }
+
+    /// True if every direction of the cone has a non-positive dot product with every unit
+    /// direction within the angle asin(`sin_spread`) of the unit `w`: every emitter of the
+    /// cluster faces away from a receiver seen along `w` (or, for a receiver's normal cone,
+    /// everything in that spread is behind every normal).
+    #[inline]
+    pub fn all_face_away(&self, w: Vec3, sin_spread: f32) -> bool {
+        let ss = sin_spread.clamp(0.0, 1.0);
+        let cs = (1.0 - ss * ss).sqrt();
+        // β = θ + spread must stay below 90°, and then angle(axis, w) > 90° + β.
+        let (sin_b, cos_b) = (self.sin * cs + self.cos * ss, self.cos * cs - self.sin * ss);
+        cos_b > 0.0 && self.axis.dot(w) < -(sin_b + MARGIN)
     }
 }
 
@@ -71,7 +98,7 @@ mod tests {
             assert!(angle(c.axis, d) <= c.theta + 1e-6);
         }
         assert!(c.theta < 0.5);
-        let u = Cone::union(&[(c, 3.0), (Cone { axis: Vec3::X, theta: 0.1 }, 1.0)]);
+        let u = Cone::union(&[(c, 3.0), (Cone::new(Vec3::X, 0.1), 1.0)]);
         for d in dirs.iter().copied().chain([Vec3::X]) {
             assert!(angle(u.axis, d) <= u.theta + 1e-6);
         }
@@ -82,13 +109,35 @@ mod tests {
 
     #[test]
     fn facing_away_is_conservative() {
-        let c = Cone { axis: Vec3::Z, theta: 0.2 };
+        let c = Cone::new(Vec3::Z, 0.2);
         assert!(c.all_face_away(-Vec3::Z, 0.0));
         assert!(!c.all_face_away(Vec3::X, 0.0));
         // Just beyond 90° + θ: away; within the spread: not.
         let w = Vec3::new(0.0, (0.5 * PI + 0.3f32).sin(), (0.5 * PI + 0.3f32).cos());
         assert!(c.all_face_away(w, 0.0));
-        assert!(!c.all_face_away(w, 0.2));
+        assert!(!c.all_face_away(w, 0.2f32.sin()));
         assert!(!Cone::ALL.all_face_away(-Vec3::Z, 0.0));
+        // Above / below every horizon.
+        let up = Vec3::new(0.0, 0.3f32.sin(), 0.3f32.cos());
+        assert!(c.all_above(Vec3::Z) && c.all_above(up) && !c.all_above(Vec3::new(0.0, 1.5f32.sin(), 1.5f32.cos())));
+        assert!(c.all_below(-up) && !c.all_below(Vec3::X));
+        assert!(!Cone::ALL.all_above(Vec3::Z) && !Cone::ALL.all_below(Vec3::Z));
+        // Brute force: random cones and directions, the tests never claim what is false.
+        let mut r = crate::vpl::rng::Rng::new(9, 0);
+        let mut dir = || Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5).normalize_or(Vec3::Z);
+        for _ in 0..2000 {
+            let (axis, w, theta) = (dir(), dir(), 1.2 * (dir().x + 0.5));
+            let c = Cone::new(axis, theta);
+            let a = angle(axis, w);
+            if c.all_above(w) {
+                assert!(a + c.theta < 0.5 * PI);
+            }
+            if c.all_below(w) {
+                assert!(a - c.theta > 0.5 * PI);
+            }
+            if c.all_face_away(w, 0.1) {
+                assert!(a > 0.5 * PI + c.theta + 0.1f32.asin());
+            }
+        }
     }
 }

@@ -189,12 +189,11 @@ impl LightTree {
     pub fn area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
         if self.params.exact_lobes {
             let c = self.cone[n as usize];
-            let a = super::cone::angle(c.axis, w);
-            if a + c.theta < 0.5 * std::f32::consts::PI {
+            if c.all_above(w) {
                 let v = &self.lobe_vectors[n as usize];
                 return (v[0].dot(w).max(0.0), Rgb::new(v[1].dot(w), v[2].dot(w), v[3].dot(w)).max(Rgb::ZERO));
             }
-            if a - c.theta > 0.5 * std::f32::consts::PI {
+            if c.all_below(w) {
                 return (0.0, Rgb::ZERO);
             }
         }
@@ -233,28 +232,42 @@ impl LightTree {
     /// where every estimate is 0.
     pub fn sample_vpl_toward(&self, mut n: u32, x: Vec3, r: &mut Rng) -> usize {
         let v = &self.vpls;
+        // Weights of one level, computed once (a leaf holds at most `leafsize` VPLs, a node
+        // at most 8 children).
+        let mut w: Vec<f32> = Vec::with_capacity(self.params.leafsize.max(8));
         loop {
             let node = self.octree.node(n);
-            if node.is_leaf() {
+            w.clear();
+            let first = if node.is_leaf() {
                 let range = node.range();
-                let w = range.clone().map(|s| {
+                w.extend(range.clone().map(|s| {
                     let d = x - v.position[s];
                     let d2 = d.length_squared();
                     if d2 > 0.0 { luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2 } else { 0.0 }
-                });
-                let u = r.f32();
-                let k = if w.clone().any(|x| x > 0.0) { pick(w, u) } else { pick(range.clone().map(|s| luminance(v.power[s])), u) };
-                return k.map_or(range.start, |k| range.start + k);
+                }));
+                if !w.iter().any(|&x| x > 0.0) {
+                    w.clear();
+                    w.extend(range.clone().map(|s| luminance(v.power[s])));
+                }
+                range.start
+            } else {
+                let ch = node.children();
+                w.extend(ch.clone().map(|c| {
+                    let d = x - self.centroid[c as usize];
+                    let d2 = d.length_squared();
+                    if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) }
+                }));
+                if !w.iter().any(|&x| x > 0.0) {
+                    w.clear();
+                    w.extend(ch.clone().map(|c| luminance(self.power[c as usize])));
+                }
+                ch.start as usize
+            };
+            let k = pick(w.iter().copied(), r.f32()).unwrap_or(0);
+            if node.is_leaf() {
+                return first + k;
             }
-            let ch = node.children();
-            let w = ch.clone().map(|c| {
-                let d = x - self.centroid[c as usize];
-                let d2 = d.length_squared();
-                if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) }
-            });
-            let u = r.f32();
-            let k = if w.clone().any(|x| x > 0.0) { pick(w, u) } else { pick(ch.clone().map(|c| luminance(self.power[c as usize])), u) };
-            n = ch.start + k.unwrap_or(0) as u32;
+            n = first as u32 + k as u32;
         }
     }
 

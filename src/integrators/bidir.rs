@@ -42,7 +42,7 @@
 use super::pbgi::{self, cut_from, point_key, CutSettings, Receiver, Visibility};
 use super::pipeline::{self, Gather, GatherContext, VplSettings};
 use super::{IntegratorInfo, ParamDoc, Params, RenderContext};
-use crate::cluster::cone::{angle, Cone};
+use crate::cluster::cone::Cone;
 use crate::cluster::light_tree::LightTree;
 use crate::cluster::shading_tree::ShadingTree;
 use crate::diag::{Diagnostics, Result};
@@ -54,7 +54,7 @@ use crate::sh;
 use crate::stats::{RenderStats, Summary};
 use crate::vpl::rng::Rng;
 use crate::vpl::vsl::{self, VplEval};
-use std::f32::consts::{FRAC_PI_2, PI};
+use std::f32::consts::PI;
 
 pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "epsetilde", ty: "float", default: "0.0001", doc: "epsE~: largest solid angle pi r_E^2/d^2 of a shading cluster" },
@@ -172,15 +172,13 @@ impl Incoming {
     #[inline]
     fn add(&mut self, s: Vec3, w: Rgb, cone: Cone, order: usize, hybrid: bool) {
         if hybrid {
-            let a = angle(cone.axis, s);
-            // 1e-4: float margin, so "above every horizon" holds for every normal of the cone.
-            if a + cone.theta < FRAC_PI_2 - 1e-4 {
+            if cone.all_above(s) {
                 for c in 0..3 {
                     self.vector[c] += s * w[c];
                 }
                 return;
             }
-            if a - cone.theta > FRAC_PI_2 + 1e-4 {
+            if cone.all_below(s) {
                 return;
             }
         }
@@ -233,11 +231,10 @@ impl Traversal<'_> {
             return false;
         }
         let u = u / d;
-        let ce = self.st.cone[e as usize];
-        if angle(ce.axis, u) > FRAC_PI_2 + ce.theta + (reach / d).asin() + 1e-4 {
+        if self.st.cone[e as usize].all_face_away(u, reach / d) {
             return true;
         }
-        self.lt.cone[l as usize].all_face_away(-u, ((sl.radius + se.radius) / d).min(1.0).asin())
+        self.lt.cone[l as usize].all_face_away(-u, (sl.radius + se.radius) / d)
     }
 
     fn pair(&self, l: u32, e: u32) -> Pair {

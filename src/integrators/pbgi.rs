@@ -193,7 +193,7 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     }
     let d = d2.sqrt();
     // The directions from the node's VPLs to x lie within asin(r/d) of the centre's.
-    tree.cone[n as usize].all_face_away(-dc / d, (s.radius / d).min(1.0).asin())
+    tree.cone[n as usize].all_face_away(-dc / d, s.radius / d)
 }
 
 /// A cluster's contribution at x in the exact sum's units (Σ Φ·G, before ρ/π²), if node `n`
