@@ -3,15 +3,20 @@
 //! `nvpls` counts VPLs, as in the paper ("100 k VPLs"), not samples.
 //!
 //! Irradiance estimator: `light_samples` samples per point, each choosing a light with the
-//! scene's light strategy and sampling it once with one shadow ray (unbiased: E[Φ] is the
-//! exact reflected flux). A surface lit from both sides gives up to two VPLs, one per side.
+//! scene's light strategy and sampling it once with one shadow ray, combined by multiple
+//! importance sampling (power heuristic) with as many cosine-weighted rays per side that
+//! count the emission they hit (unbiased: E[Φ] is the exact reflected flux; the cosine
+//! rays bound the estimate where light sampling alone has unbounded variance, at surfaces
+//! touching an emitter). A surface lit from both sides gives up to two VPLs, one per side.
 
 use super::rng::{par_chunks_ordered_multi, Rng};
 use super::{Vpl, VplParams};
 use crate::lights::barycentrics;
 use crate::scene::materials::{albedo, never_reflects};
 use crate::accel::Accel;
-use crate::geometry::Rgb;
+use crate::geometry::{offset_ray_origin, Frame, Ray, Rgb};
+use crate::sampling::warp::{cosine_hemisphere, power_heuristic};
+use std::f32::consts::FRAC_1_PI;
 use crate::lights::SceneLights;
 use crate::sampling::Distribution1D;
 use crate::sampling::warp::uniform_triangle;
@@ -112,7 +117,49 @@ fn draw(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplParams, n
             if accel.occluded(&s.shadow_ray(x, t.ng)) {
                 continue;
             }
-            e[side] += s.li * (cos / (s.pdf * pmf * m as f32));
+            // MIS with the cosine samples below (power heuristic, one sample each).
+            let pdf_l = s.pdf * pmf;
+            let w = if s.is_delta { 1.0 } else { power_heuristic(1.0, pdf_l, 1.0, cos * FRAC_1_PI) };
+            e[side] += s.li * (cos * w / (pdf_l * m as f32));
+        }
+        // The second strategy: per side, one cosine-weighted direction per light sample,
+        // counting the emission it finds (bounded where light sampling is not: a receiver
+        // touching a small emitter, e.g. the stone around Sibenik's rose-window glass).
+        for side in 0..2 {
+            if rho.max_element() <= 0.0 || lights.is_empty() {
+                break;
+            }
+            let (nside, ngside) = if side == 0 { (ns, t.ng) } else { (-ns, -t.ng) };
+            let frame = Frame::from_normal(nside);
+            for _ in 0..m {
+                let d = frame.to_world(cosine_hemisphere(r.v2()));
+                let cos = d.dot(nside);
+                if !(cos > 0.0) || d.dot(ngside) <= 0.0 {
+                    continue;
+                }
+                let pdf_b = cos * FRAC_1_PI;
+                nrays += 1;
+                let ray = Ray::new(offset_ray_origin(x, t.ng, d), d);
+                let (le, pdf_l) = match accel.intersect(&ray) {
+                    None => (lights.le_escape(d), lights.pdf_li_escape(d)),
+                    Some(hit) => {
+                        if hit.area_light.is_none() {
+                            continue;
+                        }
+                        let le = lights.le_area(&hit, -d);
+                        if !(le.max_element() > 0.0) {
+                            continue;
+                        }
+                        let l = lights.light_of_area_hit(&hit);
+                        (le, lights.choose_pmf(l) * lights.pdf_li_area(x, &hit))
+                    }
+                };
+                if !(le.max_element() > 0.0) {
+                    continue;
+                }
+                let w = power_heuristic(1.0, pdf_b, 1.0, pdf_l);
+                e[side] += le * (cos * w / (pdf_b * m as f32));
+            }
         }
         rays.fetch_add(nrays, Ordering::Relaxed);
         for (side, e) in e.iter().enumerate() {
