@@ -68,6 +68,10 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
     description: "bidirectional clustering of VPLs and shading points (the paper's method)",
     params: &[PARAMS, pbgi::PARAMS, pipeline::PARAMS],
     create,
+    vpl_gather: Some(|p, d| {
+        let b = BidirSettings::from_params(&Params::new(p, "bidir"))?;
+        Ok((VplSettings::from_params(p, "bidir", d)?, Box::new(Bidirectional(b))))
+    }),
 };
 
 crate::stat!(pub CUT_SIZE = "bidir/equivalent cut size", Count, "terminated pairs over a point's shading clusters plus its own cut, per shading point");

@@ -32,6 +32,7 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
     description: "emission + direct lighting at the first hit (pbrt-v3's `directlighting`)",
     params: &[PARAMS],
     create,
+    vpl_gather: None,
 };
 
 fn create(params: &ParamSet, diags: &mut Diagnostics) -> Result<Box<dyn super::Integrator>> {

@@ -54,7 +54,13 @@ pub struct IntegratorInfo {
     /// Parameter tables: the integrator's own, then any shared ones (the VPL pipeline's).
     pub params: &'static [&'static [ParamDoc]],
     pub create: CreateFn,
+    /// VPL integrators only: their pipeline settings and gather step, so that `compare` can
+    /// hand one set of VPLs and shading points to several of them.
+    pub vpl_gather: Option<GatherFn>,
 }
+
+/// Creates a VPL integrator's parts from its parameters (see [`IntegratorInfo::vpl_gather`]).
+pub type GatherFn = fn(&ParamSet, &mut Diagnostics) -> Result<(pipeline::VplSettings, Box<dyn pipeline::Gather>)>;
 
 impl IntegratorInfo {
     /// Every parameter, own ones first.

@@ -34,6 +34,7 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
     description: "Lambertian path tracer with next-event estimation and MIS (pbrt-v3's `path`)",
     params: &[PARAMS],
     create,
+    vpl_gather: None,
 };
 
 fn create(params: &ParamSet, diags: &mut Diagnostics) -> Result<Box<dyn super::Integrator>> {

@@ -54,6 +54,10 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
     description: "light clustering per shading point (PBGI with SH clusters and stochastic visibility; the paper's baseline)",
     params: &[PARAMS, pipeline::PARAMS],
     create,
+    vpl_gather: Some(|p, d| {
+        let cut = CutSettings::from_params(&Params::new(p, "pbgi"))?;
+        Ok((VplSettings::from_params(p, "pbgi", d)?, Box::new(LightCuts(cut))))
+    }),
 };
 
 crate::stat!(pub CUT_SIZE = "pbgi/cut size", Count, "clusters and leaf VPLs evaluated per shading point");

@@ -15,6 +15,7 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
     description: "VPLs / virtual spherical lights, exact sum with one shadow ray per VPL and shading point",
     params: &[pipeline::PARAMS],
     create,
+    vpl_gather: Some(|p, d| Ok((VplSettings::from_params(p, "vpl", d)?, Box::new(ExactSum)))),
 };
 
 crate::stat!(pub VPL_EVALUATIONS = "vpl/evaluations", Count, "VPL-point pairs with G > 0 (one shadow ray each)");
