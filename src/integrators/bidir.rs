@@ -18,11 +18,13 @@
 //! I(ω)/d² · V arriving from the light cluster's direction, stored per colour as SH of the
 //! incoming direction; V is one shadow ray from a random point of c_E to a VPL of c_L drawn
 //! by its contribution there. Every point then sums what its ancestors received, convolves it
-//! with the cosine about its own normal, and adds its own per-point cut. With `shading=hybrid`
-//! (the default) a delta arriving above the horizon of every normal of c_E's cone is kept as a
-//! vector instead (its cosine-weighted sum is then exact: E = n·Σ w s), one below every
-//! horizon is dropped (its exact contribution is 0), and only those in between go into the SH;
-//! `shading=sh` keeps them all in the SH, as the paper does.
+//! with the cosine about its own normal, and adds its own per-point cut. That is `shading=sh`,
+//! the paper's. With `shading=hybrid` (the default) a pair terminates only if its direction
+//! lies above the horizon of every normal of c_E's cone, and the delta is kept as a vector
+//! (its cosine-weighted sum is then exact: E = n·Σ w s); below every horizon it is dropped (it
+//! adds exactly 0); across some horizon the shading side is refined. The order-2 SH of a delta
+//! is 17/16 of the cosine head-on and 3/32 of the weight at the horizon, where the cosine is 0:
+//! on the Cornell box (512² crop, 100 k VPLs, no visibility) that biased bidir by +1.2%.
 //!
 //! Parallel and deterministic: a pair writes only into c_E's subtree, so the shading subtrees
 //! are independent tasks; the output is written in tree order (a subtree is one contiguous
@@ -176,15 +178,12 @@ impl Incoming {
     #[inline]
     fn add(&mut self, s: Vec3, w: Rgb, cone: Cone, order: usize, hybrid: bool) {
         if hybrid {
-            if cone.all_above(s) {
-                for c in 0..3 {
-                    self.vector[c] += s * w[c];
-                }
-                return;
+            // `pair` terminates only deltas above every horizon of the cone in this mode.
+            debug_assert!(cone.all_above(s));
+            for c in 0..3 {
+                self.vector[c] += s * w[c];
             }
-            if cone.all_below(s) {
-                return;
-            }
+            return;
         }
         for c in 0..3 {
             sh::add_radiance_delta(order, s, w[c], &mut self.sh[c]);
@@ -203,6 +202,8 @@ impl Incoming {
 enum Pair {
     /// Irradiance `w` from direction `s` (toward the light cluster) at c_E, before visibility.
     Terminate { s: Vec3, w: Rgb },
+    /// Adds nothing to any point of c_E.
+    Culled,
     RefineLight,
     RefineShading,
 }
@@ -257,7 +258,17 @@ impl Traversal<'_> {
             let (area, intensity) = self.lt.area_and_intensity(l, w);
             omega_l = area / dc2;
             if omega_l < c.epsl && omega_tl < c.epsltilde && omega_te < self.s.epsetilde && theta_ok {
-                term = Some(Pair::Terminate { s: -w, w: intensity / dc2 });
+                let cone = self.st.cone[e as usize];
+                term = Some(if !self.s.hybrid || cone.all_above(-w) {
+                    Pair::Terminate { s: -w, w: intensity / dc2 }
+                } else if cone.all_below(-w) {
+                    // Below the horizon of every normal of c_E: it adds exactly nothing.
+                    Pair::Culled
+                } else {
+                    // Across some normals' horizons: only the points can tell (the order-2 SH of
+                    // a delta there is 3/32 of its weight where the cosine is 0, a bias).
+                    Pair::RefineShading
+                });
             }
         }
         if let Some(t) = term {
@@ -320,6 +331,7 @@ impl Traversal<'_> {
                         stack.extend(ch.rev());
                     }
                     Pair::RefineShading => down.push(l),
+                    Pair::Culled => counts.culled += 1,
                 }
             }
         } else {
