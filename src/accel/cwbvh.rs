@@ -8,7 +8,7 @@
 //! do not leak through shared edges.
 
 use super::policy::BuildQuality;
-use super::{Accel, Hit, TriangleData};
+use super::{blend, Accel, Hit, TriangleData};
 use crate::geometry::{Ray, Vec2, Vec3};
 use crate::scene::textures::{eval_float, TexCoord};
 use crate::scene::{Mesh, Scene, TexRef, Texture};
@@ -344,10 +344,7 @@ impl CwBvhAccel {
         let Some(a) = self.meshes[r.mesh as usize].alpha else { return false };
         let uv = self.uvs(prim);
         let v = &self.tris[prim as usize];
-        let at = TexCoord {
-            uv: uv[0] * h.b[0] + uv[1] * h.b[1] + uv[2] * h.b[2],
-            p: v[0] * h.b[0] + v[1] * h.b[1] + v[2] * h.b[2],
-        };
+        let at = TexCoord { uv: blend(uv, h.b), p: blend(*v, h.b) };
         eval_float(&self.float_textures, &TexRef::Id(a), &at) == 0.0
     }
 
@@ -408,9 +405,8 @@ impl Accel for CwBvhAccel {
         let r = self.prims[prim as usize];
         let m = &self.meshes[r.mesh as usize];
         let [p0, p1, p2] = self.tris[prim as usize];
-        let [b0, b1, b2] = h.b;
         let uv = self.uvs(prim);
-        let p = p0 * b0 + p1 * b1 + p2 * b2;
+        let p = blend([p0, p1, p2], h.b);
         let dp02 = p0 - p2;
         let dp12 = p1 - p2;
         let mut ng = unit(dp02.cross(dp12));
@@ -436,7 +432,7 @@ impl Accel for CwBvhAccel {
         let mut ns = ng;
         if let Some(n) = &m.n {
             let i = m.indices[r.tri as usize];
-            let s = n[i[0] as usize] * b0 + n[i[1] as usize] * b1 + n[i[2] as usize] * b2;
+            let s = blend(i.map(|k| n[k as usize]), h.b);
             if s.length_squared() > 0.0 {
                 ns = s.normalize();
                 ng = faceforward(ng, ns);
@@ -447,7 +443,7 @@ impl Accel for CwBvhAccel {
             p,
             ng,
             ns,
-            uv: uv[0] * b0 + uv[1] * b1 + uv[2] * b2,
+            uv: blend(uv, h.b),
             dpdu,
             dpdv,
             material: m.material,
