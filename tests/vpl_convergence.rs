@@ -40,9 +40,14 @@ fn setup() -> Option<Setup> {
 }
 
 fn integrator(nvpls: usize, eval: VplEval) -> VplIntegrator {
+    integrator_in(VplMode::Surface, nvpls, eval)
+}
+
+/// `count` is VPLs in surface mode, light paths in lighttrace mode.
+fn integrator_in(mode: VplMode, count: usize, eval: VplEval) -> VplIntegrator {
     VplIntegrator {
         settings: VplSettings {
-            vpl: VplParams { mode: VplMode::Surface, count: nvpls, max_depth: 1, light_samples: 1, seed: 1, vsl_k: 8, vsl_scale: 1.0 },
+            vpl: VplParams { mode, count, max_depth: 1, light_samples: 1, seed: 1, vsl_k: 8, vsl_scale: 1.0 },
             eval,
             direct: Direct::Sampled,
             direct_samples: 64,
@@ -113,6 +118,41 @@ fn error_falls_with_vpl_count_and_mean_matches_at_100k() {
         if n == 100_000 {
             // The brief's 2%: at 100k VPLs the VPL noise in a 16x16 crop is well below it,
             // the remaining difference being VSL spreading near the corner and 2-spp camera noise.
+            for c in 0..3 {
+                assert!(mean[c].abs() <= 0.02, "channel {c}: mean differs by {:.4}", mean[c]);
+            }
+        }
+    }
+}
+
+/// Light-traced VPLs per light path in this Cornell box at maxdepth 1 (measured: 81,861
+/// VPLs from 100,000 paths; the rest leave through the open front or end on the light).
+const LIGHTTRACE_VPLS_PER_PATH: f64 = 0.8186;
+
+/// The test above with light-traced VPLs (`mode=lighttrace`), at the same tolerance and
+/// the same crop: the relative MSE falls at each tenfold step of the VPL count and the
+/// mean is within 2% of the reference at 100k VPLs. Lighttrace's `nvpls` counts light
+/// paths, surface mode's VPLs; the path count is chosen to give the same VPL counts
+/// (1000, 10000, 100000 paths × 1/0.8186), checked to 3% from the statistics.
+#[test]
+fn lighttrace_error_falls_with_vpl_count_and_mean_matches_at_100k() {
+    let Some(s) = setup() else { return };
+    let (x0, y0) = (8, 8);
+    let mut last = f64::INFINITY;
+    for n in [1_000, 10_000, 100_000] {
+        let paths = (n as f64 / LIGHTTRACE_VPLS_PER_PATH).round() as usize;
+        let (img, st) = render_crop(&s, &integrator_in(VplMode::LightTrace, paths, VplEval::Vsl), x0, y0);
+        let vpls = st.counter(&bicluster::integrators::pipeline::VPLS);
+        let (rmse, mean) = compare(&img, &s, x0, y0);
+        eprintln!("lighttrace {paths} paths ({vpls} VPLs): rel MSE {rmse:.5}, mean error {mean:?}, shadow rays {}", st.rays.shadow);
+        assert!((vpls / n as f64 - 1.0).abs() <= 0.03, "{paths} paths gave {vpls} VPLs, not about {n}");
+        assert!(img.pixels.iter().all(|p| p.is_finite()));
+        assert!(rmse < last, "relative MSE did not fall at {n} VPLs: {rmse} >= {last}");
+        last = rmse;
+        if n == 100_000 {
+            // The surface-mode test's 2%. Measured (seed 1): rel MSE 0.00231, 0.00146,
+            // 0.00054 at 1004, 9977, 99777 VPLs; mean error at 100k -0.7%, -1.4%, -1.4%
+            // (surface mode: -0.1%, -1.0%, -1.1%).
             for c in 0..3 {
                 assert!(mean[c].abs() <= 0.02, "channel {c}: mean differs by {:.4}", mean[c]);
             }
