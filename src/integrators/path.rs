@@ -4,7 +4,7 @@
 //! | parameter | type | default | meaning |
 //! |---|---|---|---|
 //! | maxdepth | integer | 5 | pbrt-v3's meaning: 1 = emission + direct light, 2 = + one indirect bounce, ... |
-//! | rrthreshold | float | 1 | Russian roulette after bounce 3 when max(beta) < rrthreshold, q = max(0.05, 1 - max(beta)) |
+//! | rrthreshold | float | 1 | Russian roulette after bounce 3 when max(beta) < rrthreshold, q = max(0.05, 1 - max(beta)); 0 = none |
 //! | lightsamplestrategy | string | spatial | `uniform`, `power`; `spatial` (pbrt-v3's default) is served by `power` |
 //!
 //! Estimator: pbrt-v3's, except that the BSDF-sampled ray used for MIS of the light sample
@@ -25,7 +25,7 @@ use crate::stats::{RayCounts, RenderStats, StageTimer};
 
 pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "maxdepth", ty: "integer", default: "5", doc: "maximum path depth: 1 = emission + direct, 2 = + one indirect bounce" },
-    ParamDoc { name: "rrthreshold", ty: "float", default: "1", doc: "Russian roulette after bounce 3 when the path throughput's largest component is below this" },
+    ParamDoc { name: "rrthreshold", ty: "float", default: "1", doc: "Russian roulette after bounce 3 when the path throughput's largest component is below this (0 = none)" },
     ParamDoc { name: "lightsamplestrategy", ty: "string", default: "spatial", doc: "light selection: uniform, power (spatial is served by power)" },
 ];
 
@@ -51,7 +51,7 @@ impl PathIntegrator {
     pub fn from_params(params: &ParamSet, diags: &mut Diagnostics) -> Result<Self> {
         let p = super::Params::new(params, "path");
         let max_depth = p.int_in("maxdepth", 5, 0, i32::MAX as i64)? as u32;
-        let rr_threshold = params.float("rrthreshold", 1.0)?;
+        let rr_threshold = p.float_in("rrthreshold", 1.0, 0.0, f32::MAX)?;
         let strategy = p.light_strategy("spatial", diags)?;
         Ok(PathIntegrator { max_depth, rr_threshold, strategy })
     }
