@@ -105,11 +105,17 @@ pub fn from_scene_name(name: &str, loc: Option<&FileLoc>, diags: &mut Diagnostic
     Err(Error::at_opt(loc, format!("unknown integrator \"{}\" (available: {}, directlighting)", name, names.join(", "))))
 }
 
+/// Where `--set` parameters come from: their errors and warnings are reported here.
+pub fn command_line_loc() -> FileLoc {
+    FileLoc::new("<command line>".into(), 1, 1)
+}
+
 /// Applies one `--set` override to `params`: `"TYPE NAME=VALUE"` (typed as in a scene
 /// file) or `"NAME=VALUE"` with the type taken from the integrator's parameter docs.
-/// Numbers may be separated by spaces or commas.
+/// Numbers may be separated by spaces or commas. Errors are at [`command_line_loc`], as
+/// those the integrator reports later about the value.
 pub fn apply_set(info: &IntegratorInfo, params: &mut ParamSet, arg: &str) -> Result<()> {
-    let bad = |m: String| Error::new(format!("--set \"{}\": {}", arg, m));
+    let bad = |m: String| Error::at(&command_line_loc(), format!("--set \"{}\": {}", arg, m));
     let (lhs, value) = arg.split_once('=').ok_or_else(|| bad("expected NAME=VALUE or \"TYPE NAME=VALUE\"".into()))?;
     let lhs: Vec<&str> = lhs.split_whitespace().collect();
     let known = || info.params().map(|p| p.name).collect::<Vec<_>>().join(", ");
@@ -154,7 +160,7 @@ pub fn apply_set(info: &IntegratorInfo, params: &mut ParamSet, arg: &str) -> Res
             return Err(bad(format!("parameter \"{}\" of \"{}\" is a {}", name, info.name, doc.ty)));
         }
     }
-    params.set(ty, name, values, FileLoc::new("<command line>".into(), 1, 1));
+    params.set(ty, name, values, command_line_loc());
     Ok(())
 }
 
