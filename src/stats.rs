@@ -46,7 +46,7 @@ pub struct RayCounts {
     pub camera: u64,
     /// Occlusion rays toward light samples.
     pub shadow: u64,
-    /// Closest-hit rays after the camera ray (BSDF-sampled continuations).
+    /// Closest-hit rays other than camera rays (BSDF-sampled continuations, light paths).
     pub bounce: u64,
 }
 

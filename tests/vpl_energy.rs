@@ -60,6 +60,10 @@ fn one_bounce_power_matches_closed_form_in_both_modes() {
         // Agreement between the modes (both within 1% of the truth, so within 2% of each other).
         assert!(rel_err(ss.total_power, Rgb::new(ls.total_power[0] as f32, ls.total_power[1] as f32, ls.total_power[2] as f32)) < 0.02);
         assert_eq!(ss.count as usize, sv.len());
+        // Rays by kind: surface samples cast shadow rays, light paths closest-hit rays (one
+        // per path at maxdepth 1: every particle of these lights leaves and hits a wall).
+        assert!(ss.shadow_rays > 0 && ss.path_rays == 0);
+        assert_eq!((ls.shadow_rays, ls.path_rays), (0, 100_000));
         assert!(sv.normal.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
         assert!(sv.radius.iter().all(|r| r.is_finite() && *r > 0.0));
         assert!(sv.power.iter().chain(&lv.power).all(|p| p.is_finite() && p.min_element() >= 0.0));

@@ -165,6 +165,7 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
     vp.seed = crate::sampling::rng::hash_words(&[ctx.sampler.seed, s.vpl.seed]);
     let (mut vpls, vstats) = crate::vpl::generate(ctx.scene, ctx.accel, &lights, &vp)?;
     stats.rays.shadow += vstats.shadow_rays;
+    stats.rays.bounce += vstats.path_rays;
     let mut emitter_vpls = 0;
     if s.direct == Direct::Vpl {
         let mut e = crate::vpl::emitter_vpls(&lights, s.direct_vpls, vp.seed ^ 0xd1ec7);

@@ -92,7 +92,10 @@ pub struct VplStats {
     pub total_power: [f64; 3],
     /// Surface mode: samples of the final draw; lighttrace: light paths.
     pub samples: u64,
+    /// Surface mode: occlusion rays toward the light samples.
     pub shadow_rays: u64,
+    /// Lighttrace: closest-hit rays of the light paths.
+    pub path_rays: u64,
     pub seconds_generate: f64,
     pub seconds_radius: f64,
 }
@@ -230,11 +233,14 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
         return Err(Error::new(format!("nvpls {} exceeds the limit {MAX_VPLS}", p.count)));
     }
     let t0 = Instant::now();
-    let (vpls, rays, samples) = match p.mode {
-        VplMode::Surface => surface::generate(scene, accel, lights, p),
+    let (vpls, shadow_rays, path_rays, samples) = match p.mode {
+        VplMode::Surface => {
+            let (v, r, n) = surface::generate(scene, accel, lights, p);
+            (v, r, 0, n)
+        }
         VplMode::LightTrace => {
             let (v, r) = lighttrace::generate(scene, accel, lights, p);
-            (v, r, p.count as u64)
+            (v, 0, r, p.count as u64)
         }
     };
     let mut set: VplSet = vpls.into_iter().collect();
@@ -245,7 +251,8 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
         count: set.len() as u64,
         total_power: set.total_power(),
         samples,
-        shadow_rays: rays,
+        shadow_rays,
+        path_rays,
         seconds_generate,
         seconds_radius: t1.elapsed().as_secs_f64(),
     };
