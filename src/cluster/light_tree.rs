@@ -247,13 +247,17 @@ impl LightTree {
                 return k.map_or(range.start, |k| range.start + k);
             }
             let ch = node.children();
-            let w = ch.clone().map(|c| {
+            // Each child's estimate once (an octree node has at most 8 children): the lobe
+            // evaluation is the costly part, and the draw reads the weights up to 3 times.
+            let mut w = [0.0f32; 8];
+            for (j, c) in ch.clone().enumerate() {
                 let d = x - self.centroid[c as usize];
                 let d2 = d.length_squared();
-                if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) }
-            });
+                w[j] = if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) };
+            }
+            let w = &w[..ch.len()];
             let u = r.f32();
-            let k = if w.clone().any(|x| x > 0.0) { pick(w, u) } else { pick(ch.clone().map(|c| luminance(self.power[c as usize])), u) };
+            let k = if w.iter().any(|&x| x > 0.0) { pick(w.iter().copied(), u) } else { pick(ch.clone().map(|c| luminance(self.power[c as usize])), u) };
             n = ch.start + k.unwrap_or(0) as u32;
         }
     }
