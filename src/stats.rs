@@ -12,11 +12,29 @@ pub fn peak_rss_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
+/// CPU time of this process so far (user + system, every thread), in seconds (Linux
+/// `getrusage`; 0 elsewhere). Beside wall time because the machines are shared: a stage's
+/// CPU time barely moves when another process takes a core, its wall time doubles.
+pub fn process_cpu_seconds() -> f64 {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: getrusage writes one rusage into the zeroed struct it is given.
+        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
+            let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+            return t(u.ru_utime) + t(u.ru_stime);
+        }
+    }
+    0.0
+}
+
 /// Time and peak memory of one stage (loading, rendering, output).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct StageTiming {
     pub stage: String,
     pub seconds: f64,
+    /// Process CPU time (all threads) spent in the stage.
+    pub cpu_seconds: f64,
     pub peak_rss_bytes: u64,
 }
 
@@ -24,16 +42,18 @@ pub struct StageTiming {
 pub struct StageTimer {
     stage: &'static str,
     start: Instant,
+    cpu_start: f64,
 }
 
 impl StageTimer {
     pub fn start(stage: &'static str) -> Self {
-        StageTimer { stage, start: Instant::now() }
+        StageTimer { stage, start: Instant::now(), cpu_start: process_cpu_seconds() }
     }
     pub fn finish(self) -> StageTiming {
         StageTiming {
             stage: self.stage.to_string(),
             seconds: self.start.elapsed().as_secs_f64(),
+            cpu_seconds: (process_cpu_seconds() - self.cpu_start).max(0.0),
             peak_rss_bytes: peak_rss_bytes(),
         }
     }

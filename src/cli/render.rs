@@ -184,6 +184,7 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     // "render" excludes the integrator's own preprocess stage.
     let mut timing = t.finish();
     timing.seconds = (render_seconds - stats.stage_seconds("preprocess")).max(0.0);
+    timing.cpu_seconds = (timing.cpu_seconds - stats.stages.iter().filter(|s| s.stage == "preprocess").map(|s| s.cpu_seconds).sum::<f64>()).max(0.0);
     stats.stages.push(timing);
     stats.rejected_samples += film.rejected_samples;
     stats.peak_rss_bytes = crate::stats::peak_rss_bytes();

@@ -18,6 +18,7 @@
 //! | leafsize | integer | 8 | most VPLs in a light-tree leaf |
 //! | shorder | integer | 2 | SH order of A(ω) and I(ω) (0..4; 2 = nine coefficients) |
 //! | shwindow | string | none | SH ringing reduction: none, hanning, lanczos |
+//! | lobes | string | hybrid | cluster lobes: hybrid (the exact sum of cosine lobes where the normal cone lies within 90° of its axis, SH elsewhere) or sh (SH everywhere, as the paper) |
 //! | visibility | string | stochastic | cluster visibility: stochastic, centre, none (see [`Visibility`]) |
 //!
 //! plus every parameter of the VPL pipeline ([`super::pipeline`]), `errorpoints` among them.
