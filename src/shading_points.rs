@@ -11,7 +11,12 @@
 //! - *other samples* (misses, black materials): only their emission or environment radiance.
 //!
 //! Every camera sample ends as exactly one film sample ([`CameraHits::splat`]), so pixel
-//! filter-weight sums stay right. 84 bytes per shading point.
+//! filter-weight sums stay right. 92 bytes per shading point.
+//!
+//! Points are in camera order (rows of the sample bounds, pixels left to right, samples in
+//! order), and every random number drawn for a point is keyed by its camera sample
+//! ([`sample_key`]), not by its index: a crop window or a tile of the frame gets the same
+//! points with the same radiance as the whole frame, in the same relative order.
 
 use crate::accel::Accel;
 use crate::camera::Camera;
@@ -41,7 +46,18 @@ crate::soa! {
         pub p_film: Vec2,
         /// Radiance emitted toward the camera at the hit (area lights seen directly).
         pub emitted: Rgb,
+        /// The camera sample's [`sample_key`]: what keys the point's random streams, so
+        /// that a point draws the same numbers whatever crop window or tile it is part of.
+        pub key: u64,
     }
+}
+
+/// The identity of camera sample `i` of pixel (x, y), independent of the crop window, the
+/// tile and the point's index: the key of every random stream drawn for that sample's
+/// shading point (direct light, light-cut visibility).
+#[inline]
+pub fn sample_key(x: i32, y: i32, i: u32) -> u64 {
+    crate::sampling::rng::hash_words(&[(x as u32 as u64) | ((y as u32 as u64) << 32), i as u64])
 }
 
 /// Every camera sample of a frame: the shading points and the samples that are none.
@@ -94,7 +110,7 @@ impl CameraHits {
                         if ns.dot(ng) < 0.0 {
                             ns = -ns;
                         }
-                        row.points.push(ShadingPoint { position: hit.p, normal: ns, ng, albedo: rho, wo, weight: 1.0, p_film, emitted: le });
+                        row.points.push(ShadingPoint { position: hit.p, normal: ns, ng, albedo: rho, wo, weight: 1.0, p_film, emitted: le, key: sample_key(x, y, i) });
                     }
                 }
                 row

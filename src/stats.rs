@@ -233,6 +233,10 @@ pub struct RenderStats {
     /// The approximating integrators' error against the exact VPL sum (`errorpoints`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error_vs_exact: Option<ErrorVsExact>,
+    /// VPL integrators: the checksum of the VPL set that lit the frame (16 hex digits,
+    /// `VplSet::checksum`), generated or read from a VPL file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vpl_set: Option<String>,
     pub peak_rss_bytes: u64,
 }
 

@@ -68,6 +68,7 @@ fn render_crop(s: &Setup, it: &VplIntegrator, x0: usize, y0: usize) -> (Image, R
         sampler: SamplerSettings { kind: SamplerKind::Sobol, spp: 2, seed: 0 },
         threads: 2,
         progress: &progress,
+        vpls: None,
     };
     let mut stats = RenderStats::default();
     it.render(&ctx, &mut film, &mut stats).unwrap();

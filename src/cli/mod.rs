@@ -4,8 +4,10 @@ use clap::{Parser, Subcommand};
 
 pub mod diff;
 pub mod info;
-pub mod render;
 pub mod integrators;
+pub mod merge;
+pub mod render;
+pub mod vpls;
 
 #[derive(Parser, Debug)]
 #[command(name = "bicluster", version, about = "Diffuse global illumination with VPLs and bidirectional clustering, for pbrt-v3 scenes")]
@@ -25,9 +27,15 @@ pub enum Command {
     /// Compare image A with reference B: MSE, relative MSE, FLIP, ...; exit 1 if a
     /// --fail-above gate fails, 2 on a usage or I/O error.
     Diff(diff::DiffArgs),
+    /// Generate a scene's VPL set once and write it (for `render --vpls`, e.g. every tile
+    /// of a frame).
+    Vpls(vpls::VplsArgs),
+    /// Join the tiles of one frame (`render --tile I/N`) into the whole image, after
+    /// checking they come from one render and cover the frame exactly once.
+    Merge(merge::MergeArgs),
 }
 
-const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "vpls", "merge", "help"];
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
@@ -51,6 +59,8 @@ pub fn main() -> i32 {
         Command::Info(a) => info::run(a),
         Command::Integrators(a) => integrators::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Vpls(a) => vpls::run(a),
+        Command::Merge(a) => merge::run(a),
     };
     match result {
         Ok(code) => code,

@@ -9,6 +9,7 @@
 use crate::accel::Accel;
 use crate::camera::Camera;
 use crate::diag::{Diagnostics, Error, Result};
+use crate::film::grid::{parse_tile, FrameGrid};
 use crate::film::{Film, Filter, Image, ImageMetadata};
 use crate::integrators::{self, RenderContext};
 use crate::sampling::{SamplerKind, SamplerSettings};
@@ -30,6 +31,14 @@ pub struct RenderArgs {
     /// Crop window in NDC: x0 x1 y0 y1 (or one argument "x0,x1,y0,y1").
     #[arg(long, num_args = 1..=4, value_name = "X0 X1 Y0 Y1", allow_negative_numbers = true)]
     pub cropwindow: Option<Vec<String>>,
+    /// Render tile I (from 0) of N: one rectangle of a grid of N covering the frame, with
+    /// every sample that reaches it through the filter (`bicluster merge` joins the tiles).
+    #[arg(long, value_name = "I/N", conflicts_with = "cropwindow")]
+    pub tile: Option<String>,
+    /// Light the frame with the VPL set in FILE (from `bicluster vpls`) instead of generating
+    /// one; refused unless it was generated for this scene with these parameters and seed.
+    #[arg(long, value_name = "FILE")]
+    pub vpls: Option<PathBuf>,
     /// pbrt-v3's quick render: a quarter of the resolution on each axis and 1 sample per pixel.
     #[arg(long)]
     pub quick: bool,
@@ -129,17 +138,8 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         scene.film.crop_window = parse_crop(c)?;
     }
 
-    // Integrator and its parameters: the scene's, then --set.
-    let scene_name = integrators::from_scene_name(&scene.integrator.name, scene.integrator.loc.as_ref(), diags)?;
-    let name: &str = match &args.integrator {
-        Some(n) => integrators::lookup(n)?.name,
-        None => scene_name,
-    };
-    let info = integrators::lookup(name)?;
-    let mut params: ParamSet = if name == scene_name { scene.integrator.params.clone() } else { ParamSet::default() };
-    for s in &args.set {
-        integrators::apply_set(info, &mut params, s)?;
-    }
+    let (info, params) = resolve_integrator(scene, args.integrator.as_deref(), &args.set, diags)?;
+    let name = info.name;
     let integrator = (info.create)(&params, diags)?;
     params.report_unused(&format!("Integrator \"{}\"", name), diags)?;
 
@@ -147,9 +147,36 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     let sampler = SamplerSettings { kind, spp, seed: args.seed };
     let camera = Camera::new(&scene.camera, &scene.film)?;
     let mut film = Film::new(&scene.film, Filter::new(&scene.filter));
+    let mut tile = None;
+    if let Some(t) = &args.tile {
+        let (i, n) = parse_tile(t).map_err(Error::new)?;
+        let grid = FrameGrid::new(scene.film.xres, scene.film.yres, n).map_err(|e| Error::new(format!("--tile {t}: {e}")))?;
+        film = film.with_pixel_bounds(grid.tile(i));
+        tile = Some((i, grid));
+    }
     if film.pixel_bounds.is_empty() {
         return Err(Error::new("the crop window contains no pixels"));
     }
+
+    // What identifies the frame: the scene (what VPLs depend on) and the view.
+    let t = StageTimer::start("scene hash");
+    let scene_hash = crate::fingerprint::scene_hash(scene, accel);
+    let hash_stage = t.finish();
+    let view_hash = crate::fingerprint::view_hash(&scene.camera, &scene.filter, film.full_resolution, film.scale);
+
+    // A shared VPL set.
+    let shared = match &args.vpls {
+        None => None,
+        Some(path) => {
+            if info.vpl_gather.is_none() {
+                return Err(Error::new(format!("--vpls: integrator \"{}\" uses no VPLs (use vpl, pbgi or bidir)", name)));
+            }
+            let t = StageTimer::start("vpl file");
+            let (header, set) = crate::vpl::VplSet::load(path)?;
+            let timing = t.finish();
+            Some((crate::integrators::pipeline::SharedVpls { path: path.display().to_string(), header, set, scene_hash }, timing))
+        }
+    };
 
     let threads = if args.nthreads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.nthreads };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -170,9 +197,13 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         stages: scene.timings.clone(),
         ..Default::default()
     };
+    stats.stages.push(hash_stage);
+    if let Some((_, timing)) = &shared {
+        stats.stages.push(timing.clone());
+    }
 
     let progress_placeholder = Progress::hidden();
-    let ctx0 = RenderContext { scene, accel, camera: &camera, sampler, threads, progress: &progress_placeholder };
+    let ctx0 = RenderContext { scene, accel, camera: &camera, sampler, threads, progress: &progress_placeholder, vpls: shared.as_ref().map(|s| &s.0) };
     let total = integrator.progress_total(&ctx0, &film);
     let progress = Progress::new(total, name, args.quiet);
     let ctx = RenderContext { progress: &progress, ..ctx0 };
@@ -189,18 +220,81 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     stats.peak_rss_bytes = crate::stats::peak_rss_bytes();
 
     let image = film.image();
-    let metadata: ImageMetadata = vec![
-        ("bicluster.integrator".into(), name.into()),
-        ("bicluster.parameters".into(), stats.parameters.iter().map(|(k, v)| format!("{}={}", k, v)).collect::<Vec<_>>().join(" ")),
-        ("bicluster.sampler".into(), kind.name().into()),
-        ("bicluster.spp".into(), spp.to_string()),
-        ("bicluster.seed".into(), args.seed.to_string()),
-        ("bicluster.renderTime".into(), format!("{:.3}", render_seconds)),
+    let pb = film.pixel_bounds;
+    let mut metadata: ImageMetadata = vec![
+        (meta::INTEGRATOR.into(), name.into()),
+        (meta::PARAMETERS.into(), stats.parameters.iter().map(|(k, v)| format!("{}={}", k, v)).collect::<Vec<_>>().join(" ")),
+        (meta::SAMPLER.into(), kind.name().into()),
+        (meta::SPP.into(), spp.to_string()),
+        (meta::SEED.into(), args.seed.to_string()),
+        (meta::RENDER_TIME.into(), format!("{:.3}", render_seconds)),
         ("bicluster.scene".into(), args.scene.display().to_string()),
         ("bicluster.cropPixelBounds".into(), format!("{:?}", stats.pixel_bounds)),
         ("bicluster.stats".into(), stats.summary()),
+        (meta::PIXEL_WINDOW.into(), format!("{} {} {} {}", pb.min[0], pb.max[0], pb.min[1], pb.max[1])),
+        (meta::FULL_RESOLUTION.into(), format!("{}x{}", film.full_resolution[0], film.full_resolution[1])),
+        (meta::SCENE_HASH.into(), crate::fingerprint::hex(scene_hash)),
+        (meta::VIEW_HASH.into(), crate::fingerprint::hex(view_hash)),
     ];
+    if let Some((i, grid)) = tile {
+        metadata.push((meta::TILE.into(), format!("{}/{}", i, grid.count())));
+        metadata.push((meta::TILE_GRID.into(), format!("{}x{}", grid.cols, grid.rows)));
+    }
+    if let Some(v) = &stats.vpl_set {
+        metadata.push((meta::VPL_SET.into(), v.clone()));
+    }
+    if let Some((sv, _)) = &shared {
+        metadata.push((meta::VPL_FILE.into(), sv.path.clone()));
+    }
     Ok(Rendered { image, stats, metadata, film_filename: scene.film.filename.clone() })
+}
+
+/// The integrator a command line asks for (`--integrator`, else the scene's) and its
+/// parameters: the scene file's (when it names that integrator), then every `--set`.
+pub fn resolve_integrator(
+    scene: &Scene,
+    integrator: Option<&str>,
+    set: &[String],
+    diags: &mut Diagnostics,
+) -> Result<(&'static integrators::IntegratorInfo, ParamSet)> {
+    let scene_name = integrators::from_scene_name(&scene.integrator.name, scene.integrator.loc.as_ref(), diags)?;
+    let name: &str = match integrator {
+        Some(n) => integrators::lookup(n)?.name,
+        None => scene_name,
+    };
+    let info = integrators::lookup(name)?;
+    let mut params: ParamSet = if name == scene_name { scene.integrator.params.clone() } else { ParamSet::default() };
+    for s in set {
+        integrators::apply_set(info, &mut params, s)?;
+    }
+    Ok((info, params))
+}
+
+/// The EXR header attributes that identify a frame and a tile's place in it (`merge`
+/// reads them).
+pub mod meta {
+    /// The pixels of this image in the frame: "x0 x1 y0 y1", half-open, row 0 at the top.
+    pub const PIXEL_WINDOW: &str = "bicluster.pixelWindow";
+    /// The frame's full resolution, "WxH".
+    pub const FULL_RESOLUTION: &str = "bicluster.fullResolution";
+    /// `fingerprint::scene_hash`, 16 hex digits.
+    pub const SCENE_HASH: &str = "bicluster.sceneHash";
+    /// `fingerprint::view_hash` (camera, filter, resolution, film scale).
+    pub const VIEW_HASH: &str = "bicluster.viewHash";
+    /// "I/N" for `render --tile I/N`.
+    pub const TILE: &str = "bicluster.tile";
+    /// The tile grid, "COLSxROWS".
+    pub const TILE_GRID: &str = "bicluster.tileGrid";
+    /// VPL integrators: the checksum of the VPL set (`VplSet::checksum`).
+    pub const VPL_SET: &str = "bicluster.vplSet";
+    /// With `--vpls`: the VPL file read (informative).
+    pub const VPL_FILE: &str = "bicluster.vplFile";
+    pub const INTEGRATOR: &str = "bicluster.integrator";
+    pub const PARAMETERS: &str = "bicluster.parameters";
+    pub const SAMPLER: &str = "bicluster.sampler";
+    pub const SPP: &str = "bicluster.spp";
+    pub const SEED: &str = "bicluster.seed";
+    pub const RENDER_TIME: &str = "bicluster.renderTime";
 }
 
 fn format_values(v: &crate::parse::ParamValues) -> String {
@@ -251,7 +345,8 @@ pub fn run(args: RenderArgs) -> Result<i32> {
     let t = StageTimer::start("output");
     let outfile = out.unwrap_or_else(|| PathBuf::from(if film_filename.is_empty() { "pbrt.exr" } else { &film_filename }));
     let format = crate::film::image::ImageFormat::from_path(&outfile)?;
-    write_file(&outfile, args.quiet, |p| image.write(p, &metadata))?;
+    // Written under a temporary name and renamed: `merge` never sees half a tile.
+    write_file(&outfile, args.quiet, |p| crate::outfile::write_atomically(p, |tmp| image.write(tmp, &metadata)))?;
     if args.png && format != crate::film::image::ImageFormat::Png {
         let png = outfile.with_extension("png");
         write_file(&png, args.quiet, |p| image.write_png(p))?;

@@ -76,7 +76,7 @@ mod tests {
             .map(|i| {
                 let t = i as f32 * 0.01;
                 let n = Vec3::new(t.sin() * 0.3, 0.0, 1.0).normalize();
-                ShadingPoint { position: Vec3::new(t.cos() * t, t.sin() * t, 0.1 * t), normal: n, ng: n, albedo: Rgb::ONE, wo: n, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO }
+                ShadingPoint { position: Vec3::new(t.cos() * t, t.sin() * t, 0.1 * t), normal: n, ng: n, albedo: Rgb::ONE, wo: n, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO, key: 0 }
             })
             .collect();
         let t = ShadingTree::build(&pts, 8);
@@ -89,7 +89,7 @@ mod tests {
         }
         // A flat patch: one normal, θ exactly 0 (the α = 0 criterion still clusters it).
         let flat: ShadingPoints = (0..100)
-            .map(|i| ShadingPoint { position: Vec3::new(i as f32 * 0.37 % 1.0, i as f32 * 0.13 % 1.0, 0.0), normal: Vec3::Z, ng: Vec3::Z, albedo: Rgb::ONE, wo: Vec3::Z, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO })
+            .map(|i| ShadingPoint { position: Vec3::new(i as f32 * 0.37 % 1.0, i as f32 * 0.13 % 1.0, 0.0), normal: Vec3::Z, ng: Vec3::Z, albedo: Rgb::ONE, wo: Vec3::Z, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO, key: 0 })
             .collect();
         let f = ShadingTree::build(&flat, 8);
         assert!(f.cone.iter().all(|c| c.theta == 0.0));

@@ -8,6 +8,7 @@
 //! in the order of their arrays, which is deterministic too.
 
 pub mod filter;
+pub mod grid;
 pub mod image;
 
 pub use filter::Filter;
@@ -48,15 +49,19 @@ impl Bounds2i {
     pub fn contains(&self, x: i32, y: i32) -> bool {
         x >= self.min[0] && x < self.max[0] && y >= self.min[1] && y < self.max[1]
     }
-    /// Splits into tiles of `size` x `size` in row-major order (the merge order).
-    pub fn tiles(&self, size: i32) -> Vec<Bounds2i> {
+    /// Splits into tiles of `size` x `size` in row-major order (the merge order): the cells
+    /// of the grid whose corners are at `anchor + size * (i, j)`, clipped to these bounds.
+    /// A crop window's tiles anchored where the whole frame's are are the frame's tiles
+    /// clipped, so each of its pixels sums the same samples in the same grouping.
+    pub fn tiles(&self, size: i32, anchor: [i32; 2]) -> Vec<Bounds2i> {
         let size = size.max(1);
+        let start = |lo: i32, a: i32| a + (lo - a).div_euclid(size) * size;
         let mut v = Vec::new();
-        let mut y = self.min[1];
+        let mut y = start(self.min[1], anchor[1]);
         while y < self.max[1] {
-            let mut x = self.min[0];
+            let mut x = start(self.min[0], anchor[0]);
             while x < self.max[0] {
-                v.push(Bounds2i::new([x, y], [(x + size).min(self.max[0]), (y + size).min(self.max[1])]));
+                v.push(Bounds2i::new([x.max(self.min[0]), y.max(self.min[1])], [(x + size).min(self.max[0]), (y + size).min(self.max[1])]));
                 x += size;
             }
             y += size;
@@ -71,6 +76,14 @@ fn crop_pixel_bounds(xres: u32, yres: u32, crop: [f32; 4]) -> Bounds2i {
     // 4.00000006 in f64 (ceil 5).
     let c = |res: u32, f: f32| (res as f32 * f.clamp(0.0, 1.0)).ceil() as i32;
     Bounds2i::new([c(xres, crop[0]), c(yres, crop[2])], [c(xres, crop[1]), c(yres, crop[3])])
+}
+
+/// pbrt-v3's GetSampleBounds for pixels `b` and filter radius `r`.
+fn sample_bounds_of(b: Bounds2i, r: Vec2) -> Bounds2i {
+    Bounds2i::new(
+        [(b.min[0] as f32 + 0.5 - r.x).floor() as i32, (b.min[1] as f32 + 0.5 - r.y).floor() as i32],
+        [(b.max[0] as f32 - 0.5 + r.x).ceil() as i32, (b.max[1] as f32 - 0.5 + r.y).ceil() as i32],
+    )
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -172,12 +185,24 @@ impl Film {
     /// The pixels whose samples can reach the crop window (pbrt-v3's GetSampleBounds):
     /// the crop window grown by the filter radius minus half a pixel.
     pub fn sample_bounds(&self) -> Bounds2i {
-        let r = self.filter.radius;
-        let b = self.pixel_bounds;
-        Bounds2i::new(
-            [(b.min[0] as f32 + 0.5 - r.x).floor() as i32, (b.min[1] as f32 + 0.5 - r.y).floor() as i32],
-            [(b.max[0] as f32 - 0.5 + r.x).ceil() as i32, (b.max[1] as f32 - 0.5 + r.y).ceil() as i32],
-        )
+        sample_bounds_of(self.pixel_bounds, self.filter.radius)
+    }
+
+    /// The sample bounds of the whole frame (the crop window ignored): where the per-sample
+    /// driver anchors its tiles, so that a crop's tiles are the frame's.
+    pub fn frame_sample_bounds(&self) -> Bounds2i {
+        let full = Bounds2i::new([0, 0], [self.full_resolution[0] as i32, self.full_resolution[1] as i32]);
+        sample_bounds_of(full, self.filter.radius)
+    }
+
+    /// The film with its pixels set to `bounds` instead of the crop window's (a tile of the
+    /// frame). `bounds` must lie inside the full resolution.
+    pub fn with_pixel_bounds(mut self, bounds: Bounds2i) -> Film {
+        let full = Bounds2i::new([0, 0], [self.full_resolution[0] as i32, self.full_resolution[1] as i32]);
+        assert_eq!(bounds.intersect(&full), bounds, "pixel bounds outside the frame");
+        self.pixel_bounds = bounds;
+        self.pixels = vec![Pixel::default(); bounds.area() as usize];
+        self
     }
 
     /// A tile for the samples of the pixels in `sample_bounds`: the film pixels they can reach.
@@ -273,7 +298,7 @@ mod tests {
         let sb = a.sample_bounds();
         assert_eq!(sb, Bounds2i::new([-1, -1], [9, 7]));
         let mut one = a.tile(sb);
-        for tb in sb.tiles(3) {
+        for tb in sb.tiles(3, sb.min) {
             let mut t = b.tile(tb);
             for y in tb.min[1]..tb.max[1] {
                 for x in tb.min[0]..tb.max[0] {

@@ -335,7 +335,7 @@ impl Traversal<'_> {
             let mut stack = Vec::new();
             for (j, k) in node.range().enumerate() {
                 let i = self.st.order[k] as usize;
-                let p = Receiver { x: self.st.position[k], nx: self.st.normal[k], ngx: self.st.ng[k], key: point_key(self.g.seed, i) };
+                let p = Receiver { x: self.st.position[k], nx: self.st.normal[k], ngx: self.st.ng[k], key: point_key(self.g.seed, self.g.points, i) };
                 let (sum, c) = cut_from(self.lt, &self.s.cut, self.eval, self.g.accel, &p, &down, &mut stack);
                 counts.point_clusters += c.clusters as u64;
                 counts.point_leaves += c.leaves as u64;

@@ -174,6 +174,9 @@ pub struct RenderContext<'a> {
     pub sampler: SamplerSettings,
     pub threads: usize,
     pub progress: &'a Progress,
+    /// A VPL set read from a file (`render --vpls`), for the VPL integrators to use instead
+    /// of generating one (after checking it is this scene's, with these parameters).
+    pub vpls: Option<&'a pipeline::SharedVpls>,
 }
 
 pub trait Integrator: Send + Sync {
@@ -198,7 +201,9 @@ pub fn render_camera_samples<F>(ctx: &RenderContext, film: &mut Film, stats: &mu
 where
     F: Fn(&Ray, &mut Sampler, &mut RayCounts) -> Rgb + Sync,
 {
-    let tiles = film.sample_bounds().tiles(TILE_SIZE);
+    // Tiles anchored at the frame's sample bounds: a crop window's tiles are the frame's,
+    // clipped, so its pixels are the frame's bit for bit.
+    let tiles = film.sample_bounds().tiles(TILE_SIZE, film.frame_sample_bounds().min);
     let spp = ctx.sampler.spp;
     let filter = film.filter.clone();
     let render_tile = |(tb, mut tile): (&Bounds2i, FilmTile)| -> (FilmTile, RayCounts) {

@@ -267,12 +267,13 @@ pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn 
     sum
 }
 
-/// The random-stream key of shading point `i` (its index in camera order), shared by every
-/// integrator that cuts the light tree at single points, so `pbgi` and `bidir` draw the same
-/// visibility samples for the same (point, node).
+/// The random-stream key of shading point `i` (from its camera sample's
+/// [`crate::shading_points::sample_key`], so the same in a tile as in the whole frame),
+/// shared by every integrator that cuts the light tree at single points, so `pbgi` and
+/// `bidir` draw the same visibility samples for the same (point, node).
 #[inline]
-pub fn point_key(seed: u64, i: usize) -> u64 {
-    hash_words(&[seed, i as u64])
+pub fn point_key(seed: u64, pts: &ShadingPoints, i: usize) -> u64 {
+    hash_words(&[seed, pts.key[i]])
 }
 
 /// The light cut at shading point `i`: Σ Φ·G·V over its clusters and leaf VPLs.
@@ -288,7 +289,7 @@ pub fn cut_at_point(
     stack: &mut Vec<u32>,
 ) -> (Rgb, CutCounts) {
     let Some(root) = tree.root() else { return (Rgb::ZERO, CutCounts::default()) };
-    let p = Receiver { x: pts.position[i], nx: pts.normal[i], ngx: pts.ng[i], key: point_key(seed, i) };
+    let p = Receiver { x: pts.position[i], nx: pts.normal[i], ngx: pts.ng[i], key: point_key(seed, pts, i) };
     cut_from(tree, cut, eval, accel, &p, &[root], stack)
 }
 

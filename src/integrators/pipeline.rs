@@ -124,10 +124,80 @@ impl VplSettings {
     }
 }
 
+impl VplSettings {
+    /// The parameters and seeds that decide the VPL set, as (name, value) in a fixed order:
+    /// what a VPL file records and `render --vpls` requires to be its own. Only those that
+    /// change the set are listed (`maxdepth` for light tracing, `lightsamples` for surface
+    /// sampling; the emitter VPL count only with `direct=vpl`); `sampler_seed` is `--seed`.
+    pub fn generator(&self, sampler_seed: u64) -> Vec<(String, String)> {
+        let v = &self.vpl;
+        let mut g: Vec<(&str, String)> = Vec::new();
+        match v.mode {
+            VplMode::Surface => {
+                g.push(("mode", "surface".into()));
+                g.push(("nvpls", v.count.to_string()));
+                g.push(("lightsamples", v.light_samples.to_string()));
+            }
+            VplMode::LightTrace => {
+                g.push(("mode", "lighttrace".into()));
+                g.push(("nvpls", v.count.to_string()));
+                g.push(("maxdepth", v.max_depth.to_string()));
+            }
+        }
+        g.push(("vslk", v.vsl_k.to_string()));
+        g.push(("vslradius", format!("{:?}", v.vsl_scale)));
+        g.push(("lightsamplestrategy", format!("{:?}", self.strategy).to_lowercase()));
+        g.push(("emittervpls", if self.direct == Direct::Vpl { self.direct_vpls.to_string() } else { "0".into() }));
+        g.push(("seed", (v.seed as i64).to_string()));
+        g.push(("samplerseed", sampler_seed.to_string()));
+        g.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+
+    /// The VPL stream seed: the integrator's `seed` mixed with the sampler's.
+    pub fn vpl_seed(&self, sampler_seed: u64) -> u64 {
+        crate::sampling::rng::hash_words(&[sampler_seed, self.vpl.seed])
+    }
+}
+
+/// A VPL set read from a file (`render --vpls`), with the scene hash of the frame it is to
+/// light: [`prepare`] uses it instead of generating, after checking that it was generated
+/// for this scene with these parameters.
+pub struct SharedVpls {
+    pub path: String,
+    pub header: crate::vpl::FileHeader,
+    pub set: VplSet,
+    /// [`crate::fingerprint::scene_hash`] of the scene being rendered.
+    pub scene_hash: u64,
+}
+
+/// A generated VPL set: indirect VPLs, then `emitters` emitter VPLs (`direct=vpl`).
+pub struct GeneratedVpls {
+    pub set: VplSet,
+    pub emitters: usize,
+    pub stats: crate::vpl::VplStats,
+}
+
+/// Generates a frame's VPLs: [`crate::vpl::generate`] with the pipeline's seed, then the
+/// emitter VPLs of `direct=vpl`. What [`prepare`] does, and `bicluster vpls` writes.
+pub fn generate_vpls(scene: &crate::scene::Scene, accel: &dyn Accel, lights: &SceneLights, s: &VplSettings, sampler_seed: u64) -> Result<GeneratedVpls> {
+    let mut vp = s.vpl.clone();
+    vp.seed = s.vpl_seed(sampler_seed);
+    let (mut set, stats) = crate::vpl::generate(scene, accel, lights, &vp)?;
+    let mut emitters = 0;
+    if s.direct == Direct::Vpl {
+        let mut e = crate::vpl::emitter_vpls(lights, s.direct_vpls, vp.seed ^ 0xd1ec7);
+        e.compute_radii(vp.vsl_k, vp.vsl_scale, false);
+        emitters = e.len();
+        set.extend(&e);
+    }
+    Ok(GeneratedVpls { set, emitters, stats })
+}
+
 /// What every gather sees, generated once per frame.
 pub struct VplInputs<'a> {
     pub lights: SceneLights<'a>,
-    pub vpls: VplSet,
+    /// Generated, or borrowed from a VPL file (`render --vpls`).
+    pub vpls: std::borrow::Cow<'a, VplSet>,
     pub hits: CameraHits,
     /// The VPL seed mixed with the sampler seed: the root of the gathers' random streams.
     pub seed: u64,
@@ -154,34 +224,51 @@ pub trait Gather: Sync {
 }
 
 /// The VPLs and the shading points of a frame, timed as stages "preprocess", "vpls" and
-/// "shading points".
+/// "shading points". The VPLs are generated ([`generate_vpls`]), or taken from
+/// `ctx.vpls` when it was checked to come from this scene and these parameters; their
+/// checksum goes to `stats.vpl_checksum` either way (tiles of one frame must agree on it).
 pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats: &mut RenderStats) -> Result<VplInputs<'a>> {
     let t = StageTimer::start("preprocess");
     let lights = SceneLights::new(ctx.scene, ctx.accel, s.strategy);
     stats.stages.push(t.finish());
 
     let t = StageTimer::start("vpls");
-    let mut vp = s.vpl.clone();
-    vp.seed = crate::sampling::rng::hash_words(&[ctx.sampler.seed, s.vpl.seed]);
-    let (mut vpls, vstats) = crate::vpl::generate(ctx.scene, ctx.accel, &lights, &vp)?;
-    stats.rays.shadow += vstats.shadow_rays;
-    let mut emitter_vpls = 0;
-    if s.direct == Direct::Vpl {
-        let mut e = crate::vpl::emitter_vpls(&lights, s.direct_vpls, vp.seed ^ 0xd1ec7);
-        e.compute_radii(vp.vsl_k, vp.vsl_scale, false);
-        emitter_vpls = e.len();
-        vpls.extend(&e);
-    }
+    let seed = s.vpl_seed(ctx.sampler.seed);
+    let (vpls, emitter_vpls) = match ctx.vpls {
+        Some(shared) => {
+            let d = shared.header.provenance.differences(shared.scene_hash, &s.generator(ctx.sampler.seed));
+            if !d.is_empty() {
+                return Err(crate::diag::Error::new(format!(
+                    "{}: this VPL set was not generated for this render: {}",
+                    shared.path,
+                    d.join("; ")
+                )));
+            }
+            let c = &mut stats.counters;
+            c.set(&VPLS_INDIRECT, (shared.set.len() as u64 - shared.header.provenance.emitters) as f64);
+            (std::borrow::Cow::Borrowed(&shared.set), shared.header.provenance.emitters as usize)
+        }
+        None => {
+            let g = generate_vpls(ctx.scene, ctx.accel, &lights, s, ctx.sampler.seed)?;
+            stats.rays.shadow += g.stats.shadow_rays;
+            let c = &mut stats.counters;
+            c.set(&VPLS_INDIRECT, g.stats.count as f64);
+            c.set(&VPL_SAMPLES, g.stats.samples as f64);
+            c.set(&VPL_GENERATE_SECONDS, g.stats.seconds_generate);
+            c.set(&VPL_RADIUS_SECONDS, g.stats.seconds_radius);
+            (std::borrow::Cow::Owned(g.set), g.emitters)
+        }
+    };
     stats.stages.push(t.finish());
     let c = &mut stats.counters;
     c.set(&VPLS, vpls.len() as f64);
-    c.set(&VPLS_INDIRECT, vstats.count as f64);
-    c.set(&VPL_SAMPLES, vstats.samples as f64);
     c.set(&VPLS_EMITTER, emitter_vpls as f64);
     let tp = vpls.total_power();
     c.set(&VPL_POWER, luminance(Rgb::new(tp[0] as f32, tp[1] as f32, tp[2] as f32)) as f64);
-    c.set(&VPL_GENERATE_SECONDS, vstats.seconds_generate);
-    c.set(&VPL_RADIUS_SECONDS, vstats.seconds_radius);
+    stats.vpl_set = Some(crate::fingerprint::hex(match ctx.vpls {
+        Some(shared) => shared.header.body_checksum,
+        None => vpls.checksum(),
+    }));
 
     let t = StageTimer::start("shading points");
     let (hits, camera_rays) = CameraHits::generate(ctx.scene, ctx.accel, &lights, ctx.camera, film, &ctx.sampler);
@@ -189,7 +276,7 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
     stats.camera_samples += hits.camera_samples;
     stats.counters.set(&SHADING_POINTS, hits.points.len() as f64);
     stats.stages.push(t.finish());
-    Ok(VplInputs { lights, vpls, hits, seed: vp.seed, emitter_vpls })
+    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls })
 }
 
 /// Runs `gather` on prepared inputs (stage "shade").
@@ -317,7 +404,7 @@ pub fn direct_sampled(
         .into_par_iter()
         .with_min_len(64)
         .map(|i| {
-            let mut r = Rng::new(seed ^ 0xd12e_c7, i as u64);
+            let mut r = Rng::new(seed ^ 0xd12e_c7, pts.key[i]);
             let (x, ns, ng, rho) = (pts.position[i], pts.normal[i], pts.ng[i], pts.albedo[i]);
             let mut sum = Rgb::ZERO;
             let mut rays = 0;

@@ -1,6 +1,6 @@
 //! Virtual point lights as data: generation (`surface`, the paper's; `lighttrace`, Keller's
 //! instant radiosity), the virtual-spherical-light radius (k nearest neighbours), the
-//! evaluation shared by every VPL integrator ([`vsl`]) and a binary file format.
+//! evaluation shared by every VPL integrator ([`vsl`]) and a binary file format ([`file`]).
 //! This module knows nothing of integrators.
 //!
 //! # Power convention
@@ -27,6 +27,7 @@ use std::path::Path;
 use std::time::Instant;
 
 pub mod brute;
+pub mod file;
 pub mod knn;
 mod lighttrace;
 pub mod rng;
@@ -146,17 +147,10 @@ impl VplSet {
         }
     }
 
-    const MAGIC: &'static [u8; 8] = b"BCVPL02\n";
-    const MAGIC_V1: &'static [u8; 8] = b"BCVPL01\n";
-    /// Bytes per VPL in the file: position, normal, power (3 f32 each), radius, area.
-    const RECORD: usize = VPL_BYTES;
-
-    /// Writes the set: magic, u64 count, then the columns one after another (positions,
-    /// normals, powers as 3 f32 each; radii; areas), little-endian.
-    pub fn write_to(&self, w: &mut impl Write) -> std::io::Result<()> {
-        w.write_all(Self::MAGIC)?;
-        w.write_all(&(self.len() as u64).to_le_bytes())?;
-        let mut buf = Vec::with_capacity(self.len() * Self::RECORD);
+    /// The body of a VPL file: the columns one after another (positions, normals, powers
+    /// as 3 f32 each; radii; areas), little-endian, [`VPL_BYTES`] per VPL.
+    pub fn body_bytes(&self) -> Vec<u8> {
+        let mut buf = Vec::with_capacity(self.len() * VPL_BYTES);
         for arr in [&self.position, &self.normal, &self.power] {
             for v in arr.iter() {
                 for c in v.to_array() {
@@ -169,31 +163,55 @@ impl VplSet {
                 buf.extend_from_slice(&r.to_le_bytes());
             }
         }
-        w.write_all(&buf)
+        buf
     }
 
-    /// Reads a set written by `write_to`; a wrong magic, a count beyond [`MAX_VPLS`], a
-    /// truncated file or non-finite values are errors.
-    pub fn read_from(r: &mut impl Read) -> Result<VplSet> {
-        let mut head = [0u8; 16];
-        r.read_exact(&mut head).map_err(|e| Error::new(format!("VPL file: cannot read header: {e}")))?;
-        if &head[..8] == Self::MAGIC_V1 {
-            return Err(Error::new("VPL file: format 1 (no VPL areas) is no longer read; generate the VPLs again"));
-        }
-        if &head[..8] != Self::MAGIC {
-            return Err(Error::new("VPL file: not a bicluster VPL file (bad magic)"));
-        }
-        let n = u64::from_le_bytes(head[8..16].try_into().unwrap());
-        if n > MAX_VPLS as u64 {
-            return Err(Error::new(format!("VPL file: count {n} exceeds the limit {MAX_VPLS}")));
-        }
-        let n = n as usize;
-        let size = n * Self::RECORD;
+    /// The checksum of [`VplSet::body_bytes`] ([`crate::fingerprint::hash_bytes`]): what a
+    /// VPL file's header records, and what identifies the set in tile images.
+    pub fn checksum(&self) -> u64 {
+        crate::fingerprint::hash_bytes(&self.body_bytes())
+    }
+
+    /// Writes a VPL file (see [`file`]): header with `provenance`, then the body.
+    pub fn write_to(&self, w: &mut impl Write, provenance: &Provenance) -> std::io::Result<()> {
+        let body = self.body_bytes();
+        let header = FileHeader {
+            format: file::FORMAT,
+            provenance: provenance.clone(),
+            count: self.len() as u64,
+            body_checksum: crate::fingerprint::hash_bytes(&body),
+        };
+        w.write_all(&header.encode())?;
+        w.write_all(&body)
+    }
+
+    /// Reads a VPL file written by [`VplSet::write_to`]: a wrong magic or format, a header
+    /// whose checksum fails, a count beyond [`MAX_VPLS`], a truncated body, trailing bytes,
+    /// a body whose checksum fails and non-finite values are errors. Never allocates more
+    /// than the bytes actually there (a lying count cannot make it).
+    pub fn read_from(r: &mut impl Read) -> Result<(FileHeader, VplSet)> {
+        let header = FileHeader::read(r)?;
+        let n = header.count as usize;
+        let size = n * VPL_BYTES;
         let mut body = Vec::new();
         // Read at most the expected size + 1 byte, so a lying header cannot make us allocate more.
         r.take((size + 1) as u64).read_to_end(&mut body).map_err(|e| Error::new(format!("VPL file: {e}")))?;
-        if body.len() != size {
-            return Err(Error::new(format!("VPL file: expected {size} bytes of data for {n} VPLs, found {}", body.len())));
+        if body.len() < size {
+            return Err(Error::new(format!(
+                "VPL file: truncated: the header promises {n} VPLs ({size} bytes of data), the file has {} (an interrupted write? generate it again)",
+                body.len()
+            )));
+        }
+        if body.len() > size {
+            return Err(Error::new(format!("VPL file: trailing bytes after the {n} VPLs the header promises (not a file `bicluster vpls` wrote)")));
+        }
+        let sum = crate::fingerprint::hash_bytes(&body);
+        if sum != header.body_checksum {
+            return Err(Error::new(format!(
+                "VPL file: the VPL data is corrupted: its checksum is {}, the header says {}",
+                crate::fingerprint::hex(sum),
+                crate::fingerprint::hex(header.body_checksum)
+            )));
         }
         let f = |i: usize| f32::from_le_bytes(body[i * 4..i * 4 + 4].try_into().unwrap());
         let v3 = |base: usize, i: usize| Vec3::new(f(base + 3 * i), f(base + 3 * i + 1), f(base + 3 * i + 2));
@@ -209,19 +227,27 @@ impl VplSet {
         if !finite {
             return Err(Error::new("VPL file: non-finite or negative values"));
         }
-        Ok(s)
+        Ok((header, s))
     }
 
-    pub fn save(&self, path: &Path) -> Result<()> {
-        let f = std::fs::File::create(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
-        let mut w = std::io::BufWriter::new(f);
-        self.write_to(&mut w).and_then(|_| w.flush()).map_err(|e| Error::new(format!("{}: {e}", path.display())))
+    /// Writes a VPL file at `path`, through a temporary file beside it renamed into place,
+    /// so that a reader never sees half a file under the final name.
+    pub fn save(&self, path: &Path, provenance: &Provenance) -> Result<()> {
+        crate::outfile::write_atomically(path, |tmp| {
+            let err = |e: std::io::Error| Error::new(format!("{}: {e}", path.display()));
+            let f = std::fs::File::create(tmp).map_err(err)?;
+            let mut w = std::io::BufWriter::new(f);
+            self.write_to(&mut w, provenance).and_then(|_| w.flush()).map_err(err)
+        })
     }
-    pub fn load(path: &Path) -> Result<VplSet> {
+    /// Reads a VPL file (see [`VplSet::read_from`]); errors name the file.
+    pub fn load(path: &Path) -> Result<(FileHeader, VplSet)> {
         let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
         Self::read_from(&mut std::io::BufReader::new(f)).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
     }
 }
+
+pub use file::{FileHeader, Provenance};
 
 /// Generates the VPLs of `scene` (indirect light only: emission stays with direct lighting)
 /// and their VSL radii.
