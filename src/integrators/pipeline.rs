@@ -251,6 +251,7 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
         None => {
             let g = generate_vpls(ctx.scene, ctx.accel, &lights, s, ctx.sampler.seed)?;
             stats.rays.shadow += g.stats.shadow_rays;
+            stats.rays.bounce += g.stats.path_rays;
             let c = &mut stats.counters;
             c.set(&VPLS_INDIRECT, g.stats.count as f64);
             c.set(&VPL_SAMPLES, g.stats.samples as f64);
