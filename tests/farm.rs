@@ -118,6 +118,64 @@ fn merged_tiles_equal_the_single_render_bit_for_bit() {
     assert!(get(&mb, "bicluster.vplFile").unwrap().ends_with("frame.vpl"));
 }
 
+/// A wide, anisotropic filter (samples reach 2.5 pixels across a tile edge horizontally,
+/// 1.5 vertically) and 16 tiles of 40x30 (some 10 pixels wide): still bit for bit.
+#[test]
+fn wide_filters_join_without_seams() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(bundled("cornell-sphere.pbrt")).unwrap();
+    let wide = "PixelFilter \"gaussian\" \"float xwidth\" [ 2.5 ] \"float ywidth\" [ 1.5 ]";
+    let scene = dir.path().join("wide.pbrt");
+    std::fs::write(&scene, text.replace("PixelFilter \"triangle\" \"float xwidth\" [ 1 ] \"float ywidth\" [ 1 ]", wide)).unwrap();
+    assert!(std::fs::read_to_string(&scene).unwrap().contains("gaussian"));
+    for (integrator, extra) in [("path", &["--set", "maxdepth=2"][..]), ("pbgi", VPL_SET)] {
+        let single = dir.path().join(format!("{integrator}-single.exr"));
+        render(&scene, integrator, extra, &single);
+        let want = Image::read(&single).unwrap();
+        let got = Image::read(&tiles_and_merge(&scene, integrator, extra, 16, dir.path())).unwrap();
+        let diff = got.pixels.iter().zip(&want.pixels).filter(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits)).count();
+        assert_eq!(diff, 0, "{integrator}, gaussian 2.5x1.5, 16 tiles: {diff} pixels differ");
+    }
+}
+
+/// bidir builds its shading tree over the points of its tile, so a tiled frame is not the
+/// single frame: the difference is measured (printed) and bounded well inside bidir's own
+/// error against the exact VPL sum. Every tile still uses the same VPLs.
+#[test]
+fn bidir_tiles_differ_measurably_and_little() {
+    let scene = bundled("cornell-sphere.pbrt");
+    let dir = tempfile::tempdir().unwrap();
+    let vpls = dir.path().join("frame.vpl");
+    let set = ["--set", "nvpls=2000", "--seed", "3"];
+    let mut a = vec!["--integrator", "bidir"];
+    a.extend_from_slice(&set);
+    vpl_file(&scene, &a, &vpls);
+    let mut extra = set.to_vec();
+    extra.extend_from_slice(&["--vpls", s(&vpls)]);
+    let single = dir.path().join("bidir-single.exr");
+    render(&scene, "bidir", &extra, &single);
+    let want = Image::read(&single).unwrap();
+    for n in [4u32, 16] {
+        let got = Image::read(&tiles_and_merge(&scene, "bidir", &extra, n, dir.path())).unwrap();
+        let (mut num, mut den, mut max_rel) = (0.0f64, 0.0f64, 0.0f64);
+        for (g, w) in got.pixels.iter().zip(&want.pixels) {
+            for c in 0..3 {
+                let (g, w) = (g.to_array()[c] as f64, w.to_array()[c] as f64);
+                num += (g - w).abs();
+                den += w.abs();
+                if w > 1e-3 {
+                    max_rel = max_rel.max((g - w).abs() / w);
+                }
+            }
+        }
+        let rel = num / den;
+        eprintln!("bidir, {n} tiles vs single: mean |diff| / mean = {rel:.3e}, max relative pixel difference {max_rel:.3e}");
+        assert!(rel < 2e-3, "bidir, {n} tiles: relative difference {rel:.3e} from the single frame");
+        let md = read_exr_metadata(&dir.path().join(format!("bidir-merged{n}.exr"))).unwrap();
+        assert_eq!(get(&md, "bicluster.vplSet"), get(&read_exr_metadata(&single).unwrap(), "bicluster.vplSet"));
+    }
+}
+
 #[test]
 fn tiles_carry_their_window_and_the_frame() {
     let scene = bundled("cornell-sphere.pbrt");
