@@ -1,6 +1,6 @@
 //! Render-farm scale, end to end on the binary: the VPL file (`bicluster vpls`, `render
 //! --vpls`) and its refusals, tiles (`render --tile I/N`) and `merge` with its refusals,
-//! and the property the farm rests on: a merged frame of `path`, `vpl` or `pbgi` tiles is
+//! and the property the farm rests on: a merged frame of `path`, `direct`, `vpl` or `pbgi` tiles is
 //! the single-process frame bit for bit. Runs on the bundled scenes (`pbrt-scenes/`), so it
 //! needs no scene pack.
 
@@ -89,6 +89,7 @@ fn merged_tiles_equal_the_single_render_bit_for_bit() {
     with_file.extend_from_slice(&["--vpls", s(&vpls)]);
     for (integrator, extra, counts) in [
         ("path", &["--set", "maxdepth=3"][..], &[4u32, 7][..]),
+        ("direct", &[][..], &[6][..]),
         ("vpl", &with_file[..], &[4, 6][..]),
         ("pbgi", &with_file[..], &[4, 9][..]),
     ] {
