@@ -128,7 +128,7 @@ impl Frame {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let progress = Progress::hidden();
-            let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads, progress: &progress };
+            let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads, progress: &progress, vpls: None };
             let mut film = self.film();
             let mut stats = RenderStats::default();
             it.render(&ctx, &mut film, &mut stats).unwrap();
@@ -139,7 +139,7 @@ impl Frame {
     /// `prepare` once, `modify` the inputs, then each gather and `finish` on those inputs.
     fn run(&self, s: &VplSettings, modify: &dyn Fn(&mut VplInputs), gathers: &[&dyn Gather]) -> (Prepared, Vec<Run>) {
         let progress = Progress::hidden();
-        let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads: 2, progress: &progress };
+        let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads: 2, progress: &progress, vpls: None };
         let mut prepare_stats = RenderStats::default();
         let mut inputs = pipeline::prepare(&ctx, s, &self.film(), &mut prepare_stats).unwrap();
         modify(&mut inputs);
@@ -158,7 +158,7 @@ impl Frame {
                 Run { gathered, gather_stats, image: film.image(), stats, finish_rays }
             })
             .collect();
-        (Prepared { vpls: inputs.vpls.clone(), points: inputs.hits.points.clone(), prepare_stats }, runs)
+        (Prepared { vpls: (*inputs.vpls).clone(), points: inputs.hits.points.clone(), prepare_stats }, runs)
     }
 }
 
@@ -278,8 +278,8 @@ fn coincident_vpls_and_a_receiver_on_a_vpl() {
         // Every VPL moved onto the first one (its normal too): one point, 2000 VPLs.
         let onto_one = |i: &mut VplInputs| {
             let (p, n) = (i.vpls.position[0], i.vpls.normal[0]);
-            i.vpls.position.iter_mut().for_each(|x| *x = p);
-            i.vpls.normal.iter_mut().for_each(|x| *x = n);
+            i.vpls.to_mut().position.iter_mut().for_each(|x| *x = p);
+            i.vpls.to_mut().normal.iter_mut().for_each(|x| *x = n);
         };
         let (p, runs) = f.run(&s, &onto_one, &all);
         for (k, r) in runs.iter().enumerate() {
@@ -301,10 +301,10 @@ fn coincident_vpls_and_a_receiver_on_a_vpl() {
         // A shading point exactly on a VPL (position and normal): G is 0 or bounded there.
         let on_vpl = |i: &mut VplInputs| {
             let k = i.hits.points.len() / 2;
-            i.vpls.position[0] = i.hits.points.position[k];
-            i.vpls.normal[0] = i.hits.points.normal[k];
-            i.vpls.position[1] = i.hits.points.position[k + 1];
-            i.vpls.normal[1] = -i.hits.points.normal[k + 1];
+            i.vpls.to_mut().position[0] = i.hits.points.position[k];
+            i.vpls.to_mut().normal[0] = i.hits.points.normal[k];
+            i.vpls.to_mut().position[1] = i.hits.points.position[k + 1];
+            i.vpls.to_mut().normal[1] = -i.hits.points.normal[k + 1];
         };
         let (p, runs) = f.run(&s, &on_vpl, &all);
         for (k, r) in runs.iter().enumerate() {

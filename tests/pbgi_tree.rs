@@ -43,8 +43,14 @@ fn within(axis: Vec3, theta: f32, r: &mut TestRng) -> Vec3 {
     (axis * t.cos() + (f.s * p.cos() + f.t * p.sin()) * t.sin()).normalize()
 }
 
+/// A hand-made point's random-stream key: from its position (camera points use
+/// `shading_points::sample_key`), so distinct points draw distinct streams.
+fn key_of(p: Vec3) -> u64 {
+    bicluster::sampling::rng::hash_words(&[p.x.to_bits() as u64, p.y.to_bits() as u64, p.z.to_bits() as u64])
+}
+
 fn point(p: Vec3, n: Vec3, albedo: Rgb) -> ShadingPoint {
-    ShadingPoint { position: p, normal: n, ng: n, albedo, wo: n, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO }
+    ShadingPoint { position: p, normal: n, ng: n, albedo, wo: n, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO, key: key_of(p) }
 }
 
 fn huge() -> CutSettings {

@@ -28,7 +28,7 @@ fn vpl(p: Vec3, n: Vec3, power: Rgb) -> Vpl {
 
 /// A receiver at the origin facing +z (the camera above it), albedo RHO.
 fn receiver(x: Vec3) -> ShadingPoint {
-    ShadingPoint { position: x, normal: Vec3::Z, ng: Vec3::Z, albedo: RHO, wo: Vec3::Z, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO }
+    ShadingPoint { position: x, normal: Vec3::Z, ng: Vec3::Z, albedo: RHO, wo: Vec3::Z, weight: 1.0, p_film: Vec2::ZERO, emitted: Rgb::ZERO, key: 0 }
 }
 
 /// The closed form in f64 (its own arithmetic, not the library's): ρ/π · Φ/π · G.
