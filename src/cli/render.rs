@@ -151,6 +151,10 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     if let Some(t) = &args.tile {
         let (i, n) = parse_tile(t).map_err(Error::new)?;
         let grid = FrameGrid::new(scene.film.xres, scene.film.yres, n).map_err(|e| Error::new(format!("--tile {t}: {e}")))?;
+        // Tiles cover the whole frame: merging them must give the frame, whatever the file's crop.
+        if scene.film.crop_window != [0.0, 1.0, 0.0, 1.0] {
+            diags.warn(None, format!("--tile {t}: the scene's crop window {:?} is ignored (tiles cover the whole frame)", scene.film.crop_window))?;
+        }
         film = film.with_pixel_bounds(grid.tile(i));
         tile = Some((i, grid));
     }
