@@ -362,6 +362,11 @@ fn merge_refuses_what_is_not_one_frame() {
     Image::new(20, 15).write(&plain, &vec![]).unwrap();
     assert!(merge(&[all[0], all[1], all[2], &plain]).contains("no bicluster.pixelWindow"));
     assert!(merge(&[all[0], all[1], all[2], &d.join("nope.exr")]).contains("no such tile"));
+    // A temporary file (a tile still being written) that a glob picked up.
+    let partial = d.join("t3.partial-12345.exr");
+    std::fs::copy(&t[3], &partial).unwrap();
+    assert!(merge(&[all[0], all[1], all[2], &partial]).contains("a tile being written"));
+    std::fs::remove_file(&partial).unwrap();
     assert!(!out.exists(), "nothing is written when merge refuses");
     // And all four, in any order, merge.
     ok(&["merge", "--quiet", "--out", s(&out), s(&t[2]), s(&t[0]), s(&t[3]), s(&t[1])]);

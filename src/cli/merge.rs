@@ -68,6 +68,10 @@ pub fn read_tile(path: &Path) -> Result<Tile> {
     if !path.exists() {
         return Err(at(path, "no such tile (not rendered yet, or a wrong name)"));
     }
+    // A glob such as tile-*.exr also matches a tile still being written (outfile's name).
+    if path.file_name().is_some_and(|n| n.to_string_lossy().contains(".partial-")) {
+        return Err(at(path, "a tile being written, or left by an interrupted render (a temporary file): not merged"));
+    }
     let unreadable = |e: Error| at(path, format!("cannot read the tile: truncated, half-written or not an EXR ({})", e.message));
     let metadata = read_exr_metadata(path).map_err(unreadable)?;
     let image = Image::read(path).map_err(unreadable)?;
