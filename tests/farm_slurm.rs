@@ -70,10 +70,11 @@ fn slurm_job_array_frame_equals_single_render() {
     assert!(submit.status.success(), "the Slurm frame failed:\n{log}");
     let farm_seconds = start.elapsed().as_secs_f64() - started;
 
+    // Two threads here, one in each Slurm task (no --cpus): the frame may not depend on either.
     let single = work.path().join("single.exr");
     let r = Command::new(bin)
         .arg(&scene)
-        .args(["--integrator", "pbgi", "--quiet", "--nthreads", "1", "--outfile"])
+        .args(["--integrator", "pbgi", "--quiet", "--nthreads", "2", "--outfile"])
         .arg(&single)
         .args(params)
         .output()
