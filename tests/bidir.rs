@@ -226,8 +226,8 @@ fn coincident_points_and_vpls() {
     let all: Vec<&dyn Gather> = b.iter().map(|g| g as &dyn Gather).collect();
     let onto_one_vpl = |i: &mut VplInputs| {
         let (p, n) = (i.vpls.position[0], i.vpls.normal[0]);
-        i.vpls.position.iter_mut().for_each(|x| *x = p);
-        i.vpls.normal.iter_mut().for_each(|x| *x = n);
+        i.vpls.to_mut().position.iter_mut().for_each(|x| *x = p);
+        i.vpls.to_mut().normal.iter_mut().for_each(|x| *x = n);
     };
     let (_, runs) = f.run(&s, &onto_one_vpl, &all);
     assert!(runs.iter().all(|r| r.gathered.iter().all(|l| l.is_finite()) && all_finite(&r.image)), "coincident VPLs");
@@ -248,10 +248,10 @@ fn coincident_points_and_vpls() {
     assert!(e <= 0.05, "{e}");
     let on_vpl = |i: &mut VplInputs| {
         let k = i.hits.points.len() / 2;
-        i.vpls.position[0] = i.hits.points.position[k];
-        i.vpls.normal[0] = i.hits.points.normal[k];
-        i.vpls.position[1] = i.hits.points.position[k + 1];
-        i.vpls.normal[1] = -i.hits.points.normal[k + 1];
+        i.vpls.to_mut().position[0] = i.hits.points.position[k];
+        i.vpls.to_mut().normal[0] = i.hits.points.normal[k];
+        i.vpls.to_mut().position[1] = i.hits.points.position[k + 1];
+        i.vpls.to_mut().normal[1] = -i.hits.points.normal[k + 1];
     };
     let (_, runs) = f.run(&s, &on_vpl, &all);
     assert!(runs.iter().all(|r| r.gathered.iter().all(|l| l.is_finite()) && all_finite(&r.image)), "a shading point on a VPL");

@@ -100,8 +100,8 @@ fn coincident_vpls_and_a_receiver_on_a_vpl() {
         // Every VPL moved onto the first one (its normal too): one point, 2000 VPLs.
         let onto_one = |i: &mut VplInputs| {
             let (p, n) = (i.vpls.position[0], i.vpls.normal[0]);
-            i.vpls.position.iter_mut().for_each(|x| *x = p);
-            i.vpls.normal.iter_mut().for_each(|x| *x = n);
+            i.vpls.to_mut().position.iter_mut().for_each(|x| *x = p);
+            i.vpls.to_mut().normal.iter_mut().for_each(|x| *x = n);
         };
         let (p, runs) = f.run(&s, &onto_one, &all);
         for (k, r) in runs.iter().enumerate() {
@@ -123,10 +123,10 @@ fn coincident_vpls_and_a_receiver_on_a_vpl() {
         // A shading point exactly on a VPL (position and normal): G is 0 or bounded there.
         let on_vpl = |i: &mut VplInputs| {
             let k = i.hits.points.len() / 2;
-            i.vpls.position[0] = i.hits.points.position[k];
-            i.vpls.normal[0] = i.hits.points.normal[k];
-            i.vpls.position[1] = i.hits.points.position[k + 1];
-            i.vpls.normal[1] = -i.hits.points.normal[k + 1];
+            i.vpls.to_mut().position[0] = i.hits.points.position[k];
+            i.vpls.to_mut().normal[0] = i.hits.points.normal[k];
+            i.vpls.to_mut().position[1] = i.hits.points.position[k + 1];
+            i.vpls.to_mut().normal[1] = -i.hits.points.normal[k + 1];
         };
         let (p, runs) = f.run(&s, &on_vpl, &all);
         for (k, r) in runs.iter().enumerate() {
