@@ -6,6 +6,9 @@
 //! - `shade_64x40_100k`: the light cuts of every shading point of a 64x40 frame (1 spp) over
 //!   a prebuilt tree of 100 k VPLs, default thresholds (εL 0.01, ε̃L 0.1), stochastic
 //!   visibility; throughput in shading points per second.
+//! - `gather_pbgi_64x40_100k`, `gather_bidir_64x40_100k`: the whole gather of `pbgi` and of
+//!   `bidir` (Figure 7 thresholds) on those points and VPLs, light-tree build included (and
+//!   bidir's shading-tree build), side by side; throughput in shading points per second.
 //! Then, printed and not asserted: the light-tree build rates, the whole gather (tree
 //! build included), the cuts alone in each visibility mode (what visibility costs), and
 //! `pbgi` against `vpl` (the exact sum) side by side on a 16x10 crop of that frame with the
@@ -25,6 +28,7 @@ use bicluster::camera::Camera;
 use bicluster::cluster::light_tree::{LightTree, LightTreeParams};
 use bicluster::film::{Film, Filter};
 use bicluster::geometry::Rgb;
+use bicluster::integrators::bidir::{BidirSettings, Bidirectional};
 use bicluster::integrators::pbgi::{cut_at_point, CutSettings, LightCuts, Visibility};
 use bicluster::integrators::pipeline::{relative_errors, Gather, GatherContext};
 use bicluster::lights::{luminance, LightStrategy, SceneLights};
@@ -116,6 +120,11 @@ fn cut_settings() -> CutSettings {
     CutSettings { epsl: 0.01, epsltilde: 0.1, tree: tree_params(), visibility: Visibility::Stochastic }
 }
 
+/// Figure 7's shading thresholds over `cut_settings`.
+fn bidir_settings() -> BidirSettings {
+    BidirSettings { cut: cut_settings(), epsetilde: 1e-4, alpha: 0.1, shading_leafsize: 8, hybrid: true }
+}
+
 fn setup() -> &'static Setup {
     static S: OnceLock<Setup> = OnceLock::new();
     S.get_or_init(|| {
@@ -148,6 +157,10 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
     }
     g.throughput(Throughput::Elements(s.pts.len() as u64));
     g.bench_function("shade_64x40_100k", |b| b.iter(|| cuts(&s.tree, &cut_settings(), &s.accel, &s.pts, SEED)));
+    let progress = Progress::hidden();
+    let gc = GatherContext { accel: &s.accel, vpls: &s.v100k, points: &s.pts, eval: VplEval::Vsl, seed: SEED, threads: rayon::current_num_threads(), progress: &progress };
+    g.bench_function("gather_pbgi_64x40_100k", |b| b.iter(|| LightCuts(cut_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
+    g.bench_function("gather_bidir_64x40_100k", |b| b.iter(|| Bidirectional(bidir_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
     g.finish();
 }
 
