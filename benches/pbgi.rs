@@ -23,7 +23,10 @@
 //! got; the printed figures give both.
 //! Run with 2 threads: `RAYON_NUM_THREADS=2 cargo bench --bench pbgi`.
 
+mod common;
+
 use bicluster::accel::cwbvh::CwBvhAccel;
+use common::{CpuTime, PROCESS_CPU};
 use bicluster::camera::Camera;
 use bicluster::cluster::light_tree::{LightTree, LightTreeParams};
 use bicluster::film::{Film, Filter};
@@ -38,52 +41,14 @@ use bicluster::shading_points::{CameraHits, ShadingPoints};
 use bicluster::stats::{Progress, RenderStats};
 use bicluster::vpl::vsl::{self, VplEval};
 use bicluster::vpl::{generate, VplMode, VplParams, VplSet};
-use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rayon::prelude::*;
 use std::sync::OnceLock;
 use std::time::Instant;
 
-/// CPU time of the whole process (all threads), in seconds.
 fn process_cpu_seconds() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec through a valid pointer.
-    let r = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    assert_eq!(r, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID)");
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
-
-/// Process CPU time as a criterion measurement, in nanoseconds.
-struct ProcessCpu;
-
-fn process_cpu_ns() -> u64 {
-    (process_cpu_seconds() * 1e9) as u64
-}
-
-static WALL: WallTime = WallTime;
-
-impl Measurement for ProcessCpu {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        process_cpu_ns()
-    }
-    fn end(&self, i: u64) -> u64 {
-        process_cpu_ns() - i
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    // Nanoseconds, as wall time's: reuse its formatting.
-    fn formatter(&self) -> &dyn ValueFormatter {
-        WALL.formatter()
-    }
+    PROCESS_CPU.now_seconds()
 }
 
 /// Wall and process CPU seconds of `f`, and its result.
@@ -169,7 +134,7 @@ fn bench_wall(c: &mut Criterion) {
     report();
 }
 
-fn bench_cpu(c: &mut Criterion<ProcessCpu>) {
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "cpu")
 }
 
@@ -244,7 +209,7 @@ fn report() {
 criterion_group!(wall, bench_wall);
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(ProcessCpu);
+    config = Criterion::default().with_measurement(PROCESS_CPU);
     targets = bench_cpu
 }
 criterion_main!(wall, cpu);

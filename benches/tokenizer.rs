@@ -6,10 +6,13 @@
 //! (`cpu/...`). On a shared, oversubscribed machine the CPU-time figure is the one that
 //! says what the code costs; the wall-time one says what this run happened to get.
 
+mod common;
+
 use bicluster::diag::Diagnostics;
+use common::{CpuTime, THREAD_CPU};
+use criterion::measurement::Measurement;
 use bicluster::parse::tokenizer::{classify_bare, Bare, TokenKind, Tokenizer};
 use bicluster::parse::{parse_str, ParseOptions};
-use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use std::path::Path;
@@ -32,43 +35,6 @@ fn hojas_text() -> String {
         text.push('\n');
     }
     text
-}
-
-/// CPU time of the calling thread, in nanoseconds (criterion runs a routine on one thread).
-struct ThreadCpu;
-
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec through a valid pointer.
-    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(r, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-static WALL: WallTime = WallTime;
-
-impl Measurement for ThreadCpu {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, i: u64) -> u64 {
-        thread_cpu_ns() - i
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    // Values are nanoseconds, as wall time's are: reuse its formatting (ms, MiB/s).
-    fn formatter(&self) -> &dyn ValueFormatter {
-        WALL.formatter()
-    }
 }
 
 fn bench_wall(c: &mut Criterion) {
@@ -144,7 +110,7 @@ fn best_of_report() {
     );
 }
 
-fn bench_cpu(c: &mut Criterion<ThreadCpu>) {
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "cpu")
 }
 
@@ -202,7 +168,7 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
 criterion_group!(wall, bench_wall);
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(ThreadCpu);
+    config = Criterion::default().with_measurement(THREAD_CPU);
     targets = bench_cpu
 }
 criterion_main!(wall, cpu);
