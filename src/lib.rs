@@ -22,6 +22,7 @@ pub mod sh;
 pub mod cluster;
 pub mod shading_points;
 pub mod stats;
+pub mod compare;
 pub mod cli;
 /// Where tests and benchmarks find the scene pack and reference images (not the renderer).
 #[doc(hidden)]

@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod compare;
 pub mod diff;
 pub mod info;
 pub mod render;
@@ -25,9 +26,12 @@ pub enum Command {
     /// Compare image A with reference B: MSE, relative MSE, FLIP, ...; exit 1 if a
     /// --fail-above gate fails, 2 on a usage or I/O error.
     Diff(diff::DiffArgs),
+    /// Run a comparison suite (TOML): contenders over scenes, resolutions and spp, with
+    /// shared VPLs, interleaved repetitions, errors, and HTML/Markdown reports.
+    Compare(compare::CompareArgs),
 }
 
-const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "compare", "help"];
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
@@ -51,6 +55,7 @@ pub fn main() -> i32 {
         Command::Info(a) => info::run(a),
         Command::Integrators(a) => integrators::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Compare(a) => compare::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,1049 @@
+//! Running a suite: scenes loaded once, VPLs and shading points prepared once per
+//! generation group and handed to every contender of the group, gathers repeated
+//! interleaved, errors measured, renders and heatmaps written, `results.json` and
+//! `results.csv` rewritten after every group (so an interrupted run keeps what it finished).
+//!
+//! Work units, in the order they run, for each scene, resolution and spp:
+//! - one *group* per distinct VPL-generation setting ([`generation_key`]) among the VPL
+//!   contenders: `pipeline::prepare` once (its time is the group's "setup"), the exact VPL sum
+//!   at the error points once, the `[reference]` image once, then every contender's gather
+//!   `repetitions` times in the order A B C A B C ..., then each contender's `finish` (direct
+//!   light, splat: its own time) from its first gather;
+//! - one group of the non-VPL contenders (path, direct): each renders the whole image
+//!   `repetitions` times, interleaved the same way;
+//! - after the scene's resolution, the `match_time` contenders, with the spp that makes
+//!   their time that of the contender they match (a least-squares line t = a + b·spp through
+//!   the ladder of the same integrator, else a 1-spp calibration render).
+//!
+//! A finished record is kept (`--resume`, the default) when its key (scene, resolution, spp,
+//! contender) and its configuration hash (files, parameters, settings) are unchanged.
+
+use super::suite::{Contender, Images, Scene as SceneSpec, Suite};
+use crate::accel::Accel;
+use crate::camera::Camera;
+use crate::diag::{Diagnostics, Error, Result};
+use crate::film::{Film, Filter, Image};
+use crate::integrators::pipeline::{self, Direct, Gather, VplInputs, VplSettings};
+use crate::integrators::{self, RenderContext};
+use crate::lights::luminance;
+use crate::metrics::{self, FlipSettings};
+use crate::sampling::{SamplerKind, SamplerSettings};
+use crate::scene::{ParamSet, Scene};
+use crate::stats::{Progress, RenderStats};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Error figures against the exact VPL sum (`pipeline::error_vs_exact`'s, storable).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ExactError {
+    pub points: u64,
+    pub rel_rmse: f64,
+    pub mean_rel: f64,
+    pub max_rel: f64,
+    pub term: String,
+}
+
+/// Image metrics against a reference image (`metrics::difference`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ImageError {
+    /// What the reference is: a file name, or "vpl" for the `[reference]` render.
+    pub reference: String,
+    pub relmse: f64,
+    pub rmse: f64,
+    pub flip: f64,
+    /// Largest |mean(a) − mean(b)| / mean(b) over the channels, signed (the energy change).
+    pub rel_mean_diff: f64,
+}
+
+/// One contender's result on one scene, resolution and spp.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Record {
+    pub key: String,
+    pub config: String,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub crop: Option<[f32; 4]>,
+    pub contender: String,
+    pub integrator: String,
+    /// Every `--set` string in order (suite, scene, contender).
+    pub parameters: Vec<String>,
+    pub swept: Option<(String, String)>,
+    /// The match_time target ("bidir 2 spp"), for equal-time contenders.
+    pub matched: Option<String>,
+    /// The generation group (contenders sharing VPLs and shading points).
+    pub group: String,
+    pub shading_points: u64,
+    pub camera_samples: u64,
+    pub vpls: u64,
+    pub repetitions: u32,
+    /// Group setup (`prepare`: VPLs, shading points), shared by the group; 0 for non-VPL.
+    pub setup_seconds: f64,
+    /// The gather's time (non-VPL contenders: the whole render), one per repetition.
+    pub gather_seconds: Vec<f64>,
+    pub gather_median: f64,
+    pub gather_min: f64,
+    pub gather_max: f64,
+    /// Direct light and splatting (`finish`), once.
+    pub finish_seconds: f64,
+    /// setup + median gather + finish: the render's time without scene loading.
+    pub total_seconds: f64,
+    pub shadow_rays: u64,
+    pub counters: serde_json::Value,
+    pub error_vs_exact: Option<ExactError>,
+    pub image_error: Option<ImageError>,
+    /// Files beside results.json.
+    pub render_png: Option<String>,
+    pub heatmap_png: Option<String>,
+    /// What the heatmap compares against (the reference, or another contender).
+    pub heatmap_against: Option<String>,
+    /// The reference image shown beside the renders, when there is one.
+    pub reference_png: Option<String>,
+}
+
+/// The machine and run a results file comes from.
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+pub struct RunInfo {
+    pub bicluster_version: String,
+    pub git_commit: String,
+    pub cpu: String,
+    pub cores: usize,
+    pub threads: usize,
+    pub started_utc: String,
+    pub load_average_start: String,
+    pub load_average_end: String,
+    pub command: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+pub struct Results {
+    pub suite: String,
+    pub title: String,
+    pub quick: bool,
+    pub run: RunInfo,
+    /// Seconds of work in this invocation (resumed records keep theirs).
+    pub wall_seconds: f64,
+    pub records: Vec<Record>,
+}
+
+pub struct Options {
+    pub out: PathBuf,
+    pub fresh: bool,
+    pub quiet: bool,
+    pub command: String,
+}
+
+/// The part of a VPL contender's settings that decides its VPLs and shading points (and the
+/// exact sum's evaluation): contenders with equal keys share one `prepare`.
+pub fn generation_key(s: &VplSettings) -> String {
+    let emitters = if s.direct == Direct::Vpl { s.direct_vpls } else { 0 };
+    format!("{:?} emitters={} {:?} {:?}", s.vpl, emitters, s.strategy, s.eval)
+}
+
+/// FNV-1a, 64 bits, as hex: the configuration hash of a record.
+fn hash(s: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in s.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{:016x}", h)
+}
+
+fn slug(s: &str) -> String {
+    let mut o = String::new();
+    for c in s.chars() {
+        if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+            o.push(c);
+        } else if !o.ends_with('_') {
+            o.push('_');
+        }
+    }
+    o.trim_matches('_').to_string()
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+fn read_loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+}
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+        .unwrap_or_default()
+}
+
+fn git_commit(dir: &Path) -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .current_dir(dir)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default()
+}
+
+/// UTC date and time of the Unix time `t` (seconds), "YYYY-MM-DD HH:MM".
+pub fn utc(t: u64) -> String {
+    let (days, secs) = ((t / 86400) as i64, t % 86400);
+    // Civil from days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!("{:04}-{:02}-{:02} {:02}:{:02}", y, m, d, secs / 3600, secs % 3600 / 60)
+}
+
+/// Reads `results.json` of an earlier run, if any.
+pub fn load_results(out: &Path) -> Option<Results> {
+    let text = std::fs::read_to_string(out.join("results.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Writes results.json (atomically) and results.csv.
+pub fn save_results(out: &Path, r: &Results) -> Result<()> {
+    let io = |p: &Path, e: std::io::Error| Error::new(format!("{}: {}", p.display(), e));
+    let json = serde_json::to_string_pretty(r).map_err(|e| Error::new(e.to_string()))?;
+    let tmp = out.join("results.json.tmp");
+    std::fs::write(&tmp, json).map_err(|e| io(&tmp, e))?;
+    let dst = out.join("results.json");
+    std::fs::rename(&tmp, &dst).map_err(|e| io(&dst, e))?;
+    let csv = out.join("results.csv");
+    std::fs::write(&csv, csv_text(r)).map_err(|e| io(&csv, e))?;
+    Ok(())
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+pub const CSV_COLUMNS: &[&str] = &[
+    "scene", "width", "height", "spp", "contender", "integrator", "parameters", "shading_points", "vpls", "repetitions",
+    "setup_seconds", "gather_median", "gather_min", "gather_max", "finish_seconds", "total_seconds", "shadow_rays",
+    "rel_rmse", "mean_rel", "max_rel", "error_points", "image_reference", "relmse", "flip", "rel_mean_diff",
+];
+
+/// results.csv: one row a record (errors empty where not measured).
+pub fn csv_text(r: &Results) -> String {
+    let mut s = CSV_COLUMNS.join(",") + "\n";
+    let opt = |v: Option<f64>| v.map(|x| format!("{}", x)).unwrap_or_default();
+    for x in &r.records {
+        let e = x.error_vs_exact.as_ref();
+        let i = x.image_error.as_ref();
+        let row = [
+            csv_field(&x.scene),
+            x.width.to_string(),
+            x.height.to_string(),
+            x.spp.to_string(),
+            csv_field(&x.contender),
+            x.integrator.clone(),
+            csv_field(&x.parameters.join(" ")),
+            x.shading_points.to_string(),
+            x.vpls.to_string(),
+            x.repetitions.to_string(),
+            format!("{}", x.setup_seconds),
+            format!("{}", x.gather_median),
+            format!("{}", x.gather_min),
+            format!("{}", x.gather_max),
+            format!("{}", x.finish_seconds),
+            format!("{}", x.total_seconds),
+            x.shadow_rays.to_string(),
+            opt(e.map(|e| e.rel_rmse)),
+            opt(e.map(|e| e.mean_rel)),
+            opt(e.map(|e| e.max_rel)),
+            e.map(|e| e.points.to_string()).unwrap_or_default(),
+            i.map(|i| csv_field(&i.reference)).unwrap_or_default(),
+            opt(i.map(|i| i.relmse)),
+            opt(i.map(|i| i.flip)),
+            opt(i.map(|i| i.rel_mean_diff)),
+        ];
+        s += &row.join(",");
+        s += "\n";
+    }
+    s
+}
+
+/// A loaded scene with its accelerator.
+struct Loaded {
+    scene: Scene,
+    accel: crate::accel::cwbvh::CwBvhAccel,
+}
+
+/// One contender at one scene, resolution and spp, ready to run.
+struct Item<'s> {
+    contender: &'s Contender,
+    spp: u32,
+    key: String,
+    config: String,
+    params: ParamSet,
+    parameters: Vec<String>,
+    matched: Option<String>,
+}
+
+/// The progress bar over the whole suite: units are estimated work (see `cost_*`).
+struct Bar {
+    bar: Option<indicatif::ProgressBar>,
+    quiet: bool,
+}
+
+impl Bar {
+    fn new(total: u64, quiet: bool) -> Bar {
+        use std::io::IsTerminal;
+        if quiet || !std::io::stderr().is_terminal() {
+            return Bar { bar: None, quiet };
+        }
+        let b = indicatif::ProgressBar::new(total.max(1));
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{msg:40!} [{bar:30}] {percent:>3}% {elapsed_precise} ETA {eta_precise}") {
+            b.set_style(style.progress_chars("=> "));
+        }
+        Bar { bar: Some(b), quiet }
+    }
+    fn message(&self, m: &str) {
+        if let Some(b) = &self.bar {
+            b.set_message(m.to_string());
+        }
+    }
+    fn inc(&self, n: u64) {
+        if let Some(b) = &self.bar {
+            b.inc(n);
+        }
+    }
+    fn println(&self, m: &str) {
+        match &self.bar {
+            Some(b) => b.println(m),
+            None if !self.quiet => eprintln!("{}", m),
+            None => {}
+        }
+    }
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// Estimated work of one VPL gather over `points` points (units: one clustered point).
+fn cost_gather(points: u64) -> u64 {
+    points.max(1)
+}
+/// The exact sum at `k` points over `vpls` VPLs costs about as many clustered points as
+/// k · vpls / 4500 (measured on the Cornell box at 100 k VPLs: 18.8 ms against 0.84 ms).
+fn cost_exact(k: u64, vpls: u64) -> u64 {
+    (k * vpls / 4500).max(1)
+}
+/// A path-traced camera sample against a clustered point: about 1/300.
+fn cost_path(samples: u64) -> u64 {
+    (samples / 300).max(1)
+}
+
+fn nominal_vpls(params: &[String]) -> u64 {
+    params.iter().rev().find_map(|p| p.strip_prefix("nvpls=").and_then(|v| v.trim().parse().ok())).unwrap_or(100_000)
+}
+
+impl<'s> Item<'s> {
+    fn new(suite: &Suite, sc: &SceneSpec, scene: &Scene, c: &'s Contender, res: (u32, u32), spp: u32, matched: Option<String>) -> Result<Item<'s>> {
+        let mut params =
+            if integrators::from_scene_name(&scene.integrator.name, None, &mut Diagnostics::new(false)).ok() == Some(c.integrator.name) {
+                scene.integrator.params.clone()
+            } else {
+                ParamSet::default()
+            };
+        let parameters: Vec<String> = sc.set.iter().chain(&c.set).cloned().collect();
+        for s in &parameters {
+            integrators::apply_set(c.integrator, &mut params, s)?;
+        }
+        let key = format!("{}|{}x{}|{}spp|{}{}", sc.name, res.0, res.1, spp, c.name, matched.as_ref().map(|m| format!("|match {}", m)).unwrap_or_default());
+        let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
+        let config = hash(&format!(
+            "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}",
+            env!("CARGO_PKG_VERSION"),
+            sc.file.display(),
+            sc.crop,
+            sc.seed,
+            sc.repetitions,
+            sc.errorpoints,
+            c.integrator.name,
+            parameters,
+            reference,
+            sc.reference,
+            suite.threads,
+            key
+        ));
+        Ok(Item { contender: c, spp, key, config, params, parameters, matched })
+    }
+}
+
+/// The render set-up of one scene at one resolution and spp.
+struct Frame<'a> {
+    camera: Camera,
+    film: Film,
+    sampler: SamplerSettings,
+    scene: &'a Scene,
+    accel: &'a dyn Accel,
+    threads: usize,
+}
+
+impl<'a> Frame<'a> {
+    fn ctx<'b>(&'b self, progress: &'b Progress) -> RenderContext<'b> {
+        RenderContext { scene: self.scene, accel: self.accel, camera: &self.camera, sampler: self.sampler, threads: self.threads, progress }
+    }
+    fn fresh_film(&self) -> Film {
+        Film::new(&self.scene.film, Filter::new(&self.scene.filter))
+    }
+}
+
+fn frame<'a>(l: &'a mut Loaded, sc: &SceneSpec, res: (u32, u32), spp: u32, threads: usize, diags: &mut Diagnostics) -> Result<Frame<'a>> {
+    l.scene.film.xres = res.0;
+    l.scene.film.yres = res.1;
+    if let Some(c) = sc.crop {
+        l.scene.film.crop_window = c;
+    }
+    let kind = SamplerKind::from_pbrt_name(&l.scene.sampler.name, None, diags)?;
+    let sampler = SamplerSettings { kind, spp, seed: sc.seed };
+    let camera = Camera::new(&l.scene.camera, &l.scene.film)?;
+    let film = Film::new(&l.scene.film, Filter::new(&l.scene.filter));
+    if film.pixel_bounds.is_empty() {
+        return Err(Error::new(format!("{}: the crop window contains no pixels", sc.name)));
+    }
+    Ok(Frame { camera, film, sampler, scene: &l.scene, accel: &l.accel, threads })
+}
+
+/// A render's image, reduced for the report by an integer box filter when larger than `max`.
+fn display_copy(im: &Image, max: usize) -> Image {
+    let f = im.width.max(im.height).div_ceil(max).max(1);
+    if f == 1 {
+        return im.clone();
+    }
+    let (w, h) = (im.width / f, im.height / f);
+    let mut out = Image::new(w.max(1), h.max(1));
+    for y in 0..out.height {
+        for x in 0..out.width {
+            let mut s = crate::geometry::Rgb::ZERO;
+            for dy in 0..f {
+                for dx in 0..f {
+                    s += im.get((x * f + dx).min(im.width - 1), (y * f + dy).min(im.height - 1));
+                }
+            }
+            out.pixels[y * out.width + x] = s / (f * f) as f32;
+        }
+    }
+    out
+}
+
+/// Writes the heatmap of `diff` reduced like [`display_copy`] (max over each block, so that
+/// isolated differences stay visible).
+fn write_heatmap(d: &metrics::Difference, max: usize, path: &Path) -> Result<()> {
+    let (w, h) = (d.metrics.width, d.metrics.height);
+    let f = w.max(h).div_ceil(max).max(1);
+    if f == 1 {
+        return d.write_heatmap(path);
+    }
+    let (ow, oh) = ((w / f).max(1), (h / f).max(1));
+    let lut = metrics::magma();
+    let mut buf = Vec::with_capacity(ow * oh * 3);
+    for y in 0..oh {
+        for x in 0..ow {
+            let mut m = 0.0f32;
+            for dy in 0..f {
+                for dx in 0..f {
+                    let (px, py) = ((x * f + dx).min(w - 1), (y * f + dy).min(h - 1));
+                    m = m.max(d.flip_map[py * w + px]);
+                }
+            }
+            buf.extend(lut[((m.clamp(0.0, 1.0) * 255.0).round() as usize).min(255)]);
+        }
+    }
+    image::save_buffer(path, &buf, ow as u32, oh as u32, image::ColorType::Rgb8).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
+}
+
+fn shows(suite: &Suite, res: (u32, u32)) -> bool {
+    match suite.images {
+        Images::All => true,
+        Images::None => false,
+        Images::Resolution(w, h) => (w, h) == res,
+    }
+}
+
+/// A reference image at the render's size: the file, cropped like the film when the file is
+/// the whole frame.
+fn reference_image(path: &Path, film: &Film, full: (u32, u32)) -> Result<Image> {
+    let im = Image::read(path)?;
+    let (w, h) = (film.pixel_bounds.width() as usize, film.pixel_bounds.height() as usize);
+    if (im.width, im.height) == (w, h) {
+        return Ok(im);
+    }
+    if (im.width, im.height) == (full.0 as usize, full.1 as usize) {
+        let b = film.pixel_bounds;
+        return Ok(im.crop(b.min[0] as usize, b.min[1] as usize, w, h));
+    }
+    Err(Error::new(format!(
+        "{}: reference is {}x{}, the render {}x{} (render the scene file that made the reference, at its resolution)",
+        path.display(),
+        im.width,
+        im.height,
+        w,
+        h
+    )))
+}
+
+/// What a finished contender hands to [`record`].
+struct Outcome {
+    image: Image,
+    stats: RenderStats,
+    setup: f64,
+    gathers: Vec<f64>,
+    finish: f64,
+    exact_error: Option<ExactError>,
+    group: String,
+    vpls: u64,
+    shading_points: u64,
+}
+
+struct Ctx<'a> {
+    suite: &'a Suite,
+    opts: &'a Options,
+    bar: &'a Bar,
+    results: Results,
+}
+
+impl Ctx<'_> {
+    fn done(&self, item: &Item) -> bool {
+        self.results.records.iter().any(|r| r.key == item.key && r.config == item.config)
+    }
+
+    fn img_path(&self, name: &str) -> (PathBuf, String) {
+        let rel = format!("img/{}", name);
+        (self.opts.out.join(&rel), rel)
+    }
+
+    /// Makes the record of one finished item: image metrics and files.
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        sc: &SceneSpec,
+        res: (u32, u32),
+        item: &Item,
+        o: Outcome,
+        reference: Option<(&Image, &str)>,
+        against: Option<(&Image, &str)>,
+    ) -> Result<Record> {
+        let stem = slug(&format!("{}-{}x{}-{}spp-{}", sc.name, res.0, res.1, item.spp, item.contender.name))
+            + &item.matched.as_ref().map(|m| format!("-match-{}", slug(m))).unwrap_or_default();
+        let show = shows(self.suite, res);
+        let flip = FlipSettings::default();
+        let mut image_error = None;
+        let (mut heatmap_png, mut heatmap_against, mut reference_png) = (None, None, None);
+        if let Some((r, what)) = reference {
+            let d = metrics::difference(&o.image, r, &flip).map_err(|e| Error::new(format!("{} against {}: {}", item.key, what, e)))?;
+            let m = &d.metrics;
+            let rmd = m.rel_mean_diff.iter().copied().fold(0.0f64, |a, v| if v.abs() > a.abs() { v } else { a });
+            image_error = Some(ImageError { reference: what.to_string(), relmse: m.relmse, rmse: m.rmse, flip: m.flip, rel_mean_diff: rmd });
+            if show {
+                let (p, rel) = self.img_path(&format!("{}-flip.png", stem));
+                write_heatmap(&d, self.suite.image_max, &p)?;
+                heatmap_png = Some(rel);
+                heatmap_against = Some(what.to_string());
+                let (p, rel) = self.img_path(&slug(&format!("{}-{}x{}-{}spp-reference", sc.name, res.0, res.1, item.spp)));
+                let p = p.with_extension("png");
+                if !p.exists() {
+                    display_copy(r, self.suite.image_max).write_png(&p)?;
+                }
+                reference_png = Some(rel + ".png");
+            }
+        } else if let Some((a, what)) = against {
+            if show {
+                if let Ok(d) = metrics::difference(&o.image, a, &flip) {
+                    let (p, rel) = self.img_path(&format!("{}-flip.png", stem));
+                    write_heatmap(&d, self.suite.image_max, &p)?;
+                    heatmap_png = Some(rel);
+                    heatmap_against = Some(what.to_string());
+                }
+            }
+        }
+        let mut render_png = None;
+        if show {
+            let (p, rel) = self.img_path(&format!("{}.png", stem));
+            display_copy(&o.image, self.suite.image_max).write_png(&p)?;
+            render_png = Some(rel);
+        }
+        let gm = median(&o.gathers);
+        let counters = serde_json::to_value(&o.stats.counters).unwrap_or(serde_json::Value::Null);
+        Ok(Record {
+            key: item.key.clone(),
+            config: item.config.clone(),
+            scene: sc.name.clone(),
+            width: res.0,
+            height: res.1,
+            spp: item.spp,
+            crop: sc.crop,
+            contender: item.contender.name.clone(),
+            integrator: item.contender.integrator.name.to_string(),
+            parameters: item.parameters.clone(),
+            swept: item.contender.swept.clone(),
+            matched: item.matched.clone(),
+            group: o.group,
+            shading_points: o.shading_points,
+            camera_samples: o.stats.camera_samples,
+            vpls: o.vpls,
+            repetitions: o.gathers.len() as u32,
+            setup_seconds: o.setup,
+            gather_min: o.gathers.iter().copied().fold(f64::INFINITY, f64::min),
+            gather_max: o.gathers.iter().copied().fold(0.0, f64::max),
+            gather_median: gm,
+            gather_seconds: o.gathers,
+            finish_seconds: o.finish,
+            total_seconds: o.setup + gm + o.finish,
+            shadow_rays: o.stats.rays.shadow,
+            counters,
+            error_vs_exact: o.exact_error,
+            image_error,
+            render_png,
+            heatmap_png,
+            heatmap_against,
+            reference_png,
+        })
+    }
+
+    fn store(&mut self, recs: Vec<Record>) -> Result<()> {
+        for r in recs {
+            self.results.records.retain(|x| x.key != r.key);
+            self.results.records.push(r);
+        }
+        save_results(&self.opts.out, &self.results)
+    }
+}
+
+/// Runs `suite`, writing into `opts.out`; returns the results (every record, resumed ones
+/// included).
+pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
+    let io = |p: &Path, e: std::io::Error| Error::new(format!("{}: {}", p.display(), e));
+    let img = opts.out.join("img");
+    if opts.fresh {
+        for f in ["results.json", "results.csv"] {
+            let _ = std::fs::remove_file(opts.out.join(f));
+        }
+        let _ = std::fs::remove_dir_all(&img);
+    }
+    std::fs::create_dir_all(&img).map_err(|e| io(&img, e))?;
+    let start = Instant::now();
+    let earlier = if opts.fresh { None } else { load_results(&opts.out) };
+    let threads = if suite.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { suite.threads };
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let suite_dir = suite.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let run_info = RunInfo {
+        bicluster_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_commit: git_commit(suite_dir),
+        cpu: cpu_model(),
+        cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        threads,
+        started_utc: utc(now),
+        load_average_start: read_loadavg(),
+        load_average_end: String::new(),
+        command: opts.command.clone(),
+    };
+    let mut records = earlier.map(|r| r.records).unwrap_or_default();
+    if records.iter().any(|r| !suite.scenes.iter().any(|s| s.name == r.scene)) {
+        // Records of scenes no longer in the suite (a quick run's, say) are dropped.
+        records.retain(|r| suite.scenes.iter().any(|s| s.name == r.scene));
+    }
+    let results = Results { suite: suite.name.clone(), title: suite.title.clone(), quick: suite.quick, run: run_info, wall_seconds: 0.0, records };
+
+    // Estimated work for the bar, before loading anything (match_time items counted once).
+    let mut total = 0u64;
+    let mut planned = 0usize;
+    for sc in &suite.scenes {
+        for &res in &sc.resolutions {
+            for c in &suite.contenders {
+                for spp in c.spp.clone().unwrap_or_else(|| sc.spp.clone()) {
+                    let samples = res.0 as u64 * res.1 as u64 * spp as u64;
+                    let params: Vec<String> = sc.set.iter().chain(&c.set).cloned().collect();
+                    total += sc.repetitions as u64
+                        * if c.integrator.vpl_gather.is_some() { cost_gather(samples) } else { cost_path(samples) };
+                    if c.integrator.vpl_gather.is_some() && sc.errorpoints > 0 {
+                        total += cost_exact(sc.errorpoints as u64, nominal_vpls(&params)) / 2;
+                    }
+                    planned += 1;
+                }
+            }
+        }
+    }
+    let bar = Bar::new(total, opts.quiet);
+    bar.println(&format!("compare {}: {} scenes, {} contenders, about {} runs -> {}", suite.name, suite.scenes.len(), suite.contenders.len(), planned, opts.out.display()));
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| Error::new(format!("cannot start {} threads: {}", threads, e)))?;
+    let mut cx = Ctx { suite, opts, bar: &bar, results };
+    let r = pool.install(|| run_scenes(&mut cx, threads));
+    bar.finish();
+    cx.results.wall_seconds = start.elapsed().as_secs_f64();
+    cx.results.run.load_average_end = read_loadavg();
+    // Keep the suite's record order: scene, resolution, spp, contender.
+    let order = |r: &Record| {
+        let s = suite.scenes.iter().position(|s| s.name == r.scene).unwrap_or(usize::MAX);
+        let c = suite.contenders.iter().position(|c| c.name == r.contender).unwrap_or(usize::MAX);
+        (s, r.width as u64 * r.height as u64, r.spp, c, r.matched.clone())
+    };
+    cx.results.records.sort_by_key(order);
+    save_results(&opts.out, &cx.results)?;
+    r?;
+    Ok(cx.results)
+}
+
+fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
+    let suite = cx.suite;
+    for sc in &suite.scenes {
+        // Every item of the scene, to skip loading a scene whose items are all done.
+        let mut loaded: Option<Loaded> = None;
+        for &res in &sc.resolutions {
+            let spps: Vec<u32> = {
+                let mut v: Vec<u32> = suite.contenders.iter().filter(|c| c.match_time.is_none()).flat_map(|c| c.spp.clone().unwrap_or_else(|| sc.spp.clone())).collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            };
+            for spp in spps {
+                let contenders: Vec<&Contender> = suite
+                    .contenders
+                    .iter()
+                    .filter(|c| c.match_time.is_none() && c.spp.as_ref().unwrap_or(&sc.spp).contains(&spp))
+                    .collect();
+                if contenders.is_empty() {
+                    continue;
+                }
+                let l = load(&mut loaded, sc, cx.bar)?;
+                let items: Vec<Item> = contenders.iter().map(|c| Item::new(suite, sc, &l.scene, c, res, spp, None)).collect::<Result<_>>()?;
+                let todo: Vec<Item> = items.into_iter().filter(|i| !cx.done(i)).collect();
+                if todo.is_empty() {
+                    continue;
+                }
+                run_block(cx, sc, l, res, spp, todo, threads)?;
+            }
+            // Equal-time contenders, after what they match.
+            for c in suite.contenders.iter().filter(|c| c.match_time.is_some()) {
+                let target = c.match_time.as_deref().unwrap_or_default();
+                let targets: Vec<(u32, f64)> = cx
+                    .results
+                    .records
+                    .iter()
+                    .filter(|r| r.scene == sc.name && (r.width, r.height) == res && r.contender == target && r.matched.is_none())
+                    .map(|r| (r.spp, r.total_seconds))
+                    .collect();
+                for (tspp, tsec) in targets {
+                    let l = load(&mut loaded, sc, cx.bar)?;
+                    let label = format!("{} {} spp", target, tspp);
+                    // Calibrate from the same integrator's ladder, else a 1-spp render.
+                    let ladder: Vec<(f64, f64)> = cx
+                        .results
+                        .records
+                        .iter()
+                        .filter(|r| r.scene == sc.name && (r.width, r.height) == res && r.integrator == c.integrator.name && r.matched.is_none())
+                        .map(|r| (r.spp as f64, r.total_seconds))
+                        .collect();
+                    let spp = match fit_line(&ladder) {
+                        Some((a, b)) if b > 0.0 => ((tsec - a) / b).round().max(1.0) as u32,
+                        _ => {
+                            let probe = Item::new(suite, sc, &l.scene, c, res, 1, Some(format!("{} (calibration)", label)))?;
+                            let mut d = Diagnostics::new(false);
+                            let f = frame(l, sc, res, 1, threads, &mut d)?;
+                            let t = Instant::now();
+                            let ig = (c.integrator.create)(&probe.params, &mut d)?;
+                            let mut film = f.fresh_film();
+                            let hidden = Progress::hidden();
+                            ig.render(&f.ctx(&hidden), &mut film, &mut RenderStats::default())?;
+                            (tsec / t.elapsed().as_secs_f64().max(1e-6)).round().max(1.0) as u32
+                        }
+                    };
+                    let item = Item::new(suite, sc, &l.scene, c, res, spp, Some(label))?;
+                    if cx.done(&item) {
+                        continue;
+                    }
+                    run_block(cx, sc, l, res, spp, vec![item], threads)?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Least-squares line y = a + b·x through `pts` (at least two distinct x).
+pub fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = pts.len() as f64;
+    if pts.len() < 2 {
+        return None;
+    }
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (sx / n, sy / n);
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    if sxx <= 0.0 {
+        return None;
+    }
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let b = sxy / sxx;
+    Some((my - b * mx, b))
+}
+
+fn load<'a>(slot: &'a mut Option<Loaded>, sc: &SceneSpec, bar: &Bar) -> Result<&'a mut Loaded> {
+    if slot.is_none() {
+        bar.message(&format!("{}: loading", sc.name));
+        let t = Instant::now();
+        let scene = crate::scene::load_scene(&sc.file, &crate::scene::LoadOptions { strict: false })?;
+        for w in crate::diag::group_repeats(&scene.warnings) {
+            bar.println(&format!("{}", w));
+        }
+        let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
+        bar.println(&format!("{}: loaded {} in {:.2} s", sc.name, sc.file.display(), t.elapsed().as_secs_f64()));
+        *slot = Some(Loaded { scene, accel });
+    }
+    Ok(slot.as_mut().expect("loaded above"))
+}
+
+/// A VPL contender ready to gather.
+struct VplRun<'i, 's> {
+    item: &'i Item<'s>,
+    settings: VplSettings,
+    gather: Box<dyn Gather>,
+}
+
+/// Runs the items of one scene, resolution and spp: the VPL groups, then the others.
+fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp: u32, todo: Vec<Item>, threads: usize) -> Result<()> {
+    let mut diags = Diagnostics::new(false);
+    let f = frame(l, sc, res, spp, threads, &mut diags)?;
+    for w in diags.grouped() {
+        cx.bar.println(&format!("{}", w));
+    }
+    let hidden = Progress::hidden();
+    let ctx = f.ctx(&hidden);
+    let scene_ref = match &sc.reference {
+        Some(p) => {
+            let im = reference_image(p, &f.film, res)?;
+            Some((im, p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()))
+        }
+        None => None,
+    };
+    let where_ = format!("{} {}x{} {} spp", sc.name, res.0, res.1, spp);
+
+    // Split into VPL groups (by generation key, first-appearance order) and the rest.
+    let mut groups: Vec<(String, Vec<VplRun>)> = Vec::new();
+    let mut others: Vec<&Item> = Vec::new();
+    for item in &todo {
+        match item.contender.integrator.vpl_gather {
+            Some(make) => {
+                let mut d = Diagnostics::new(false);
+                let mut params = item.params.clone();
+                let (settings, gather) = make(&mut params, &mut d)?;
+                params.report_unused(&format!("contender \"{}\"", item.contender.name), &mut d)?;
+                for w in d.grouped() {
+                    cx.bar.println(&format!("{}", w));
+                }
+                let key = generation_key(&settings);
+                let run = VplRun { item, settings, gather };
+                match groups.iter_mut().find(|g| g.0 == key) {
+                    Some(g) => g.1.push(run),
+                    None => groups.push((key, vec![run])),
+                }
+            }
+            None => others.push(item),
+        }
+    }
+
+    for (gi, (_, runs)) in groups.iter().enumerate() {
+        let group = format!("{} g{}", where_, gi);
+        cx.bar.message(&format!("{}: VPLs", where_));
+        let s0 = &runs[0].settings;
+        let mut prep_stats = RenderStats::default();
+        let t = Instant::now();
+        let inputs = pipeline::prepare(&ctx, s0, &f.film, &mut prep_stats)?;
+        let setup = t.elapsed().as_secs_f64();
+        let n = inputs.hits.points.len();
+        let vpls = inputs.vpls.len() as u64;
+
+        // The exact sum at the error points, once for the group.
+        let exact = if sc.errorpoints > 0 {
+            cx.bar.message(&format!("{}: exact sum at {} points", where_, sc.errorpoints.min(n)));
+            let idx = pipeline::error_point_indices(n, sc.errorpoints);
+            let ex: Vec<f64> = idx
+                .par_iter()
+                .map(|&i| luminance(crate::vpl::brute::shade_point(ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, s0.eval).0) as f64)
+                .collect();
+            cx.bar.inc(cost_exact(sc.errorpoints as u64, vpls) / 2);
+            Some((idx, ex))
+        } else {
+            None
+        };
+        let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
+
+        // The [reference] render on the same inputs.
+        let vpl_ref = match &cx.suite.reference {
+            Some((name, set)) => {
+                cx.bar.message(&format!("{}: reference ({})", where_, name));
+                let info = integrators::lookup(name)?;
+                let mut params = runs[0].item.params.clone();
+                for s in set {
+                    integrators::apply_set(info, &mut params, s)?;
+                }
+                let (mut rs, rg) = (info.vpl_gather.expect("checked in Suite::load"))(&params, &mut Diagnostics::new(false))?;
+                rs.error_points = 0;
+                let l = pipeline::gather(&ctx, &rs, &inputs, rg.as_ref(), &mut RenderStats::default())?;
+                let mut film = f.fresh_film();
+                pipeline::finish(&ctx, &rs, &inputs, l, &mut film, &mut RenderStats::default());
+                Some((film.image(), name.clone()))
+            }
+            None => None,
+        };
+
+        // Gathers, interleaved.
+        let reps = sc.repetitions as usize;
+        let mut outs: Vec<Option<(Vec<crate::geometry::Rgb>, RenderStats)>> = (0..runs.len()).map(|_| None).collect();
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
+        for rep in 0..reps {
+            for (k, r) in runs.iter().enumerate() {
+                cx.bar.message(&format!("{}: {} ({}/{})", where_, r.item.contender.name, rep + 1, reps));
+                let mut st = RenderStats::default();
+                let t = Instant::now();
+                let l = pipeline::gather(&ctx, &r.settings, &inputs, r.gather.as_ref(), &mut st)?;
+                times[k].push(t.elapsed().as_secs_f64());
+                if outs[k].is_none() {
+                    outs[k] = Some((l, st));
+                }
+                cx.bar.inc(cost_gather(n as u64));
+            }
+        }
+
+        // Finish, measure, write.
+        let mut first_image: Option<(Image, String)> = None;
+        let mut recs = Vec::new();
+        for (k, r) in runs.iter().enumerate() {
+            let (l, mut st) = outs[k].take().expect("every contender gathered");
+            let exact_error = exact.as_ref().map(|(idx, ex)| {
+                let ap: Vec<f64> = idx.iter().map(|&i| luminance(l[i as usize]) as f64).collect();
+                let e = pipeline::relative_errors(&ap, ex, term);
+                ExactError { points: e.points, rel_rmse: e.rel_rmse, mean_rel: e.mean_rel, max_rel: e.max_rel, term: term.to_string() }
+            });
+            let mut s = r.settings.clone();
+            s.error_points = 0;
+            let mut film = f.fresh_film();
+            let t = Instant::now();
+            pipeline::finish(&ctx, &s, &inputs, l, &mut film, &mut st);
+            let finish = t.elapsed().as_secs_f64();
+            for (stat, v) in prep_stats.counters.iter() {
+                if st.counters.get(stat).is_none() {
+                    if let crate::stats::StatValue::Number(x) = v {
+                        st.counters.set(stat, *x);
+                    }
+                }
+            }
+            st.rays.shadow += prep_stats.rays.shadow;
+            st.camera_samples = inputs.hits.camera_samples;
+            let image = film.image();
+            let o = Outcome { image, stats: st, setup, gathers: times[k].clone(), finish, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
+            let reference = scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
+            let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
+            let img = o.image.clone();
+            let rec = cx.record(sc, res, r.item, o, reference, against)?;
+            if first_image.is_none() {
+                first_image = Some((img, r.item.contender.name.clone()));
+            }
+            cx.bar.println(&summary_line(&rec));
+            recs.push(rec);
+        }
+        cx.store(recs)?;
+    }
+
+    // The other integrators: whole renders, interleaved.
+    if !others.is_empty() {
+        let reps = sc.repetitions as usize;
+        let mut made = Vec::new();
+        for it in &others {
+            let mut d = Diagnostics::new(false);
+            let mut params = it.params.clone();
+            let ig = (it.contender.integrator.create)(&mut params, &mut d)?;
+            params.report_unused(&format!("contender \"{}\"", it.contender.name), &mut d)?;
+            made.push(ig);
+        }
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
+        let mut outs: Vec<Option<(Image, RenderStats)>> = (0..others.len()).map(|_| None).collect();
+        for rep in 0..reps {
+            for (k, it) in others.iter().enumerate() {
+                cx.bar.message(&format!("{}: {} ({}/{})", where_, it.contender.name, rep + 1, reps));
+                let mut film = f.fresh_film();
+                let mut st = RenderStats::default();
+                let t = Instant::now();
+                made[k].render(&ctx, &mut film, &mut st)?;
+                times[k].push(t.elapsed().as_secs_f64());
+                if outs[k].is_none() {
+                    outs[k] = Some((film.image(), st));
+                }
+                cx.bar.inc(cost_path(f.film.sample_bounds().area() * spp as u64));
+            }
+        }
+        let mut recs = Vec::new();
+        for (k, it) in others.iter().enumerate() {
+            let (image, st) = outs[k].take().expect("rendered");
+            let o = Outcome { image, stats: st, setup: 0.0, gathers: times[k].clone(), finish: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
+            let reference = scene_ref.as_ref().map(|(i, w)| (i, w.as_str()));
+            let rec = cx.record(sc, res, it, o, reference, None)?;
+            cx.bar.println(&summary_line(&rec));
+            recs.push(rec);
+        }
+        cx.store(recs)?;
+    }
+    Ok(())
+}
+
+fn summary_line(r: &Record) -> String {
+    let mut s = format!(
+        "  {} {}x{} {} spp {:<24} setup {:.3} s, gather {:.3} s [{:.3}-{:.3}], total {:.3} s",
+        r.scene, r.width, r.height, r.spp, r.contender, r.setup_seconds, r.gather_median, r.gather_min, r.gather_max, r.total_seconds
+    );
+    if let Some(e) = &r.error_vs_exact {
+        s += &format!(", rel_rmse {:.4}", e.rel_rmse);
+    }
+    if let Some(i) = &r.image_error {
+        s += &format!(", relMSE {:.4} FLIP {:.4} vs {}", i.relmse, i.flip, i.reference);
+    }
+    s
+}
+
+#[allow(dead_code)]
+fn _assert_inputs_send(_: &VplInputs) {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn helpers() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert_eq!(slug("bidir epsl=0.01"), "bidir_epsl_0.01");
+        let (a, b) = fit_line(&[(1.0, 3.0), (2.0, 5.0), (3.0, 7.0)]).unwrap();
+        assert!((a - 1.0).abs() < 1e-12 && (b - 2.0).abs() < 1e-12);
+        assert!(fit_line(&[(1.0, 1.0)]).is_none());
+        assert_eq!(utc(0), "1970-01-01 00:00");
+        assert_eq!(utc(951_782_400 + 3600 * 13 + 60 * 7), "2000-02-29 13:07");
+    }
+}
