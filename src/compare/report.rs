@@ -220,7 +220,9 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
         p.x_log = true;
         p.y_log = true;
         for (ci, c) in suite.contenders.iter().enumerate() {
-            let mut rs: Vec<&Record> = res.records.iter().filter(|r| r.scene == sc.name && r.contender == c.name && r.matched.is_none()).collect();
+            // Per-sample integrators have no shading points to scale with.
+            let mut rs: Vec<&Record> =
+                res.records.iter().filter(|r| r.scene == sc.name && r.contender == c.name && r.matched.is_none() && r.shading_points > 0).collect();
             if rs.is_empty() {
                 continue;
             }
@@ -360,7 +362,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
         &format!("{} relMSE", path),
         &format!("{} FLIP", path),
         &format!("{} s to {}'s relMSE", path, vpl),
-        "ratio",
+        &format!("ratio ({} s / {} s)", path, vpl),
     ]);
     let mut scenes: Vec<Frame> = Vec::new();
     for r in res.records.iter().filter(|r| r.contender == vpl && r.image_error.is_some()) {
@@ -387,7 +389,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
             opt(me.map(|e| e.relmse), err),
             opt(me.map(|e| e.flip), err),
             opt(t_reach, secs),
-            opt(t_reach.map(|x| x / v.total_seconds), |x| format!("{:.1}×", x)),
+            opt(t_reach.map(|x| x / v.total_seconds), |x| format!("{}×", err(x))),
         ]);
         for (metric, label) in [("relmse", "relMSE"), ("flip", "FLIP")] {
             let val = |e: &super::run::ImageError| if metric == "relmse" { e.relmse } else { e.flip };

@@ -374,11 +374,15 @@ impl<'s> Item<'s> {
             } else {
                 ParamSet::default()
             };
-        let parameters: Vec<String> = sc.set.iter().chain(&c.set).cloned().collect();
+        let parameters = sc.parameters(c.integrator, &c.set);
         for s in &parameters {
             integrators::apply_set(c.integrator, &mut params, s)?;
         }
-        let key = format!("{}|{}x{}|{}spp|{}{}", sc.name, res.0, res.1, spp, c.name, matched.as_ref().map(|m| format!("|match {}", m)).unwrap_or_default());
+        // An equal-time render is known by what it matches: its spp is chosen at run time.
+        let key = match &matched {
+            Some(m) => format!("{}|{}x{}|{}|match {}", sc.name, res.0, res.1, c.name, m),
+            None => format!("{}|{}x{}|{}spp|{}", sc.name, res.0, res.1, spp, c.name),
+        };
         let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
         let config = hash(&format!(
             "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}",
@@ -530,6 +534,8 @@ struct Ctx<'a> {
     opts: &'a Options,
     bar: &'a Bar,
     results: Results,
+    /// Items skipped because an earlier run finished them.
+    kept: usize,
 }
 
 impl Ctx<'_> {
@@ -658,7 +664,8 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
     let suite_dir = suite.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let run_info = RunInfo {
         bicluster_version: env!("CARGO_PKG_VERSION").to_string(),
-        git_commit: git_commit(suite_dir),
+        // The suite's repository, else the one this binary was built from.
+        git_commit: Some(git_commit(suite_dir)).filter(|c| !c.is_empty()).unwrap_or_else(|| git_commit(Path::new(env!("CARGO_MANIFEST_DIR")))),
         cpu: cpu_model(),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
         threads,
@@ -682,7 +689,7 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
             for c in &suite.contenders {
                 for spp in c.spp.clone().unwrap_or_else(|| sc.spp.clone()) {
                     let samples = res.0 as u64 * res.1 as u64 * spp as u64;
-                    let params: Vec<String> = sc.set.iter().chain(&c.set).cloned().collect();
+                    let params = sc.parameters(c.integrator, &c.set);
                     total += sc.repetitions as u64
                         * if c.integrator.vpl_gather.is_some() { cost_gather(samples) } else { cost_path(samples) };
                     if c.integrator.vpl_gather.is_some() && sc.errorpoints > 0 {
@@ -696,9 +703,12 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
     let bar = Bar::new(total, opts.quiet);
     bar.println(&format!("compare {}: {} scenes, {} contenders, about {} runs -> {}", suite.name, suite.scenes.len(), suite.contenders.len(), planned, opts.out.display()));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| Error::new(format!("cannot start {} threads: {}", threads, e)))?;
-    let mut cx = Ctx { suite, opts, bar: &bar, results };
+    let mut cx = Ctx { suite, opts, bar: &bar, results, kept: 0 };
     let r = pool.install(|| run_scenes(&mut cx, threads));
     bar.finish();
+    if cx.kept > 0 && !opts.quiet {
+        eprintln!("kept {} finished records of an earlier run (--fresh to redo them)", cx.kept);
+    }
     cx.results.wall_seconds = start.elapsed().as_secs_f64();
     cx.results.run.load_average_end = read_loadavg();
     // Keep the suite's record order: scene, resolution, spp, contender.
@@ -736,7 +746,9 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                 }
                 let l = load(&mut loaded, sc, cx.bar)?;
                 let items: Vec<Item> = contenders.iter().map(|c| Item::new(suite, sc, &l.scene, c, res, spp, None)).collect::<Result<_>>()?;
+                let n = items.len();
                 let todo: Vec<Item> = items.into_iter().filter(|i| !cx.done(i)).collect();
+                cx.kept += n - todo.len();
                 if todo.is_empty() {
                     continue;
                 }
@@ -755,6 +767,10 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                 for (tspp, tsec) in targets {
                     let l = load(&mut loaded, sc, cx.bar)?;
                     let label = format!("{} {} spp", target, tspp);
+                    if cx.done(&Item::new(suite, sc, &l.scene, c, res, 0, Some(label.clone()))?) {
+                        cx.kept += 1;
+                        continue;
+                    }
                     // Calibrate from the same integrator's ladder, else a 1-spp render.
                     let ladder: Vec<(f64, f64)> = cx
                         .results
@@ -778,9 +794,6 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                         }
                     };
                     let item = Item::new(suite, sc, &l.scene, c, res, spp, Some(label))?;
-                    if cx.done(&item) {
-                        continue;
-                    }
                     run_block(cx, sc, l, res, spp, vec![item], threads)?;
                 }
             }

@@ -12,7 +12,8 @@
 //! errorpoints = 4096           # points where VPL contenders are compared with the exact sum (0 = off)
 //! seed = 0                     # sampler seed (--seed)
 //! threads = 0                  # worker threads (0 = one per core)
-//! set = ["nvpls=100000"]       # parameters of every contender, before its own
+//! set = ["nvpls=100000"]       # parameters of every contender whose integrator has them
+//!                              # (nvpls goes to vpl, pbgi, bidir, not to path), before its own
 //! crop = [0.0, 1.0, 0.0, 1.0]  # optional crop window (NDC x0 x1 y0 y1, as --cropwindow)
 //! images = "all"               # renders the report shows: "all", "none" or one "WxH"
 //! image_max = 512              # renders wider or taller are box-filtered down for the report
@@ -48,8 +49,9 @@
 //! pareto = { targets = [0.01, 0.02, 0.05] }
 //! equal_time = { vpl = "bidir", path = "path" }
 //!
-//! [quick]                      # merged over the file with --quick: tables key by key,
-//! settings = { resolution = ["64x64"], repetitions = 1 }   # other values replaced
+//! [quick]                      # used with --quick: its settings replace [settings]' key
+//! settings = { resolution = ["64x64"], repetitions = 1 }   # by key, any other key
+//!                              # ([[quick.scene]], [[quick.contender]], ...) replaces the file's
 //! ```
 //!
 //! `${BICLUSTER_SCENES}` and `${BICLUSTER_REFERENCES}` are the environment variables when set
@@ -57,32 +59,36 @@
 //! found beside the suite's folder or one of its ancestors (the layout `../shared` beside the
 //! clone), else the build's `../shared`. Any other `${VAR}` is the variable (an error if unset).
 
-use crate::diag::{Error, Result};
+use crate::diag::{Error, FileLoc, Result};
+use crate::integrators::IntegratorInfo;
 use serde::Deserialize;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use toml::Spanned;
 
+/// The file as written. Values that are checked after parsing keep their span, so that
+/// every error points at `file:line:col`.
 #[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct SuiteFile {
-    pub name: Option<String>,
-    pub title: Option<String>,
-    pub description: Option<String>,
-    #[serde(default)]
-    pub settings: Settings,
-    #[serde(default, rename = "scene")]
-    pub scenes: Vec<SceneSpec>,
-    #[serde(default, rename = "contender")]
-    pub contenders: Vec<ContenderSpec>,
-    #[serde(default, rename = "sweep")]
-    pub sweeps: Vec<SweepSpec>,
-    pub reference: Option<ReferenceSpec>,
-    #[serde(default)]
-    pub report: ReportSpec,
-    /// Overrides merged in by `--quick` (checked only as TOML here).
-    pub quick: Option<toml::Table>,
+struct SuiteFile {
+    name: Option<Spanned<String>>,
+    title: Option<String>,
+    description: Option<String>,
+    settings: Option<Settings>,
+    #[serde(rename = "scene")]
+    scenes: Option<Vec<SceneSpec>>,
+    #[serde(rename = "contender")]
+    contenders: Option<Vec<ContenderSpec>>,
+    #[serde(rename = "sweep")]
+    sweeps: Option<Vec<SweepSpec>>,
+    reference: Option<ReferenceSpec>,
+    report: Option<ReportFile>,
+    /// Overrides merged in by `--quick`: `settings` key by key, every other key replaced.
+    quick: Option<Spanned<Box<SuiteFile>>>,
 }
 
-/// One number or a list of them.
+/// One value or a list of them.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum OneOrMany<T> {
@@ -99,82 +105,111 @@ impl<T: Clone> OneOrMany<T> {
     }
 }
 
-/// Run settings; every field optional so that a scene can override some of them.
+/// Run settings, in `[settings]` and (all but the report's) in each `[[scene]]`.
 #[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct Settings {
-    pub resolution: Option<OneOrMany<String>>,
-    pub spp: Option<OneOrMany<u32>>,
-    pub repetitions: Option<u32>,
-    pub errorpoints: Option<usize>,
-    pub seed: Option<u64>,
-    pub threads: Option<usize>,
-    #[serde(default)]
-    pub set: Vec<String>,
-    pub crop: Option<[f32; 4]>,
-    pub images: Option<String>,
-    pub image_max: Option<usize>,
+struct Settings {
+    resolution: Option<Spanned<OneOrMany<String>>>,
+    spp: Option<Spanned<OneOrMany<u32>>>,
+    repetitions: Option<Spanned<u32>>,
+    errorpoints: Option<usize>,
+    seed: Option<u64>,
+    threads: Option<usize>,
+    set: Option<Vec<Spanned<String>>>,
+    crop: Option<Spanned<[f32; 4]>>,
+    images: Option<Spanned<String>>,
+    image_max: Option<usize>,
+}
+
+impl Settings {
+    /// `over`'s keys replace ours.
+    fn merge(&mut self, over: &Settings) {
+        macro_rules! take {
+            ($($f:ident),*) => {$(if over.$f.is_some() { self.$f = over.$f.clone(); })*};
+        }
+        take!(resolution, spp, repetitions, errorpoints, seed, threads, set, crop, images, image_max);
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SceneSpec {
-    pub file: String,
-    pub name: Option<String>,
-    pub reference: Option<String>,
-    // A scene's overrides of [`Settings`].
-    pub resolution: Option<OneOrMany<String>>,
-    pub spp: Option<OneOrMany<u32>>,
-    pub repetitions: Option<u32>,
-    pub errorpoints: Option<usize>,
-    pub seed: Option<u64>,
-    #[serde(default)]
-    pub set: Vec<String>,
-    pub crop: Option<[f32; 4]>,
+struct SceneSpec {
+    file: Spanned<String>,
+    name: Option<Spanned<String>>,
+    reference: Option<Spanned<String>>,
+    resolution: Option<Spanned<OneOrMany<String>>>,
+    spp: Option<Spanned<OneOrMany<u32>>>,
+    repetitions: Option<Spanned<u32>>,
+    errorpoints: Option<usize>,
+    seed: Option<u64>,
+    set: Option<Vec<Spanned<String>>>,
+    crop: Option<Spanned<[f32; 4]>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ContenderSpec {
-    pub name: Option<String>,
-    pub integrator: String,
+struct ContenderSpec {
+    name: Option<Spanned<String>>,
+    integrator: Spanned<String>,
     #[serde(default)]
-    pub set: Vec<String>,
-    pub spp: Option<OneOrMany<u32>>,
-    pub match_time: Option<String>,
+    set: Vec<Spanned<String>>,
+    spp: Option<Spanned<OneOrMany<u32>>>,
+    match_time: Option<Spanned<String>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SweepSpec {
-    pub name: Option<String>,
-    pub integrator: String,
+struct SweepSpec {
+    name: Option<Spanned<String>>,
+    integrator: Spanned<String>,
     #[serde(default)]
-    pub set: Vec<String>,
-    pub param: String,
-    pub values: Vec<toml::Value>,
+    set: Vec<Spanned<String>>,
+    param: Spanned<String>,
+    values: Spanned<Vec<toml::Value>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ReferenceSpec {
-    pub integrator: String,
+struct ReferenceSpec {
+    integrator: Spanned<String>,
     #[serde(default)]
-    pub set: Vec<String>,
+    set: Vec<Spanned<String>>,
 }
 
 #[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
+struct ReportFile {
+    speedup: Option<Spanned<PairFile>>,
+    #[serde(default)]
+    scaling: bool,
+    pareto: Option<ParetoSpec>,
+    equal_time: Option<Spanned<EqualTimeFile>>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PairFile {
+    baseline: String,
+    contender: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EqualTimeFile {
+    vpl: String,
+    path: String,
+}
+
+/// The analyses of the report (see `compare::report`).
+#[derive(Clone, Debug, Default)]
 pub struct ReportSpec {
     pub speedup: Option<SpeedupSpec>,
-    #[serde(default)]
     pub scaling: bool,
     pub pareto: Option<ParetoSpec>,
     pub equal_time: Option<EqualTimeSpec>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug)]
 pub struct SpeedupSpec {
     pub baseline: String,
     pub contender: String,
@@ -186,8 +221,7 @@ pub struct ParetoSpec {
     pub targets: Vec<f64>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug)]
 pub struct EqualTimeSpec {
     /// The VPL contender.
     pub vpl: String,
@@ -207,8 +241,8 @@ pub enum Images {
 #[derive(Clone, Debug)]
 pub struct Contender {
     pub name: String,
-    pub integrator: &'static crate::integrators::IntegratorInfo,
-    /// The contender's own `--set` strings (the suite's and the scene's come first).
+    pub integrator: &'static IntegratorInfo,
+    /// The contender's own `--set` strings (the suite's and the scene's that apply come first).
     pub set: Vec<String>,
     pub spp: Option<Vec<u32>>,
     pub match_time: Option<String>,
@@ -227,8 +261,17 @@ pub struct Scene {
     pub repetitions: u32,
     pub errorpoints: usize,
     pub seed: u64,
+    /// The suite's then the scene's `--set` strings; each goes to the contenders whose
+    /// integrator has the parameter ([`applies`]).
     pub set: Vec<String>,
     pub crop: Option<[f32; 4]>,
+}
+
+impl Scene {
+    /// This scene's shared parameters that `info` takes, then `own`.
+    pub fn parameters(&self, info: &IntegratorInfo, own: &[String]) -> Vec<String> {
+        self.set.iter().filter(|s| applies(info, s)).chain(own).cloned().collect()
+    }
 }
 
 /// A suite, resolved and checked.
@@ -248,15 +291,13 @@ pub struct Suite {
     pub report: ReportSpec,
 }
 
-/// Merges `over` into `base`: tables key by key (recursively), anything else replaced.
-pub fn merge(base: &mut toml::Table, over: &toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            _ => {
-                base.insert(k.clone(), v.clone());
-            }
-        }
+/// Whether the `--set` string `set` names a parameter of `info` (a suite's or a scene's
+/// parameters go only to the integrators that have them: `nvpls` is not the path tracer's).
+pub fn applies(info: &IntegratorInfo, set: &str) -> bool {
+    let lhs = set.split_once('=').map_or(set, |p| p.0);
+    match lhs.split_whitespace().last() {
+        Some(name) => info.params().any(|p| p.name == name),
+        None => false,
     }
 }
 
@@ -272,20 +313,20 @@ fn find_shared(suite_dir: &Path, what: &str) -> PathBuf {
 }
 
 /// Expands `${VAR}` in `s` (see the module documentation).
-pub fn expand(s: &str, suite_dir: &Path) -> Result<String> {
+pub fn expand(s: &str, suite_dir: &Path) -> std::result::Result<String, String> {
     let mut out = String::new();
     let mut rest = s;
     while let Some(i) = rest.find("${") {
         out += &rest[..i];
         let after = &rest[i + 2..];
-        let j = after.find('}').ok_or_else(|| Error::new(format!("\"{}\": unclosed ${{", s)))?;
+        let j = after.find('}').ok_or_else(|| format!("\"{}\": unclosed ${{", s))?;
         let var = &after[..j];
         let value = match std::env::var(var) {
             Ok(v) if !v.is_empty() => v,
             _ => match var {
                 "BICLUSTER_SCENES" => find_shared(suite_dir, "scenes").display().to_string(),
                 "BICLUSTER_REFERENCES" => find_shared(suite_dir, "references").display().to_string(),
-                _ => return Err(Error::new(format!("\"{}\": environment variable {} is not set", s, var))),
+                _ => return Err(format!("\"{}\": environment variable {} is not set", s, var)),
             },
         };
         out += &value;
@@ -295,13 +336,8 @@ pub fn expand(s: &str, suite_dir: &Path) -> Result<String> {
     Ok(out)
 }
 
-fn resolve_path(s: &str, suite_dir: &Path) -> Result<PathBuf> {
-    let p = PathBuf::from(expand(s, suite_dir)?);
-    Ok(if p.is_absolute() { p } else { suite_dir.join(p) })
-}
-
-pub fn parse_resolution(s: &str) -> Result<(u32, u32)> {
-    let bad = || Error::new(format!("resolution \"{}\": expected WxH, e.g. 256x256", s));
+pub fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("resolution \"{}\": expected WxH, e.g. 256x256", s);
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: u32 = w.trim().parse().map_err(|_| bad())?;
     let h: u32 = h.trim().parse().map_err(|_| bad())?;
@@ -318,6 +354,45 @@ fn value_string(v: &toml::Value) -> String {
     }
 }
 
+/// The suite's text, for locating its spans.
+struct Src<'a> {
+    file: Arc<str>,
+    text: &'a str,
+    dir: PathBuf,
+}
+
+impl Src<'_> {
+    fn loc(&self, span: Range<usize>) -> FileLoc {
+        let at = span.start.min(self.text.len());
+        let before = &self.text[..at];
+        let line = before.matches('\n').count() as u32 + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) as u32 + 1;
+        FileLoc::new(self.file.clone(), line, col)
+    }
+    fn err<T>(&self, span: Range<usize>, msg: impl Into<String>) -> Result<T> {
+        Err(Error::at(&self.loc(span), msg))
+    }
+    /// An error without a span of its own: at the file's start.
+    fn whole<T>(&self, msg: impl Into<String>) -> Result<T> {
+        self.err(0..0, msg)
+    }
+    fn path(&self, s: &Spanned<String>) -> Result<PathBuf> {
+        let p = PathBuf::from(expand(s.get_ref(), &self.dir).or_else(|m| self.err(s.span(), m))?);
+        Ok(if p.is_absolute() { p } else { self.dir.join(p) })
+    }
+    fn integrator(&self, s: &Spanned<String>) -> Result<&'static IntegratorInfo> {
+        crate::integrators::lookup(s.get_ref()).or_else(|e| self.err(s.span(), e.message))
+    }
+}
+
+fn spp_list(src: &Src, v: &Spanned<OneOrMany<u32>>) -> Result<Vec<u32>> {
+    let l = v.get_ref().to_vec();
+    if l.is_empty() || l.contains(&0) {
+        return src.err(v.span(), "spp must be at least 1");
+    }
+    Ok(l)
+}
+
 impl Suite {
     /// Reads and checks the suite at `path`; `quick` merges its `[quick]` table first.
     pub fn load(path: &Path, quick: bool) -> Result<Suite> {
@@ -326,152 +401,252 @@ impl Suite {
     }
 
     pub fn from_str(text: &str, path: &Path, quick: bool) -> Result<Suite> {
-        let at = |e: String| Error::new(format!("{}: {}", path.display(), e));
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| at(e.to_string()))?;
-        if quick {
-            match table.get("quick").cloned() {
-                Some(toml::Value::Table(q)) => merge(&mut table, &q),
-                Some(_) => return Err(at("[quick] must be a table".into())),
-                None => {}
-            }
-        }
-        let file: SuiteFile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| at(e.to_string()))?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let dir = if dir.as_os_str().is_empty() { PathBuf::from(".") } else { dir };
-        let name = file
-            .name
-            .clone()
-            .unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "suite".into()));
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-            return Err(at(format!("name \"{}\": use letters, digits, '-' and '_'", name)));
-        }
-        let s = &file.settings;
-        let resolutions = |r: &Option<OneOrMany<String>>| -> Result<Vec<(u32, u32)>> {
-            r.as_ref().map_or(Ok(vec![(256, 256)]), |r| r.to_vec().iter().map(|s| parse_resolution(s)).collect())
+        let src = Src { file: Arc::from(path.display().to_string()), text, dir };
+        let mut file: SuiteFile = match toml::from_str(text) {
+            Ok(f) => f,
+            Err(e) => return src.err(e.span().unwrap_or(0..0), e.message().trim().to_string()),
         };
-        let images = match s.images.as_deref().unwrap_or("all") {
-            "all" => Images::All,
-            "none" => Images::None,
-            r => {
-                let (w, h) = parse_resolution(r).map_err(|e| at(format!("settings.images: {}", e.message)))?;
-                Images::Resolution(w, h)
+        if let Some(q) = file.quick.take() {
+            let q = q.into_inner();
+            if q.quick.is_some() {
+                return src.err(q.quick.as_ref().map_or(0..0, |x| x.span()), "[quick] inside [quick]");
             }
-        };
-        if file.scenes.is_empty() {
-            return Err(at("no [[scene]]".into()));
-        }
-        let mut scenes = Vec::new();
-        for sc in &file.scenes {
-            let f = resolve_path(&sc.file, &dir)?;
-            let name = sc.name.clone().unwrap_or_else(|| f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
-            let o = sc;
-            let spp = o.spp.as_ref().or(s.spp.as_ref()).map_or(vec![1], |v| v.to_vec());
-            if spp.is_empty() || spp.contains(&0) {
-                return Err(at(format!("scene \"{}\": spp must be at least 1", name)));
-            }
-            let res = resolutions(if o.resolution.is_some() { &o.resolution } else { &s.resolution }).map_err(|e| at(e.message))?;
-            if res.is_empty() {
-                return Err(at(format!("scene \"{}\": no resolution", name)));
-            }
-            let crop = o.crop.or(s.crop);
-            if let Some(c) = crop {
-                if !(c.iter().all(|x| (0.0..=1.0).contains(x)) && c[0] < c[1] && c[2] < c[3]) {
-                    return Err(at(format!("scene \"{}\": crop {:?}: need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1", name, c)));
+            if quick {
+                let q = *q;
+                if let Some(s) = &q.settings {
+                    file.settings.get_or_insert_with(Settings::default).merge(s);
                 }
+                macro_rules! replace {
+                    ($($f:ident),*) => {$(if q.$f.is_some() { file.$f = q.$f; })*};
+                }
+                replace!(name, title, description, scenes, contenders, sweeps, reference, report);
             }
+        }
+        let name = match &file.name {
+            Some(n) => {
+                let v = n.get_ref();
+                if v.is_empty() || !v.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                    return src.err(n.span(), format!("name \"{}\": use letters, digits, '-' and '_'", v));
+                }
+                v.clone()
+            }
+            None => path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "suite".into()),
+        };
+        let s = file.settings.clone().unwrap_or_default();
+        let resolutions = |r: &Spanned<OneOrMany<String>>| -> Result<Vec<(u32, u32)>> {
+            let l: Vec<(u32, u32)> = r.get_ref().to_vec().iter().map(|x| parse_resolution(x)).collect::<std::result::Result<_, _>>().or_else(|m| src.err(r.span(), m))?;
+            if l.is_empty() {
+                return src.err(r.span(), "no resolution");
+            }
+            Ok(l)
+        };
+        let images = match &s.images {
+            None => Images::All,
+            Some(i) => match i.get_ref().as_str() {
+                "all" => Images::All,
+                "none" => Images::None,
+                r => {
+                    let (w, h) = parse_resolution(r).or_else(|m| src.err(i.span(), format!("images: \"all\", \"none\" or WxH: {}", m)))?;
+                    Images::Resolution(w, h)
+                }
+            },
+        };
+        let crop_ok = |c: &Spanned<[f32; 4]>| -> Result<[f32; 4]> {
+            let v = *c.get_ref();
+            if !(v.iter().all(|x| (0.0..=1.0).contains(x)) && v[0] < v[1] && v[2] < v[3]) {
+                return src.err(c.span(), format!("crop {:?}: need 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1", v));
+            }
+            Ok(v)
+        };
+        let scene_specs = match &file.scenes {
+            Some(v) if !v.is_empty() => v.clone(),
+            _ => return src.whole("no [[scene]]"),
+        };
+        let mut scenes = Vec::new();
+        let mut all_sets: Vec<&Spanned<String>> = s.set.iter().flatten().collect();
+        for sc in &scene_specs {
+            let f = src.path(&sc.file)?;
+            if !f.is_file() {
+                return src.err(sc.file.span(), format!("scene file {} not found", f.display()));
+            }
+            let name = match &sc.name {
+                Some(n) => n.get_ref().clone(),
+                None => f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            };
+            if scenes.iter().any(|x: &Scene| x.name == name) {
+                let span = sc.name.as_ref().map_or(sc.file.span(), |n| n.span());
+                return src.err(span, format!("a second scene named \"{}\" (give it a name = ...)", name));
+            }
+            let spp = match sc.spp.as_ref().or(s.spp.as_ref()) {
+                Some(v) => spp_list(&src, v)?,
+                None => vec![1],
+            };
+            let res = match sc.resolution.as_ref().or(s.resolution.as_ref()) {
+                Some(r) => resolutions(r)?,
+                None => vec![(256, 256)],
+            };
+            let crop = sc.crop.as_ref().or(s.crop.as_ref()).map(crop_ok).transpose()?;
+            let reference = match &sc.reference {
+                Some(r) => {
+                    let p = src.path(r)?;
+                    if !p.is_file() {
+                        return src.err(r.span(), format!("reference image {} not found", p.display()));
+                    }
+                    Some(p)
+                }
+                None => None,
+            };
+            let repetitions = match sc.repetitions.as_ref().or(s.repetitions.as_ref()) {
+                Some(r) if *r.get_ref() == 0 => return src.err(r.span(), "repetitions must be at least 1"),
+                Some(r) => *r.get_ref(),
+                None => 1,
+            };
+            all_sets.extend(sc.set.iter().flatten());
             scenes.push(Scene {
                 name,
                 file: f,
-                reference: sc.reference.as_ref().map(|r| resolve_path(r, &dir)).transpose()?,
+                reference,
                 resolutions: res,
                 spp,
-                repetitions: o.repetitions.or(s.repetitions).unwrap_or(1).max(1),
-                errorpoints: o.errorpoints.or(s.errorpoints).unwrap_or(4096),
-                seed: o.seed.or(s.seed).unwrap_or(0),
-                set: s.set.iter().chain(&o.set).cloned().collect(),
+                repetitions,
+                errorpoints: sc.errorpoints.or(s.errorpoints).unwrap_or(4096),
+                seed: sc.seed.or(s.seed).unwrap_or(0),
+                set: s.set.iter().flatten().chain(sc.set.iter().flatten()).map(|x| x.get_ref().clone()).collect(),
                 crop,
             });
         }
-        let mut names: Vec<&str> = scenes.iter().map(|s| s.name.as_str()).collect();
-        names.sort();
-        if names.windows(2).any(|w| w[0] == w[1]) {
-            return Err(at("two scenes have the same name (give them a name = ...)".into()));
-        }
 
-        let mut contenders = Vec::new();
-        for c in &file.contenders {
-            let info = crate::integrators::lookup(&c.integrator).map_err(|e| at(e.message))?;
-            contenders.push(Contender {
-                name: c.name.clone().unwrap_or_else(|| info.name.to_string()),
-                integrator: info,
-                set: c.set.clone(),
-                spp: c.spp.as_ref().map(|v| v.to_vec()),
-                match_time: c.match_time.clone(),
-                swept: None,
-            });
-        }
-        for sw in &file.sweeps {
-            let info = crate::integrators::lookup(&sw.integrator).map_err(|e| at(e.message))?;
-            let base = sw.name.clone().unwrap_or_else(|| info.name.to_string());
-            for v in &sw.values {
-                let v = value_string(v);
-                let mut set = sw.set.clone();
-                set.push(format!("{}={}", sw.param, v));
-                contenders.push(Contender {
-                    name: format!("{} {}={}", base, sw.param, v),
+        // Each `--set` string is checked against its integrator now, not an hour into the run.
+        let check_set = |info: &'static IntegratorInfo, st: &Spanned<String>| -> Result<()> {
+            let mut ps = crate::scene::ParamSet::default();
+            crate::integrators::apply_set(info, &mut ps, st.get_ref()).or_else(|e| src.err(st.span(), e.message))
+        };
+        let mut contenders: Vec<(Contender, Range<usize>)> = Vec::new();
+        for c in file.contenders.iter().flatten() {
+            let info = src.integrator(&c.integrator)?;
+            for st in &c.set {
+                check_set(info, st)?;
+            }
+            let span = c.name.as_ref().map_or(c.integrator.span(), |n| n.span());
+            contenders.push((
+                Contender {
+                    name: c.name.as_ref().map_or_else(|| info.name.to_string(), |n| n.get_ref().clone()),
                     integrator: info,
-                    set,
-                    spp: None,
-                    match_time: None,
-                    swept: Some((sw.param.clone(), v)),
-                });
+                    set: c.set.iter().map(|x| x.get_ref().clone()).collect(),
+                    spp: c.spp.as_ref().map(|v| spp_list(&src, v)).transpose()?,
+                    match_time: c.match_time.as_ref().map(|m| m.get_ref().clone()),
+                    swept: None,
+                },
+                span,
+            ));
+        }
+        for sw in file.sweeps.iter().flatten() {
+            let info = src.integrator(&sw.integrator)?;
+            for st in &sw.set {
+                check_set(info, st)?;
+            }
+            if sw.values.get_ref().is_empty() {
+                return src.err(sw.values.span(), "no values to sweep");
+            }
+            let base = sw.name.as_ref().map_or_else(|| info.name.to_string(), |n| n.get_ref().clone());
+            for v in sw.values.get_ref() {
+                let v = value_string(v);
+                let one = format!("{}={}", sw.param.get_ref(), v);
+                check_set(info, &Spanned::new(sw.values.span(), one.clone())).or_else(|e| src.err(sw.param.span(), e.message))?;
+                let mut set: Vec<String> = sw.set.iter().map(|x| x.get_ref().clone()).collect();
+                set.push(one);
+                contenders.push((
+                    Contender {
+                        name: format!("{} {}={}", base, sw.param.get_ref(), v),
+                        integrator: info,
+                        set,
+                        spp: None,
+                        match_time: None,
+                        swept: Some((sw.param.get_ref().clone(), v)),
+                    },
+                    sw.values.span(),
+                ));
             }
         }
         if contenders.is_empty() {
-            return Err(at("no [[contender]] or [[sweep]]".into()));
+            return src.whole("no [[contender]] or [[sweep]]");
         }
-        // The same contender twice (a sweep value equal to a plain contender) is run once.
+        // A sweep value equal to a plain contender's name is the same contender: run once.
         let mut seen = std::collections::HashSet::new();
-        contenders.retain(|c| seen.insert(c.name.clone()));
-        for c in &contenders {
+        contenders.retain(|c| seen.insert(c.0.name.clone()));
+        for (c, span) in &contenders {
             if let Some(m) = &c.match_time {
-                if !contenders.iter().any(|o| &o.name == m && o.match_time.is_none()) {
-                    return Err(at(format!("contender \"{}\": match_time \"{}\" names no contender without match_time", c.name, m)));
+                if c.integrator.vpl_gather.is_some() {
+                    return src.err(span.clone(), format!("contender \"{}\": match_time is for per-sample integrators (path, direct), whose spp sets their time", c.name));
                 }
-            }
-            // Check every parameter string now, not an hour into the run.
-            let mut ps = crate::scene::ParamSet::default();
-            for sc in &scenes {
-                for st in sc.set.iter().chain(&c.set) {
-                    crate::integrators::apply_set(c.integrator, &mut ps, st).map_err(|e| at(format!("contender \"{}\": {}", c.name, e.message)))?;
+                if !contenders.iter().any(|o| &o.0.name == m && o.0.match_time.is_none()) {
+                    return src.err(span.clone(), format!("contender \"{}\": match_time \"{}\" names no contender without match_time", c.name, m));
                 }
             }
         }
         let reference = match &file.reference {
             Some(r) => {
-                let info = crate::integrators::lookup(&r.integrator).map_err(|e| at(e.message))?;
+                let info = src.integrator(&r.integrator)?;
                 if info.vpl_gather.is_none() {
-                    return Err(at(format!("[reference] integrator \"{}\" is not a VPL integrator (use a scene's reference image instead)", r.integrator)));
+                    return src.err(r.integrator.span(), format!("integrator \"{}\" is not a VPL integrator (for an image, give a scene's reference = \"file\")", info.name));
                 }
-                Some((info.name.to_string(), r.set.clone()))
+                for st in &r.set {
+                    check_set(info, st)?;
+                }
+                Some((info.name.to_string(), r.set.iter().map(|x| x.get_ref().clone()).collect()))
             }
             None => None,
         };
-        let check = |n: &str, what: &str| -> Result<()> {
-            if contenders.iter().any(|c| c.name == n) {
-                Ok(())
-            } else {
-                Err(at(format!("[report] {}: no contender named \"{}\"", what, n)))
+        // The suite's and scenes' parameters must each reach some contender.
+        for st in all_sets {
+            let takers: Vec<&'static IntegratorInfo> = contenders.iter().map(|c| c.0.integrator).filter(|i| applies(i, st.get_ref())).collect();
+            match takers.first() {
+                Some(info) => check_set(info, st)?,
+                None => {
+                    check_set(contenders[0].0.integrator, st)?;
+                    return src.err(st.span(), format!("\"{}\": no contender's integrator has this parameter", st.get_ref()));
+                }
             }
+        }
+        // Values out of range are the integrators' to find: create each contender once per
+        // scene with everything it will be given.
+        for (c, span) in &contenders {
+            for sc in &scenes {
+                let mut ps = crate::scene::ParamSet::default();
+                for st in sc.parameters(c.integrator, &c.set) {
+                    crate::integrators::apply_set(c.integrator, &mut ps, &st).or_else(|e| src.err(span.clone(), e.message))?;
+                }
+                (c.integrator.create)(&ps, &mut crate::diag::Diagnostics::new(false))
+                    .or_else(|e| src.err(span.clone(), format!("contender \"{}\" on scene \"{}\": {}", c.name, sc.name, e.message)))?;
+            }
+        }
+        let contenders: Vec<Contender> = contenders.into_iter().map(|c| c.0).collect();
+        let rf = file.report.clone().unwrap_or_default();
+        let named = |n: &str| contenders.iter().any(|c| c.name == n);
+        let speedup = match &rf.speedup {
+            Some(p) => {
+                for n in [&p.get_ref().baseline, &p.get_ref().contender] {
+                    if !named(n) {
+                        return src.err(p.span(), format!("speedup: no contender named \"{}\"", n));
+                    }
+                }
+                Some(SpeedupSpec { baseline: p.get_ref().baseline.clone(), contender: p.get_ref().contender.clone() })
+            }
+            None => None,
         };
-        if let Some(sp) = &file.report.speedup {
-            check(&sp.baseline, "speedup.baseline")?;
-            check(&sp.contender, "speedup.contender")?;
-        }
-        if let Some(et) = &file.report.equal_time {
-            check(&et.vpl, "equal_time.vpl")?;
-            check(&et.path, "equal_time.path")?;
-        }
+        let equal_time = match &rf.equal_time {
+            Some(p) => {
+                for n in [&p.get_ref().vpl, &p.get_ref().path] {
+                    if !named(n) {
+                        return src.err(p.span(), format!("equal_time: no contender named \"{}\"", n));
+                    }
+                }
+                Some(EqualTimeSpec { vpl: p.get_ref().vpl.clone(), path: p.get_ref().path.clone() })
+            }
+            None => None,
+        };
         Ok(Suite {
             title: file.title.clone().unwrap_or_else(|| name.clone()),
             description: file.description.clone().unwrap_or_default(),
@@ -484,7 +659,7 @@ impl Suite {
             scenes,
             contenders,
             reference,
-            report: file.report,
+            report: ReportSpec { speedup, scaling: rf.scaling, pareto: rf.pareto.clone(), equal_time },
         })
     }
 }
@@ -502,11 +677,14 @@ mod tests {
         [[scene]]
         file = "a/b.pbrt"
         [[scene]]
-        file = "/abs/c.pbrt"
+        file = "c.pbrt"
         name = "c"
         resolution = ["8x8", "16x16"]
         [[contender]]
         integrator = "pbgi"
+        [[contender]]
+        integrator = "path"
+        set = ["maxdepth=2"]
         [[sweep]]
         integrator = "bidir"
         param = "epsl"
@@ -514,36 +692,79 @@ mod tests {
         [quick.settings]
         spp = 1
         [[quick.scene]]
-        file = "q.pbrt"
+        file = "c.pbrt"
     "#;
+
+    fn dir() -> tempfile::TempDir {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::create_dir(d.path().join("a")).unwrap();
+        for f in ["a/b.pbrt", "c.pbrt"] {
+            std::fs::write(d.path().join(f), "").unwrap();
+        }
+        d
+    }
 
     #[test]
     fn parses_expands_and_merges_quick() {
-        let s = Suite::from_str(SUITE, Path::new("/x/suite.toml"), false).unwrap();
+        let d = dir();
+        let path = d.path().join("suite.toml");
+        let s = Suite::from_str(SUITE, &path, false).unwrap();
         assert_eq!(s.scenes.len(), 2);
-        assert_eq!(s.scenes[0].file, PathBuf::from("/x/a/b.pbrt"));
+        assert_eq!(s.scenes[0].file, d.path().join("a/b.pbrt"));
         assert_eq!(s.scenes[0].name, "b");
         assert_eq!(s.scenes[0].resolutions, vec![(32, 16)]);
         assert_eq!(s.scenes[1].resolutions, vec![(8, 8), (16, 16)]);
         assert_eq!(s.scenes[0].spp, vec![1, 2]);
         let names: Vec<&str> = s.contenders.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, ["pbgi", "bidir epsl=0.01", "bidir epsl=0.02"]);
-        assert_eq!(s.contenders[2].set, vec!["epsl=0.02".to_string()]);
-        let q = Suite::from_str(SUITE, Path::new("/x/suite.toml"), true).unwrap();
+        assert_eq!(names, ["pbgi", "path", "bidir epsl=0.01", "bidir epsl=0.02"]);
+        assert_eq!(s.contenders[3].set, vec!["epsl=0.02".to_string()]);
+        // The suite's nvpls goes to the VPL integrators only.
+        assert_eq!(s.scenes[0].parameters(s.contenders[0].integrator, &s.contenders[0].set), vec!["nvpls=100".to_string()]);
+        assert_eq!(s.scenes[0].parameters(s.contenders[1].integrator, &s.contenders[1].set), vec!["maxdepth=2".to_string()]);
+        let q = Suite::from_str(SUITE, &path, true).unwrap();
         assert_eq!(q.scenes.len(), 1);
         assert_eq!(q.scenes[0].spp, vec![1]);
         assert_eq!(q.scenes[0].resolutions, vec![(32, 16)]);
     }
 
+    /// Every error names the file, line and column of what is wrong.
     #[test]
-    fn errors_name_the_problem() {
-        let bad = SUITE.replace("integrator = \"pbgi\"", "integrator = \"pbgi\"\nset = [\"bogus=1\"]");
-        let e = Suite::from_str(&bad, Path::new("s.toml"), false).unwrap_err();
-        assert!(e.message.contains("bogus"), "{}", e.message);
-        let e = Suite::from_str("[[scene]]\nfile='a'\n", Path::new("s.toml"), false).unwrap_err();
-        assert!(e.message.contains("no [[contender]]"), "{}", e.message);
-        let e = Suite::from_str("colour = 1", Path::new("s.toml"), false).unwrap_err();
-        assert!(e.message.contains("colour"), "{}", e.message);
+    fn errors_are_located() {
+        let d = dir();
+        let path = d.path().join("s.toml");
+        let at = |text: &str| {
+            let e = Suite::from_str(text, &path, false).unwrap_err();
+            let loc = e.loc.clone().expect("located");
+            assert_eq!(&*loc.file, path.display().to_string());
+            (loc.line, loc.col, e.message)
+        };
+        let bad = SUITE.replace("integrator = \"pbgi\"", "integrator = \"pbgi\"\n        set = [\"bogus=1\"]");
+        let (l, c, m) = at(&bad);
+        assert!(m.contains("bogus"), "{}", m);
+        assert_eq!((l, c), (15, 16));
+        let (l, _, m) = at(&SUITE.replace("\"pbgi\"", "\"pbgj\""));
+        assert!(m.contains("pbgj"), "{}", m);
+        assert_eq!(l, 14);
+        let (l, c, m) = at("colour = 1\n");
+        assert!(m.contains("colour"), "{}", m);
+        assert_eq!((l, c), (1, 1));
+        let (l, _, m) = at(&SUITE.replace("\"32x16\"", "\"32by16\""));
+        assert!(m.contains("32by16"), "{}", m);
+        assert_eq!(l, 4);
+        let (l, _, m) = at(&SUITE.replace("\"a/b.pbrt\"", "\"a/missing.pbrt\""));
+        assert!(m.contains("not found"), "{}", m);
+        assert_eq!(l, 8);
+        let (l, _, m) = at(&SUITE.replace("spp = [1, 2]", "spp = [1, 0]"));
+        assert!(m.contains("at least 1"), "{}", m);
+        assert_eq!(l, 5);
+        let (l, _, m) = at(&SUITE.replace("nvpls=100", "nopes=100"));
+        assert!(m.contains("nopes"), "{}", m);
+        assert_eq!(l, 6);
+        let (_, _, m) = at("[[scene]]\nfile='c.pbrt'\n");
+        assert!(m.contains("no [[contender]]"), "{}", m);
+        let (l, _, m) = at(&SUITE.replace("values = [0.01, 0.02]", "values = [0.01, -2.0]"));
+        assert!(m.contains("epsl"), "{}", m);
+        assert_eq!(l, 21);
         std::env::set_var("BICLUSTER_TEST_EXPAND", "/e");
         assert_eq!(expand("${BICLUSTER_TEST_EXPAND}/x", Path::new(".")).unwrap(), "/e/x");
         assert!(expand("${BICLUSTER_NOT_SET_ANYWHERE}", Path::new(".")).is_err());

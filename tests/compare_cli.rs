@@ -1,0 +1,217 @@
+//! `bicluster compare` end to end on the bundled `pbrt-scenes/cornell-sphere.pbrt` (no data
+//! pack needed): a tiny suite into a temporary folder; every output exists and parses; the
+//! contenders share their VPLs and shading points; `vpl` measured against its own exact sum
+//! and against a `bicluster render` of the same settings has error 0; resume keeps finished
+//! records and redoes a removed one; a bad suite fails with its `file:line:col`.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scene() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes/cornell-sphere.pbrt")
+}
+
+struct Out {
+    code: i32,
+    stderr: String,
+}
+
+fn bicluster(args: &[&str], dir: &Path) -> Out {
+    let o = Command::new(env!("CARGO_BIN_EXE_bicluster")).args(args).current_dir(dir).output().unwrap();
+    Out { code: o.status.code().unwrap_or(-1), stderr: String::from_utf8_lossy(&o.stderr).into() }
+}
+
+const RES: &str = "24x24";
+
+fn suite_text(reference: &Path) -> String {
+    format!(
+        r#"
+name = "tiny"
+[settings]
+resolution = "{RES}"
+spp = 1
+repetitions = 2
+errorpoints = 64
+set = ["nvpls=300"]
+[[scene]]
+file = "{scene}"
+name = "with-image"
+reference = "{reference}"
+[[scene]]
+file = "{scene}"
+name = "with-vpl"
+[[contender]]
+integrator = "vpl"
+[[contender]]
+integrator = "pbgi"
+[[contender]]
+integrator = "bidir"
+set = ["epsetilde=0.001"]
+[[contender]]
+integrator = "path"
+set = ["maxdepth=2"]
+spp = [1, 2]
+[[contender]]
+name = "path-eq"
+integrator = "path"
+set = ["maxdepth=2"]
+match_time = "bidir"
+[reference]
+integrator = "vpl"
+[report]
+speedup = {{ baseline = "pbgi", contender = "bidir" }}
+scaling = true
+pareto = {{ targets = [0.05] }}
+equal_time = {{ vpl = "bidir", path = "path" }}
+"#,
+        scene = scene().display(),
+        reference = reference.display()
+    )
+}
+
+fn results(out: &Path) -> Value {
+    let text = std::fs::read_to_string(out.join("results.json")).expect("results.json");
+    serde_json::from_str(&text).expect("results.json parses")
+}
+
+fn record<'a>(r: &'a Value, scene: &str, contender: &str, spp: u64) -> &'a Value {
+    r["records"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["scene"] == scene && x["contender"] == contender && x["spp"] == spp)
+        .unwrap_or_else(|| panic!("no record {} {} {} spp", scene, contender, spp))
+}
+
+fn timings(r: &Value) -> Vec<(String, Value)> {
+    r["records"].as_array().unwrap().iter().map(|x| (x["key"].as_str().unwrap().to_string(), x["gather_seconds"].clone())).collect()
+}
+
+#[test]
+fn compare_runs_reports_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // The reference image: the same vpl render through `render`.
+    let reference = dir.join("vpl.pfm");
+    let o = bicluster(
+        &["render", scene().to_str().unwrap(), "--integrator", "vpl", "--set", "nvpls=300", "--spp", "1", "--resolution", RES, "--quiet", "--outfile", reference.to_str().unwrap()],
+        dir,
+    );
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let suite = dir.join("tiny.toml");
+    std::fs::write(&suite, suite_text(&reference)).unwrap();
+    let out = dir.join("out");
+    let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+
+    let r = results(&out);
+    // 2 scenes x (vpl, pbgi, bidir, path 1 spp, path 2 spp, path-eq).
+    assert_eq!(r["records"].as_array().unwrap().len(), 12, "{}", o.stderr);
+    for scene in ["with-image", "with-vpl"] {
+        let v = record(&r, scene, "vpl", 1);
+        assert_eq!(v["error_vs_exact"]["rel_rmse"].as_f64(), Some(0.0), "vpl against its own exact sum");
+        assert_eq!(v["error_vs_exact"]["max_rel"].as_f64(), Some(0.0));
+        assert_eq!(v["image_error"]["relmse"].as_f64(), Some(0.0), "{}: vpl against its reference", scene);
+        assert_eq!(v["image_error"]["flip"].as_f64(), Some(0.0));
+        assert_eq!(v["gather_seconds"].as_array().unwrap().len(), 2);
+        let (lo, med, hi) = (v["gather_min"].as_f64().unwrap(), v["gather_median"].as_f64().unwrap(), v["gather_max"].as_f64().unwrap());
+        assert!(lo <= med && med <= hi);
+        for c in ["pbgi", "bidir"] {
+            let x = record(&r, scene, c, 1);
+            // One set of VPLs and shading points for every VPL contender.
+            assert_eq!(x["group"], v["group"]);
+            assert_eq!(x["vpls"], v["vpls"]);
+            assert_eq!(x["shading_points"], v["shading_points"]);
+            assert_eq!(x["setup_seconds"], v["setup_seconds"]);
+            let e = x["error_vs_exact"]["rel_rmse"].as_f64().unwrap();
+            assert!(e.is_finite() && e >= 0.0 && e < 0.5, "{} rel_rmse {}", c, e);
+            assert_eq!(x["error_vs_exact"]["points"].as_u64(), Some(64));
+        }
+        assert!(v["vpls"].as_u64().unwrap() > 100);
+        assert!(v["shading_points"].as_u64().unwrap() > 0);
+        let p = record(&r, scene, "path", 2);
+        assert!(p["error_vs_exact"].is_null());
+        if scene == "with-image" {
+            assert!(p["image_error"]["relmse"].as_f64().unwrap() > 0.0);
+        }
+        let m = r["records"].as_array().unwrap().iter().find(|x| x["scene"] == scene && x["contender"] == "path-eq").unwrap();
+        assert_eq!(m["matched"], "bidir 1 spp");
+        assert!(m["spp"].as_u64().unwrap() >= 1);
+    }
+    // The files every record names, the plots, the reports.
+    for x in r["records"].as_array().unwrap() {
+        // Renders always; a heatmap and the reference beside it where there is a reference
+        // (the path tracer on the scene without an image has none: `[reference]` is a VPL
+        // render on the VPL contenders' inputs).
+        let with_ref = !x["image_error"].is_null();
+        assert_eq!(with_ref, !(x["scene"] == "with-vpl" && x["integrator"] == "path"), "{}", x["key"]);
+        let files: &[&str] = if with_ref { &["render_png", "heatmap_png", "reference_png"] } else { &["render_png"] };
+        for &f in files {
+            let rel = x[f].as_str().unwrap_or_else(|| panic!("{} of {}", f, x["key"]));
+            let im = image::open(out.join(rel)).unwrap_or_else(|e| panic!("{}: {}", rel, e));
+            assert!(im.width() > 0);
+        }
+    }
+    for p in ["speedup", "scaling-with-image", "pareto-with-vpl", "equal-time-with-image-relmse"] {
+        let svg = std::fs::read_to_string(out.join(format!("plots/{}.svg", p))).unwrap();
+        assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"), "{}", p);
+        image::open(out.join(format!("plots/{}.png", p))).unwrap();
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 13);
+    let cols = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols), "{}", csv);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("<svg") && html.contains("data:image/png;base64,") && html.contains("class=\"viewer\""));
+    assert!(!html.contains("src=\"img/") && !html.contains("src=\"plots/"), "report.html must be self-contained");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for part in md.split("](").skip(1) {
+        let rel = &part[..part.find(')').unwrap()];
+        assert!(out.join(rel).is_file(), "report.md links a missing {}", rel);
+    }
+
+    // Resume: nothing is redone.
+    let before = timings(&r);
+    let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(o.stderr.contains("kept 12 finished records"), "{}", o.stderr);
+    assert_eq!(timings(&results(&out)), before);
+
+    // An interrupted run: one record missing is the only one redone.
+    let mut r2 = results(&out);
+    let gone = r2["records"].as_array_mut().unwrap().remove(2);
+    std::fs::write(out.join("results.json"), serde_json::to_string(&r2).unwrap()).unwrap();
+    let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(o.stderr.contains("kept 11 finished records"), "{}", o.stderr);
+    let after = timings(&results(&out));
+    assert_eq!(after.len(), 12);
+    for (k, t) in &after {
+        let old = before.iter().find(|b| &b.0 == k).unwrap();
+        if k == gone["key"].as_str().unwrap() {
+            assert_ne!(&old.1, t, "{} was redone", k);
+        } else {
+            assert_eq!(&old.1, t, "{} was kept", k);
+        }
+    }
+}
+
+#[test]
+fn bad_suites_fail_at_their_location() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let suite = dir.join("bad.toml");
+    let text = suite_text(&scene()).replace("reference = ", "#").replace("integrator = \"pbgi\"", "integrator = \"pbgi\"\nset = [\"epsl=-1\"]");
+    std::fs::write(&suite, &text).unwrap();
+    let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()], dir);
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    let line = text.lines().position(|l| l.contains("integrator = \"pbgi\"")).unwrap() + 1;
+    assert!(o.stderr.contains(&format!("bad.toml:{}:", line)) && o.stderr.contains("epsl"), "{}", o.stderr);
+    assert!(!dir.join("out/results.json").exists());
+    std::fs::write(&suite, "[settings]\nspp = \"two\"\n").unwrap();
+    let o = bicluster(&["compare", suite.to_str().unwrap()], dir);
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    assert!(o.stderr.contains("bad.toml:2:7"), "{}", o.stderr);
+}
