@@ -615,8 +615,9 @@ document.querySelectorAll('.viewer').forEach(function(v){
   var sa=v.querySelector('.sa'), sb=v.querySelector('.sb'), img=v.querySelector('.view'), z=v.querySelector('.zoom'), lab=v.querySelector('.which');
   names.forEach(function(n,i){sa.add(new Option(n,i)); sb.add(new Option(n,i));});
   sb.selectedIndex=Math.min(1,names.length-1);
-  var showB=false;
-  function size(){ if(img.naturalWidth) img.style.width=(img.naturalWidth*z.value)+'px'; }
+  var showB=false, fitted=false;
+  // The first image sets a zoom that shows it about 512 pixels wide (renders may be tiny).
+  function size(){ if(!img.naturalWidth) return; if(!fitted){ fitted=true; z.value=Math.max(1,Math.min(16,Math.round(512/img.naturalWidth))); lab.textContent=lab.textContent.replace(/zoom [0-9]+x/,'zoom '+z.value+'x'); } img.style.width=(img.naturalWidth*z.value)+'px'; }
   function upd(){ var i=showB?sb.value:sa.value; img.src=document.getElementById(ids[i]).src; lab.textContent=(showB?'B: ':'A: ')+names[i]+'  (zoom '+z.value+'x)'; size(); }
   img.onload=size;
   v.querySelector('.flip').onclick=function(){showB=!showB;upd();};
@@ -683,7 +684,7 @@ fn html(blocks: &[Block], out: &Path, svgs: &BTreeMap<String, String>) -> Result
                     let _ = writeln!(
                         s,
                         "<div class=\"viewer\" data-ids=\"{}\" data-names=\"{}\">A <select class=\"sa\"></select> B <select class=\"sb\"></select> \
-                         <button class=\"flip\">A/B</button> (or click the image) zoom <input class=\"zoom\" type=\"range\" min=\"1\" max=\"8\" value=\"2\">\
+                         <button class=\"flip\">A/B</button> (or click the image) zoom <input class=\"zoom\" type=\"range\" min=\"1\" max=\"16\" value=\"2\">\
                          <span class=\"which\"></span><div class=\"stage\"><img class=\"view\" alt=\"viewer\"></div></div>",
                         ids.join(","),
                         names.join("|")
