@@ -117,6 +117,9 @@ fn compare_runs_reports_and_resumes() {
         assert_eq!(v["gather_seconds"].as_array().unwrap().len(), 2);
         let (lo, med, hi) = (v["gather_min"].as_f64().unwrap(), v["gather_median"].as_f64().unwrap(), v["gather_max"].as_f64().unwrap());
         assert!(lo <= med && med <= hi);
+        let cpu = v["gather_cpu_seconds"].as_array().unwrap();
+        assert_eq!(cpu.len(), 2);
+        assert!(cpu.iter().all(|c| c.as_f64().is_some_and(|c| c.is_finite() && c >= 0.0)), "{:?}", cpu);
         for c in ["pbgi", "bidir"] {
             let x = record(&r, scene, c, 1);
             // One set of VPLs and shading points for every VPL contender.
@@ -210,6 +213,14 @@ fn bad_suites_fail_at_their_location() {
     let line = text.lines().position(|l| l.contains("integrator = \"pbgi\"")).unwrap() + 1;
     assert!(o.stderr.contains(&format!("bad.toml:{}:", line)) && o.stderr.contains("epsl"), "{}", o.stderr);
     assert!(!dir.join("out/results.json").exists());
+    // An unreadable results.json is neither overwritten nor taken as empty.
+    std::fs::write(&suite, suite_text(&scene()).replace("reference = ", "#")).unwrap();
+    std::fs::create_dir_all(dir.join("out")).unwrap();
+    std::fs::write(dir.join("out/results.json"), "{ not json").unwrap();
+    let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()], dir);
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    assert!(o.stderr.contains("results.json") && o.stderr.contains("--fresh"), "{}", o.stderr);
+    assert_eq!(std::fs::read_to_string(dir.join("out/results.json")).unwrap(), "{ not json");
     std::fs::write(&suite, "[settings]\nspp = \"two\"\n").unwrap();
     let o = bicluster(&["compare", suite.to_str().unwrap()], dir);
     assert_eq!(o.code, 1, "{}", o.stderr);

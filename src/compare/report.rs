@@ -93,6 +93,15 @@ fn time_range(r: &Record) -> String {
     }
 }
 
+/// The median CPU time of the gathers ("–" for results from before it was measured).
+fn cpu(r: &Record) -> String {
+    if r.gather_cpu_median > 0.0 {
+        secs(r.gather_cpu_median)
+    } else {
+        "–".into()
+    }
+}
+
 fn rel_rmse(r: &Record) -> Option<f64> {
     r.error_vs_exact.as_ref().map(|e| e.rel_rmse)
 }
@@ -135,7 +144,8 @@ pub fn blocks(suite: &Suite, res: &Results) -> Vec<Block> {
     b.push(Block::Para(
         "Times: *setup* is `prepare` (VPLs and shading points), made once per group and shared by its contenders; *gather* is the \
          integrator's own step (for path/direct: the whole render), the median of the repetitions, run interleaved, with [min–max]; \
-         *total* = setup + gather + finish (direct light, splat). *rel_rmse* is against the exact VPL sum on the same VPLs and points \
+         *total* = setup + gather + finish (direct light, splat); *gather CPU* is the process's CPU time (all threads) over the gather, \
+         steadier than wall time when other work shares the machine. *rel_rmse* is against the exact VPL sum on the same VPLs and points \
          (`errorpoints`, per-point relative error of the luminance of the gathered term); relMSE and FLIP are of the whole image \
          against the reference image."
             .into(),
@@ -169,6 +179,9 @@ fn speedup(b: &mut Vec<Block>, res: &Results, base: &str, cont: &str) {
         &format!("{} gather s", cont),
         "speed-up (gather)",
         "speed-up (total)",
+        &format!("{} gather CPU s", base),
+        &format!("{} gather CPU s", cont),
+        "speed-up (gather CPU)",
         &format!("{} rel_rmse", base),
         &format!("{} rel_rmse", cont),
     ]);
@@ -187,6 +200,9 @@ fn speedup(b: &mut Vec<Block>, res: &Results, base: &str, cont: &str) {
             time_range(c),
             format!("{:.2}", r.gather_median / c.gather_median),
             format!("{:.2}", r.total_seconds / c.total_seconds),
+            cpu(r),
+            cpu(c),
+            if r.gather_cpu_median > 0.0 && c.gather_cpu_median > 0.0 { format!("{:.2}", r.gather_cpu_median / c.gather_cpu_median) } else { "–".into() },
             opt(rel_rmse(r), err),
             opt(rel_rmse(c), err),
         ]);
@@ -214,7 +230,15 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
          1 is linear in the number of points, below 1 sub-linear."
             .into(),
     ));
-    let mut t = Table::new(&["scene", "contender", "fitted slope", "shading points", "gather s (smallest – largest)", "rel_rmse (smallest – largest)"]);
+    let mut t = Table::new(&[
+        "scene",
+        "contender",
+        "fitted slope",
+        "fitted slope (CPU)",
+        "shading points",
+        "gather s (smallest – largest)",
+        "rel_rmse (smallest – largest)",
+    ]);
     for sc in &suite.scenes {
         let mut p = Plot::new(format!("{}: gather time against shading points", sc.name), "shading points", "gather seconds (median)");
         p.x_log = true;
@@ -229,11 +253,15 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
             rs.sort_by_key(|r| r.shading_points);
             let pts: Vec<(f64, f64)> = rs.iter().map(|r| ((r.shading_points.max(1) as f64).ln(), r.gather_median.max(1e-9).ln())).collect();
             let slope = fit_line(&pts).map(|(_, s)| s);
+            let cpu_pts: Vec<(f64, f64)> =
+                rs.iter().filter(|r| r.gather_cpu_median > 0.0).map(|r| ((r.shading_points.max(1) as f64).ln(), r.gather_cpu_median.ln())).collect();
+            let cpu_slope = if cpu_pts.len() == rs.len() { fit_line(&cpu_pts).map(|(_, s)| s) } else { None };
             let (f, l) = (rs[0], rs[rs.len() - 1]);
             t.rows.push(vec![
                 sc.name.clone(),
                 c.name.clone(),
                 slope.map_or("–".into(), |s| format!("{:.2}", s)),
+                cpu_slope.map_or("–".into(), |s| format!("{:.2}", s)),
                 format!("{} – {}", count(f.shading_points), count(l.shading_points)),
                 format!("{} – {}", secs(f.gather_median), secs(l.gather_median)),
                 format!("{} – {}", opt(rel_rmse(f), err), opt(rel_rmse(l), err)),
@@ -252,7 +280,9 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
             }
         }
         if !p.series.is_empty() {
-            p.notes.push("hollow: min and max".into());
+            if p.series.iter().any(|s| s.hollow) {
+                p.notes.push("hollow: min and max".into());
+            }
             b.push(Block::Plot(format!("scaling-{}", sc.name), p));
         }
     }
@@ -444,7 +474,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
 fn all_records(b: &mut Vec<Block>, res: &Results) {
     b.push(Block::Heading(2, "All results".into()));
     let any_image = res.records.iter().any(|r| r.image_error.is_some());
-    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "total s", "rel_rmse", "max_rel"];
+    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "gather CPU s", "total s", "rel_rmse", "max_rel"];
     if any_image {
         h.extend(["relMSE", "FLIP"]);
     }
@@ -462,6 +492,7 @@ fn all_records(b: &mut Vec<Block>, res: &Results) {
             if r.vpls > 0 { count(r.vpls) } else { "–".into() },
             secs(r.setup_seconds),
             time_range(r),
+            cpu(r),
             secs(r.total_seconds),
             opt(rel_rmse(r), err),
             opt(r.error_vs_exact.as_ref().map(|e| e.max_rel), err),

@@ -84,6 +84,12 @@ pub struct Record {
     pub setup_seconds: f64,
     /// The gather's time (non-VPL contenders: the whole render), one per repetition.
     pub gather_seconds: Vec<f64>,
+    /// CPU time of the process (every thread) over each gather: on a machine shared with
+    /// other work it varies less than the wall time.
+    #[serde(default)]
+    pub gather_cpu_seconds: Vec<f64>,
+    #[serde(default)]
+    pub gather_cpu_median: f64,
     pub gather_median: f64,
     pub gather_min: f64,
     pub gather_max: f64,
@@ -178,6 +184,20 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
+/// User and system CPU seconds of this process so far (all threads); NaN where unknown.
+fn cpu_seconds() -> f64 {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: getrusage fills the struct it is given; a zeroed rusage is a valid value.
+        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
+            let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+            return t(u.ru_utime) + t(u.ru_stime);
+        }
+    }
+    f64::NAN
+}
+
 fn read_loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
 }
@@ -218,8 +238,19 @@ pub fn utc(t: u64) -> String {
 
 /// Reads `results.json` of an earlier run, if any.
 pub fn load_results(out: &Path) -> Option<Results> {
-    let text = std::fs::read_to_string(out.join("results.json")).ok()?;
-    serde_json::from_str(&text).ok()
+    read_results(out).ok().flatten()
+}
+
+/// Reads `results.json` of an earlier run: `None` when there is none, an error when it
+/// cannot be read (it is not overwritten then: it may hold hours of work).
+pub fn read_results(out: &Path) -> Result<Option<Results>> {
+    let p = out.join("results.json");
+    let text = match std::fs::read_to_string(&p) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::new(format!("{}: {}", p.display(), e))),
+    };
+    serde_json::from_str(&text).map(Some).map_err(|e| Error::new(format!("{}: {} (move it away, or run with --fresh to start over)", p.display(), e)))
 }
 
 /// Writes results.json (atomically) and results.csv.
@@ -245,7 +276,7 @@ fn csv_field(s: &str) -> String {
 
 pub const CSV_COLUMNS: &[&str] = &[
     "scene", "width", "height", "spp", "contender", "integrator", "parameters", "shading_points", "vpls", "repetitions",
-    "setup_seconds", "gather_median", "gather_min", "gather_max", "finish_seconds", "total_seconds", "shadow_rays",
+    "setup_seconds", "gather_median", "gather_min", "gather_max", "gather_cpu_median", "finish_seconds", "total_seconds", "shadow_rays",
     "rel_rmse", "mean_rel", "max_rel", "error_points", "image_reference", "relmse", "flip", "rel_mean_diff",
 ];
 
@@ -271,6 +302,7 @@ pub fn csv_text(r: &Results) -> String {
             format!("{}", x.gather_median),
             format!("{}", x.gather_min),
             format!("{}", x.gather_max),
+            format!("{}", x.gather_cpu_median),
             format!("{}", x.finish_seconds),
             format!("{}", x.total_seconds),
             x.shadow_rays.to_string(),
@@ -522,6 +554,7 @@ struct Outcome {
     stats: RenderStats,
     setup: f64,
     gathers: Vec<f64>,
+    gathers_cpu: Vec<f64>,
     finish: f64,
     exact_error: Option<ExactError>,
     group: String,
@@ -623,6 +656,8 @@ impl Ctx<'_> {
             gather_max: o.gathers.iter().copied().fold(0.0, f64::max),
             gather_median: gm,
             gather_seconds: o.gathers,
+            gather_cpu_median: median(&o.gathers_cpu),
+            gather_cpu_seconds: o.gathers_cpu,
             finish_seconds: o.finish,
             total_seconds: o.setup + gm + o.finish,
             shadow_rays: o.stats.rays.shadow,
@@ -658,7 +693,7 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
     }
     std::fs::create_dir_all(&img).map_err(|e| io(&img, e))?;
     let start = Instant::now();
-    let earlier = if opts.fresh { None } else { load_results(&opts.out) };
+    let earlier = if opts.fresh { None } else { read_results(&opts.out)? };
     let threads = if suite.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { suite.threads };
     let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let suite_dir = suite.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -932,13 +967,15 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         let reps = sc.repetitions as usize;
         let mut outs: Vec<Option<(Vec<crate::geometry::Rgb>, RenderStats)>> = (0..runs.len()).map(|_| None).collect();
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
+        let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
         for rep in 0..reps {
             for (k, r) in runs.iter().enumerate() {
                 cx.bar.message(&format!("{}: {} ({}/{})", where_, r.item.contender.name, rep + 1, reps));
                 let mut st = RenderStats::default();
-                let t = Instant::now();
+                let (t, c) = (Instant::now(), cpu_seconds());
                 let l = pipeline::gather(&ctx, &r.settings, &inputs, r.gather.as_ref(), &mut st)?;
                 times[k].push(t.elapsed().as_secs_f64());
+                cpu[k].push(cpu_seconds() - c);
                 if outs[k].is_none() {
                     outs[k] = Some((l, st));
                 }
@@ -972,7 +1009,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             st.rays.shadow += prep_stats.rays.shadow;
             st.camera_samples = inputs.hits.camera_samples;
             let image = film.image();
-            let o = Outcome { image, stats: st, setup, gathers: times[k].clone(), finish, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
+            let o = Outcome { image, stats: st, setup, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
             let reference = scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
             let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
             let img = o.image.clone();
@@ -998,15 +1035,17 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             made.push(ig);
         }
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
+        let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
         let mut outs: Vec<Option<(Image, RenderStats)>> = (0..others.len()).map(|_| None).collect();
         for rep in 0..reps {
             for (k, it) in others.iter().enumerate() {
                 cx.bar.message(&format!("{}: {} ({}/{})", where_, it.contender.name, rep + 1, reps));
                 let mut film = f.fresh_film();
                 let mut st = RenderStats::default();
-                let t = Instant::now();
+                let (t, c) = (Instant::now(), cpu_seconds());
                 made[k].render(&ctx, &mut film, &mut st)?;
                 times[k].push(t.elapsed().as_secs_f64());
+                cpu[k].push(cpu_seconds() - c);
                 if outs[k].is_none() {
                     outs[k] = Some((film.image(), st));
                 }
@@ -1016,7 +1055,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         let mut recs = Vec::new();
         for (k, it) in others.iter().enumerate() {
             let (image, st) = outs[k].take().expect("rendered");
-            let o = Outcome { image, stats: st, setup: 0.0, gathers: times[k].clone(), finish: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
+            let o = Outcome { image, stats: st, setup: 0.0, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
             let reference = scene_ref.as_ref().map(|(i, w)| (i, w.as_str()));
             let rec = cx.record(sc, res, it, o, reference, None)?;
             cx.bar.println(&summary_line(&rec));
