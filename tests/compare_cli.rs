@@ -24,7 +24,7 @@ fn bicluster(args: &[&str], dir: &Path) -> Out {
 
 const RES: &str = "24x24";
 
-fn suite_text(reference: &Path) -> String {
+fn suite_text(reference: &Path, crop_reference: &Path) -> String {
     format!(
         r#"
 name = "tiny"
@@ -41,6 +41,16 @@ reference = "{reference}"
 [[scene]]
 file = "{scene}"
 name = "with-vpl"
+[[scene]]
+file = "{scene}"
+name = "cropped"
+reference = "{crop_reference}"
+crop = [0.25, 0.75, 0.5, 1.0]
+[[scene]]
+file = "{scene}"
+name = "cropped-from-full"
+reference = "{reference}"
+crop = [0.25, 0.75, 0.5, 1.0]
 [[contender]]
 integrator = "vpl"
 [[contender]]
@@ -66,7 +76,8 @@ pareto = {{ targets = [0.05] }}
 equal_time = {{ vpl = "bidir", path = "path" }}
 "#,
         scene = scene().display(),
-        reference = reference.display()
+        reference = reference.display(),
+        crop_reference = crop_reference.display()
     )
 }
 
@@ -99,21 +110,43 @@ fn compare_runs_reports_and_resumes() {
         dir,
     );
     assert_eq!(o.code, 0, "{}", o.stderr);
+    let crop_reference = dir.join("vpl-crop.pfm");
+    let o = bicluster(
+        &[
+            "render", scene().to_str().unwrap(), "--integrator", "vpl", "--set", "nvpls=300", "--spp", "1", "--resolution", RES, "--quiet",
+            "--cropwindow", "0.25", "0.75", "0.5", "1.0", "--outfile", crop_reference.to_str().unwrap(),
+        ],
+        dir,
+    );
+    assert_eq!(o.code, 0, "{}", o.stderr);
     let suite = dir.join("tiny.toml");
-    std::fs::write(&suite, suite_text(&reference)).unwrap();
+    std::fs::write(&suite, suite_text(&reference, &crop_reference)).unwrap();
     let out = dir.join("out");
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
     assert_eq!(o.code, 0, "{}", o.stderr);
 
     let r = results(&out);
-    // 2 scenes x (vpl, pbgi, bidir, path 1 spp, path 2 spp, path-eq).
-    assert_eq!(r["records"].as_array().unwrap().len(), 12, "{}", o.stderr);
-    for scene in ["with-image", "with-vpl"] {
+    // 4 scenes x (vpl, pbgi, bidir, path 1 spp, path 2 spp, path-eq).
+    assert_eq!(r["records"].as_array().unwrap().len(), 24, "{}", o.stderr);
+    // A crop window is `render --cropwindow`'s (checked below: vpl against that render is
+    // exact), with fewer shading points (a quarter of the pixels, plus the filter's margin).
+    // Against the whole frame's render cropped to it, only noise differs: the sampler's
+    // sequence follows the sample bounds, as pbrt-v3's does.
+    let (c, w) = (record(&r, "cropped", "vpl", 1), record(&r, "with-image", "vpl", 1));
+    let (cp, wp) = (c["shading_points"].as_f64().unwrap(), w["shading_points"].as_f64().unwrap());
+    assert!(cp > 0.1 * wp && cp < 0.5 * wp, "{} of {} points", cp, wp);
+    let f = record(&r, "cropped-from-full", "vpl", 1);
+    assert_eq!(f["shading_points"], c["shading_points"]);
+    let e = f["image_error"]["relmse"].as_f64().unwrap();
+    assert!(e > 0.0 && e < 0.05, "cropped render against the whole frame's, cropped: relMSE {}", e);
+    for scene in ["with-image", "with-vpl", "cropped", "cropped-from-full"] {
         let v = record(&r, scene, "vpl", 1);
         assert_eq!(v["error_vs_exact"]["rel_rmse"].as_f64(), Some(0.0), "vpl against its own exact sum");
         assert_eq!(v["error_vs_exact"]["max_rel"].as_f64(), Some(0.0));
-        assert_eq!(v["image_error"]["relmse"].as_f64(), Some(0.0), "{}: vpl against its reference", scene);
-        assert_eq!(v["image_error"]["flip"].as_f64(), Some(0.0));
+        if scene != "cropped-from-full" {
+            assert_eq!(v["image_error"]["relmse"].as_f64(), Some(0.0), "{}: vpl against its reference", scene);
+            assert_eq!(v["image_error"]["flip"].as_f64(), Some(0.0));
+        }
         assert_eq!(v["gather_seconds"].as_array().unwrap().len(), 2);
         let (lo, med, hi) = (v["gather_min"].as_f64().unwrap(), v["gather_median"].as_f64().unwrap(), v["gather_max"].as_f64().unwrap());
         assert!(lo <= med && med <= hi);
@@ -135,7 +168,7 @@ fn compare_runs_reports_and_resumes() {
         assert!(v["shading_points"].as_u64().unwrap() > 0);
         let p = record(&r, scene, "path", 2);
         assert!(p["error_vs_exact"].is_null());
-        if scene == "with-image" {
+        if scene != "with-vpl" {
             assert!(p["image_error"]["relmse"].as_f64().unwrap() > 0.0);
         }
         let m = r["records"].as_array().unwrap().iter().find(|x| x["scene"] == scene && x["contender"] == "path-eq").unwrap();
@@ -163,7 +196,7 @@ fn compare_runs_reports_and_resumes() {
     }
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines.len(), 13);
+    assert_eq!(lines.len(), 25);
     let cols = lines[0].split(',').count();
     assert!(lines.iter().all(|l| l.split(',').count() == cols), "{}", csv);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
@@ -179,7 +212,7 @@ fn compare_runs_reports_and_resumes() {
     let before = timings(&r);
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
     assert_eq!(o.code, 0, "{}", o.stderr);
-    assert!(o.stderr.contains("kept 12 finished records"), "{}", o.stderr);
+    assert!(o.stderr.contains("kept 24 finished records"), "{}", o.stderr);
     assert_eq!(timings(&results(&out)), before);
 
     // An interrupted run: one record missing is the only one redone.
@@ -188,9 +221,9 @@ fn compare_runs_reports_and_resumes() {
     std::fs::write(out.join("results.json"), serde_json::to_string(&r2).unwrap()).unwrap();
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
     assert_eq!(o.code, 0, "{}", o.stderr);
-    assert!(o.stderr.contains("kept 11 finished records"), "{}", o.stderr);
+    assert!(o.stderr.contains("kept 23 finished records"), "{}", o.stderr);
     let after = timings(&results(&out));
-    assert_eq!(after.len(), 12);
+    assert_eq!(after.len(), 24);
     for (k, t) in &after {
         let old = before.iter().find(|b| &b.0 == k).unwrap();
         if k == gone["key"].as_str().unwrap() {
@@ -206,7 +239,7 @@ fn bad_suites_fail_at_their_location() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let suite = dir.join("bad.toml");
-    let text = suite_text(&scene()).replace("reference = ", "#").replace("integrator = \"pbgi\"", "integrator = \"pbgi\"\nset = [\"epsl=-1\"]");
+    let text = suite_text(&scene(), &scene()).replace("reference = ", "#").replace("integrator = \"pbgi\"", "integrator = \"pbgi\"\nset = [\"epsl=-1\"]");
     std::fs::write(&suite, &text).unwrap();
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()], dir);
     assert_eq!(o.code, 1, "{}", o.stderr);
@@ -214,7 +247,7 @@ fn bad_suites_fail_at_their_location() {
     assert!(o.stderr.contains(&format!("bad.toml:{}:", line)) && o.stderr.contains("epsl"), "{}", o.stderr);
     assert!(!dir.join("out/results.json").exists());
     // An unreadable results.json is neither overwritten nor taken as empty.
-    std::fs::write(&suite, suite_text(&scene()).replace("reference = ", "#")).unwrap();
+    std::fs::write(&suite, suite_text(&scene(), &scene()).replace("reference = ", "#")).unwrap();
     std::fs::create_dir_all(dir.join("out")).unwrap();
     std::fs::write(dir.join("out/results.json"), "{ not json").unwrap();
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()], dir);
