@@ -207,7 +207,7 @@ fn speedup(b: &mut Vec<Block>, res: &Results, base: &str, cont: &str) {
             opt(rel_rmse(c), err),
         ]);
         let i = cats.len() as f64;
-        cats.push(format!("{} {}²", r.scene, r.width));
+        cats.push((r.scene.clone(), if r.width == r.height { format!("{}²", r.width) } else { format!("{}×{}", r.width, r.height) }));
         sb.points.push((i, r.gather_median));
         sc.points.push((i, c.gather_median));
     }
@@ -218,7 +218,14 @@ fn speedup(b: &mut Vec<Block>, res: &Results, base: &str, cont: &str) {
     b.push(Block::Table(t));
     let mut p = Plot::new(format!("Gather time, {} and {}", base, cont), "scene", "gather seconds (median)");
     p.y_log = true;
-    p.x_categories = Some(cats);
+    // One scene (a scaling study): its frames are the categories; else scene names.
+    let one_scene = cats.iter().all(|c| c.0 == cats[0].0);
+    let one_frame_each = cats.iter().enumerate().all(|(i, c)| cats.iter().skip(i + 1).all(|d| d.0 != c.0));
+    p.x_categories = Some(
+        cats.into_iter()
+            .map(|(sc, fr)| if one_scene { fr } else if one_frame_each { sc } else { format!("{} {}", sc, fr) })
+            .collect(),
+    );
     p.series = vec![sb, sc];
     b.push(Block::Plot("speedup".into(), p));
 }
@@ -240,7 +247,7 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
         "rel_rmse (smallest – largest)",
     ]);
     for sc in &suite.scenes {
-        let mut p = Plot::new(format!("{}: gather time against shading points", sc.name), "shading points", "gather seconds (median)");
+        let mut p = Plot::new(format!("{}: gather time against shading points", sc.name), "shading points", "gather seconds (median; dashed: CPU)");
         p.x_log = true;
         p.y_log = true;
         for (ci, c) in suite.contenders.iter().enumerate() {
@@ -269,6 +276,13 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
             let mut s = Series::new(format!("{}{}", c.name, slope.map_or(String::new(), |s| format!(" (slope {:.2})", s))), ci);
             s.points = rs.iter().map(|r| (r.shading_points as f64, r.gather_median)).collect();
             p.series.push(s);
+            if let Some(cs) = cpu_slope {
+                let mut d = Series::new(format!("{} CPU (slope {:.2})", c.name, cs), ci);
+                d.dashed = true;
+                d.marker = 2.0;
+                d.points = rs.iter().map(|r| (r.shading_points as f64, r.gather_cpu_median)).collect();
+                p.series.push(d);
+            }
             // The spread of the repetitions as hollow markers.
             if rs.iter().any(|r| r.repetitions > 1) {
                 let mut e = Series::new("", ci);
@@ -625,7 +639,7 @@ fn inline(s: &str) -> String {
 const CSS: &str = r#"
 body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;margin:24px auto;max-width:1340px;color:#222;padding:0 16px}
 h1{font-size:26px}h2{margin-top:34px;border-bottom:1px solid #ddd;padding-bottom:4px}
-table{border-collapse:collapse;margin:10px 0 18px;font-size:13px}
+table{border-collapse:collapse;margin:10px 0 18px;font-size:13px;display:block;overflow-x:auto;max-width:100%}
 th,td{border:1px solid #ccc;padding:3px 8px;text-align:right;white-space:nowrap}
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}
 tr:nth-child(even) td{background:#fafafa}
