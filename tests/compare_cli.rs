@@ -128,25 +128,20 @@ fn compare_runs_reports_and_resumes() {
     let r = results(&out);
     // 4 scenes x (vpl, pbgi, bidir, path 1 spp, path 2 spp, path-eq).
     assert_eq!(r["records"].as_array().unwrap().len(), 24, "{}", o.stderr);
-    // A crop window is `render --cropwindow`'s (checked below: vpl against that render is
-    // exact), with fewer shading points (a quarter of the pixels, plus the filter's margin).
-    // Against the whole frame's render cropped to it, only noise differs: the sampler's
-    // sequence follows the sample bounds, as pbrt-v3's does.
+    // A crop window is `render --cropwindow`'s, and that part of the whole frame (checked
+    // below: vpl against either reference is exact), with fewer shading points (a quarter
+    // of the pixels, plus the filter's margin).
     let (c, w) = (record(&r, "cropped", "vpl", 1), record(&r, "with-image", "vpl", 1));
     let (cp, wp) = (c["shading_points"].as_f64().unwrap(), w["shading_points"].as_f64().unwrap());
     assert!(cp > 0.1 * wp && cp < 0.5 * wp, "{} of {} points", cp, wp);
     let f = record(&r, "cropped-from-full", "vpl", 1);
     assert_eq!(f["shading_points"], c["shading_points"]);
-    let e = f["image_error"]["relmse"].as_f64().unwrap();
-    assert!(e > 0.0 && e < 0.05, "cropped render against the whole frame's, cropped: relMSE {}", e);
     for scene in ["with-image", "with-vpl", "cropped", "cropped-from-full"] {
         let v = record(&r, scene, "vpl", 1);
         assert_eq!(v["error_vs_exact"]["rel_rmse"].as_f64(), Some(0.0), "vpl against its own exact sum");
         assert_eq!(v["error_vs_exact"]["max_rel"].as_f64(), Some(0.0));
-        if scene != "cropped-from-full" {
-            assert_eq!(v["image_error"]["relmse"].as_f64(), Some(0.0), "{}: vpl against its reference", scene);
-            assert_eq!(v["image_error"]["flip"].as_f64(), Some(0.0));
-        }
+        assert_eq!(v["image_error"]["relmse"].as_f64(), Some(0.0), "{}: vpl against its reference", scene);
+        assert_eq!(v["image_error"]["flip"].as_f64(), Some(0.0));
         assert_eq!(v["gather_seconds"].as_array().unwrap().len(), 2);
         let (lo, med, hi) = (v["gather_min"].as_f64().unwrap(), v["gather_median"].as_f64().unwrap(), v["gather_max"].as_f64().unwrap());
         assert!(lo <= med && med <= hi);

@@ -5,8 +5,10 @@ use clap::{Parser, Subcommand};
 pub mod compare;
 pub mod diff;
 pub mod info;
-pub mod render;
 pub mod integrators;
+pub mod merge;
+pub mod render;
+pub mod vpls;
 
 #[derive(Parser, Debug)]
 #[command(name = "bicluster", version, about = "Diffuse global illumination with VPLs and bidirectional clustering, for pbrt-v3 scenes")]
@@ -29,9 +31,15 @@ pub enum Command {
     /// Run a comparison suite (TOML): contenders over scenes, resolutions and spp, with
     /// shared VPLs, interleaved repetitions, errors, and HTML/Markdown reports.
     Compare(compare::CompareArgs),
+    /// Generate a scene's VPL set once and write it (for `render --vpls`, e.g. every tile
+    /// of a frame).
+    Vpls(vpls::VplsArgs),
+    /// Join the tiles of one frame (`render --tile I/N`) into the whole image, after
+    /// checking they come from one render and cover the frame exactly once.
+    Merge(merge::MergeArgs),
 }
 
-const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "compare", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "compare", "vpls", "merge", "help"];
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
@@ -56,6 +64,8 @@ pub fn main() -> i32 {
         Command::Integrators(a) => integrators::run(a),
         Command::Diff(a) => diff::run(a),
         Command::Compare(a) => compare::run(a),
+        Command::Vpls(a) => vpls::run(a),
+        Command::Merge(a) => merge::run(a),
     };
     match result {
         Ok(code) => code,

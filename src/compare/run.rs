@@ -447,7 +447,7 @@ struct Frame<'a> {
 
 impl<'a> Frame<'a> {
     fn ctx<'b>(&'b self, progress: &'b Progress) -> RenderContext<'b> {
-        RenderContext { scene: self.scene, accel: self.accel, camera: &self.camera, sampler: self.sampler, threads: self.threads, progress }
+        RenderContext { scene: self.scene, accel: self.accel, camera: &self.camera, sampler: self.sampler, threads: self.threads, progress, vpls: None }
     }
     fn fresh_film(&self) -> Film {
         Film::new(&self.scene.film, Filter::new(&self.scene.filter))
