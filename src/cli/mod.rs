@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod compare;
 pub mod diff;
 pub mod info;
 pub mod integrators;
@@ -27,6 +28,9 @@ pub enum Command {
     /// Compare image A with reference B: MSE, relative MSE, FLIP, ...; exit 1 if a
     /// --fail-above gate fails, 2 on a usage or I/O error.
     Diff(diff::DiffArgs),
+    /// Run a comparison suite (TOML): contenders over scenes, resolutions and spp, with
+    /// shared VPLs, interleaved repetitions, errors, and HTML/Markdown reports.
+    Compare(compare::CompareArgs),
     /// Generate a scene's VPL set once and write it (for `render --vpls`, e.g. every tile
     /// of a frame).
     Vpls(vpls::VplsArgs),
@@ -35,7 +39,7 @@ pub enum Command {
     Merge(merge::MergeArgs),
 }
 
-const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "vpls", "merge", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "compare", "vpls", "merge", "help"];
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
@@ -59,6 +63,7 @@ pub fn main() -> i32 {
         Command::Info(a) => info::run(a),
         Command::Integrators(a) => integrators::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Compare(a) => compare::run(a),
         Command::Vpls(a) => vpls::run(a),
         Command::Merge(a) => merge::run(a),
     };
