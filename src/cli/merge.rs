@@ -99,11 +99,6 @@ pub fn read_tile(path: &Path) -> Result<Tile> {
     Ok(Tile { path: path.to_path_buf(), metadata, window, index, image })
 }
 
-fn parse_resolution(s: &str) -> Option<(u32, u32)> {
-    let (w, h) = s.split_once('x')?;
-    Some((w.parse().ok()?, h.parse().ok()?))
-}
-
 fn show(b: &Bounds2i) -> String {
     format!("x {}..{}, y {}..{}", b.min[0], b.max[0], b.min[1], b.max[1])
 }
@@ -138,7 +133,7 @@ pub fn merge(tiles: &[Tile]) -> Result<(Image, ImageMetadata)> {
         }
     }
     let res = first.get(meta::FULL_RESOLUTION).unwrap_or_default();
-    let (w, h) = parse_resolution(res).ok_or_else(|| at(&first.path, format!("{} \"{res}\" is not WxH", meta::FULL_RESOLUTION)))?;
+    let (w, h) = crate::film::parse_resolution(res).map_err(|m| at(&first.path, format!("{} {m}", meta::FULL_RESOLUTION)))?;
     let frame = Bounds2i::new([0, 0], [w as i32, h as i32]);
 
     // Inside, no overlaps, nothing missing.

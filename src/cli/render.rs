@@ -98,23 +98,12 @@ fn parse_crop(v: &[String]) -> Result<[f32; 4]> {
     Ok(c)
 }
 
-fn parse_resolution(s: &str) -> Result<(u32, u32)> {
-    let bad = || Error::new(format!("--resolution \"{}\": expected WxH, e.g. 640x480", s));
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = w.trim().parse().map_err(|_| bad())?;
-    let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    if w == 0 || h == 0 || w > 1 << 16 || h > 1 << 16 {
-        return Err(bad());
-    }
-    Ok((w, h))
-}
-
 /// Applies the command line's film, sampler and integrator overrides to a loaded scene,
 /// and renders it. Does not write files.
 pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, diags: &mut Diagnostics) -> Result<Rendered> {
     // Film overrides.
     if let Some(r) = &args.resolution {
-        let (w, h) = parse_resolution(r)?;
+        let (w, h) = crate::film::parse_resolution(r).map_err(|m| Error::new(format!("--resolution {m}")))?;
         scene.film.xres = w;
         scene.film.yres = h;
     }
@@ -378,8 +367,8 @@ mod tests {
         assert_eq!(parse_crop(&["0".into(), "1".into(), "0.5".into(), "1".into()]).unwrap(), [0.0, 1.0, 0.5, 1.0]);
         assert!(parse_crop(&["0.5,0.25,0,1".into()]).is_err());
         assert!(parse_crop(&["0,1,0".into()]).is_err());
-        assert_eq!(parse_resolution("640x480").unwrap(), (640, 480));
-        assert!(parse_resolution("640").is_err());
-        assert!(parse_resolution("0x5").is_err());
+        assert_eq!(crate::film::parse_resolution("640x480").unwrap(), (640, 480));
+        assert!(crate::film::parse_resolution("640").is_err());
+        assert!(crate::film::parse_resolution("0x5").is_err());
     }
 }

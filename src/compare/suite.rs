@@ -60,6 +60,7 @@
 //! clone), else the build's `../shared`. Any other `${VAR}` is the variable (an error if unset).
 
 use crate::diag::{Error, FileLoc, Result};
+use crate::film::parse_resolution;
 use crate::integrators::IntegratorInfo;
 use serde::Deserialize;
 use std::ops::Range;
@@ -336,17 +337,6 @@ pub fn expand(s: &str, suite_dir: &Path) -> std::result::Result<String, String> 
     Ok(out)
 }
 
-pub fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
-    let bad = || format!("resolution \"{}\": expected WxH, e.g. 256x256", s);
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = w.trim().parse().map_err(|_| bad())?;
-    let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    if w == 0 || h == 0 || w > 1 << 16 || h > 1 << 16 {
-        return Err(bad());
-    }
-    Ok((w, h))
-}
-
 fn value_string(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
@@ -436,7 +426,7 @@ impl Suite {
         };
         let s = file.settings.clone().unwrap_or_default();
         let resolutions = |r: &Spanned<OneOrMany<String>>| -> Result<Vec<(u32, u32)>> {
-            let l: Vec<(u32, u32)> = r.get_ref().to_vec().iter().map(|x| parse_resolution(x)).collect::<std::result::Result<_, _>>().or_else(|m| src.err(r.span(), m))?;
+            let l: Vec<(u32, u32)> = r.get_ref().to_vec().iter().map(|x| parse_resolution(x).map_err(|m| format!("resolution {m}"))).collect::<std::result::Result<_, _>>().or_else(|m| src.err(r.span(), m))?;
             if l.is_empty() {
                 return src.err(r.span(), "no resolution");
             }

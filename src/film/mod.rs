@@ -14,6 +14,19 @@ pub mod image;
 pub use filter::Filter;
 pub use image::{Image, ImageMetadata};
 
+/// A film resolution written "WxH" (as `--resolution`, suites and tile headers write it), each
+/// side 1 to 65536 pixels; the error names what was expected.
+pub fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("\"{}\": expected WxH with sides of 1 to 65536 pixels, e.g. 640x480", s);
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if w == 0 || h == 0 || w > 1 << 16 || h > 1 << 16 {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
 use crate::geometry::{Rgb, Vec2};
 use crate::scene::FilmDesc;
 
