@@ -56,6 +56,50 @@ pub struct LightTree {
     /// Σ a_s n_s, Σ Φ_s/π n_s (R, G, B): where every normal of the cone faces ω (or every one
     /// faces away) the lobes' sum is exactly this vector's projection on ω (or 0).
     pub lobe_vectors: Vec<[Vec3; 4]>,
+    /// Per node, what [`LightTree::sample_vpl_toward`] reads of a child, packed (a node's
+    /// children are contiguous, so one level's weights are a few cache lines).
+    sampling: Vec<SamplingNode>,
+}
+
+/// What the descent of [`LightTree::sample_vpl_toward`] reads of a node, in one record (a
+/// node's children are contiguous, so one level is a few cache lines): the node's luminous
+/// intensity Y(I(ω)), evaluated as [`LightTree::area_and_intensity`] evaluates I(ω).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct SamplingNode {
+    centroid: Vec3,
+    /// Y(Φ): the weight where the receiver coincides with the centroid, and the fallback.
+    power: f32,
+    /// Σ Y(Φ_s)/π n_s: the exact intensity where the cone is wholly on one side of ω.
+    v: Vec3,
+    cone: Cone,
+    /// Y of the order-2 SH of I(ω) (zero for other orders, which take the general path).
+    sh: [f32; 9],
+}
+
+impl LightTree {
+    /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
+    /// at 0 (Y(Φ) where x is the centroid).
+    #[inline]
+    fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
+        let c = &self.sampling[n];
+        let d = x - c.centroid;
+        let d2 = d.length_squared();
+        if !(d2 > 0.0) {
+            return c.power;
+        }
+        let w = d / d2.sqrt();
+        let y = if self.params.exact_lobes && c.cone.all_above(w) {
+            c.v.dot(w)
+        } else if self.params.exact_lobes && c.cone.all_below(w) {
+            0.0
+        } else if self.params.sh_order == 2 {
+            sh::dot9(&sh::eval_basis_order2(w), &c.sh)
+        } else {
+            luminance(self.area_and_intensity(n as u32, w).1)
+        };
+        y.max(0.0) / d2
+    }
 }
 
 impl LightTree {
@@ -76,10 +120,25 @@ impl LightTree {
             cone: vec![Cone::ALL; n_nodes],
             vsl_radius: vec![0.0; n_nodes],
             lobe_vectors: vec![[Vec3::ZERO; 4]; n_nodes],
+            sampling: Vec::new(),
             octree,
             vpls,
         };
         t.compute_node_data();
+        t.sampling = (0..n_nodes)
+            .map(|i| {
+                let lv = &t.lobe_vectors[i];
+                let lum = |k: usize| luminance(Rgb::new(lv[1][k], lv[2][k], lv[3][k]));
+                let mut y = [0.0f32; 9];
+                if t.params.sh_order == 2 {
+                    let c = t.sh(i as u32);
+                    for (k, yk) in y.iter_mut().enumerate() {
+                        *yk = luminance(Rgb::new(c[9 + k], c[18 + k], c[27 + k]));
+                    }
+                }
+                SamplingNode { centroid: t.centroid[i], power: luminance(t.power[i]), v: Vec3::new(lum(0), lum(1), lum(2)), cone: t.cone[i], sh: y }
+            })
+            .collect();
         t
     }
 
@@ -225,56 +284,60 @@ impl LightTree {
     }
 
     /// A VPL of node `n` drawn in proportion to its estimated irradiance at a receiver at
-    /// `x` (its normal aside): each level chooses a child by I_c(ω)/d² from the child's
-    /// centroid, the leaf a VPL by Φ ⟨n_s, ω⟩⁺/d². The end point of a cluster's stochastic
-    /// shadow ray: weighting by contribution, not power, keeps VPLs that face away from x
-    /// (often behind something) from deciding the cluster's visibility. Falls back to power
-    /// where every estimate is 0.
+    /// `x` (its normal aside): each level chooses a child by Y(I_c(ω))/d² from the child's
+    /// centroid (one packed record a child, luminance only), the leaf a VPL by
+    /// Y(Φ_s) ⟨n_s, ω⟩⁺/d². The end point of a cluster's stochastic shadow ray: weighting by
+    /// contribution, not power, keeps VPLs that face away from x (often behind something)
+    /// from deciding the cluster's visibility. Falls back to power where every estimate is 0.
     pub fn sample_vpl_toward(&self, mut n: u32, x: Vec3, r: &mut Rng) -> usize {
         let v = &self.vpls;
-        // Weights of one level, computed once (a leaf holds at most `leafsize` VPLs, a node
-        // at most 8 children).
-        let mut w: Vec<f32> = Vec::with_capacity(self.params.leafsize.max(8));
         loop {
             let node = self.octree.node(n);
-            w.clear();
-            let first = if node.is_leaf() {
+            if node.is_leaf() {
                 let range = node.range();
-                w.extend(range.clone().map(|s| {
+                let weight = |s: usize| {
                     let d = x - v.position[s];
                     let d2 = d.length_squared();
                     if d2 > 0.0 { luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2 } else { 0.0 }
-                }));
-                if !w.iter().any(|&x| x > 0.0) {
-                    w.clear();
-                    w.extend(range.clone().map(|s| luminance(v.power[s])));
+                };
+                // On the stack for the usual leaf sizes: the descent runs once per shadow ray.
+                let mut buf = [0.0f32; 16];
+                let mut heap = Vec::new();
+                let w: &mut [f32] = if range.len() <= buf.len() {
+                    &mut buf[..range.len()]
+                } else {
+                    heap.resize(range.len(), 0.0);
+                    &mut heap
+                };
+                for (wi, s) in w.iter_mut().zip(range.clone()) {
+                    *wi = weight(s);
                 }
-                range.start
-            } else {
-                let ch = node.children();
-                w.extend(ch.clone().map(|c| {
-                    let d = x - self.centroid[c as usize];
-                    let d2 = d.length_squared();
-                    if d2 > 0.0 { luminance(self.area_and_intensity(c, d / d2.sqrt()).1) / d2 } else { luminance(self.power[c as usize]) }
-                }));
                 if !w.iter().any(|&x| x > 0.0) {
-                    w.clear();
-                    w.extend(ch.clone().map(|c| luminance(self.power[c as usize])));
+                    for (wi, s) in w.iter_mut().zip(range.clone()) {
+                        *wi = luminance(v.power[s]);
+                    }
                 }
-                ch.start as usize
-            };
-            let k = pick(w.iter().copied(), r.f32()).unwrap_or(0);
-            if node.is_leaf() {
-                return first + k;
+                return range.start + pick(w.iter().copied(), r.f32()).unwrap_or(0);
             }
-            n = first as u32 + k as u32;
+            let ch = node.children();
+            let mut w = [0.0f32; 8];
+            let w = &mut w[..ch.len()];
+            for (wi, c) in w.iter_mut().zip(ch.clone()) {
+                *wi = self.sampling_weight(c as usize, x);
+            }
+            if !w.iter().any(|&x| x > 0.0) {
+                for (wi, c) in w.iter_mut().zip(ch.clone()) {
+                    *wi = self.sampling[c as usize].power;
+                }
+            }
+            n = ch.start + pick(w.iter().copied(), r.f32()).unwrap_or(0) as u32;
         }
     }
 
     /// Bytes of the tree: octree, per-node data and the VPLs in tree order.
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
-        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4) as u64;
+        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4 + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<SamplingNode>()) as u64;
         self.octree.stats().bytes as u64 + n * per_node + self.vpls.len() as u64 * crate::vpl::VPL_BYTES as u64
     }
 }

@@ -67,6 +67,7 @@ crate::stat!(pub VPL_GENERATE_SECONDS = "vpl/generate seconds", Seconds, "VPL ge
 crate::stat!(pub VPL_RADIUS_SECONDS = "vpl/radius seconds", Seconds, "VSL radii (k nearest neighbours)");
 crate::stat!(pub SHADING_POINTS = "shading points", Count, "diffuse camera hits");
 crate::stat!(pub ERROR_SECONDS = "errorpoints/seconds", Seconds, "the exact sum at the error points");
+crate::stat!(pub ERROR_CPU_SECONDS = "errorpoints/cpu seconds", Seconds, "the exact sum at the error points, process CPU time (all threads): beside the shade stage's, the exact sum's cost per point measured in the same run");
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Direct {
@@ -302,10 +303,12 @@ pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn 
 pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, film: &mut Film, stats: &mut RenderStats) {
     if s.error_points > 0 {
         let t = std::time::Instant::now();
+        let cpu = crate::stats::process_cpu_seconds();
         let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
         let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, s.eval, &l, s.error_points, term);
         stats.error_vs_exact = Some(e);
         stats.counters.set(&ERROR_SECONDS, t.elapsed().as_secs_f64());
+        stats.counters.set(&ERROR_CPU_SECONDS, (crate::stats::process_cpu_seconds() - cpu).max(0.0));
         // Rays of the measurement are not the integrator's: they are not added to stats.rays.
         let _ = rays;
     }
