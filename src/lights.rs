@@ -440,6 +440,23 @@ impl<'a> SceneLights<'a> {
         matches!(self.kinds.get(light as usize), Some(Kind::Tri { .. }))
     }
 
+    /// True for an area light that emits from both sides.
+    pub fn is_two_sided(&self, light: u32) -> bool {
+        matches!(self.kinds.get(light as usize), Some(Kind::Tri { two_sided: true, .. }))
+    }
+
+    /// A point of area light `light` from `u` by the area-preserving square-to-triangle map
+    /// (so equal-area cells of the square are equal-area pieces of the triangle), with its
+    /// emitting normal (reversed for the `back` side of a two-sided light); `None` for other
+    /// lights.
+    pub fn area_point(&self, light: u32, u: Vec2, back: bool) -> Option<(Vec3, Vec3)> {
+        let Some(Kind::Tri { prim, .. }) = self.kinds.get(light as usize) else { return None };
+        let t = self.accel.triangle(*prim);
+        let b = barycentrics(uniform_triangle(u));
+        let n = t.emitting_normal(b);
+        Some((t.point(b), if back { -n } else { n }))
+    }
+
     /// `sample_le` for a given light, chosen with probability `pmf` by the caller.
     pub fn sample_le_from(&self, light: u32, pmf: f32, u1: Vec2, u2: Vec2) -> Option<LeSample> {
         if !(pmf > 0.0) {

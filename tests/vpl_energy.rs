@@ -120,8 +120,8 @@ fn emitter_vpls_carry_the_light_power() {
     let lights = SceneLights::new(&scene, &accel, LightStrategy::Power);
     let v = emitter_vpls(&lights, 10_000, 1);
     let t = v.total_power();
-    // Each emitter VPL carries power / (pmf N) of its triangle; with two equal triangles the
-    // only noise is the triangle choice: binomial, 10k samples: ~1% on each half, exact sum.
+    // Each triangle gets its share of the 10k VPLs, each carrying the triangle's flux over
+    // its count: the sum is the flux to float rounding.
     let exact = Rgb::new(3.0, 1.0, 2.0) * (std::f32::consts::PI * 0.25);
     assert!(rel_err(t, exact) < 1e-4, "{t:?} vs {exact:?}");
     assert!(v.normal.iter().all(|n| (*n - (-Vec3::Z)).length() < 1e-5));

@@ -286,23 +286,130 @@ pub fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p: &VplP
 }
 
 /// VPLs standing for the area lights themselves (the `direct=vpl` option): `count` points
-/// on the emitting triangles, chosen by power, each a Lambertian emitter of its share of the
-/// light's flux. Point, spot, distant and infinite lights are not representable as
-/// Lambertian VPLs and are left out (callers keep sampling them directly).
+/// on the emitting triangles, each a Lambertian emitter of its share of the light's flux.
+/// Every side of an area light (one, or two if two-sided) gets its share of `count` by power
+/// deterministically ([`allocate_by_power`]: at least one each when `count` allows, so a
+/// small bright light is never starved), and its n VPLs are stratified over its area (one
+/// jittered sample in each of n equal-area cells, [`stratum`]), each carrying exactly Φ/n:
+/// the sum over the VPLs is an unbiased estimate of the light's contribution, and the total
+/// flux is the lights' to float rounding. With fewer VPLs than sides, sides are drawn by
+/// systematic sampling by power (unbiased, the flux exact only in expectation). Point, spot,
+/// distant and infinite lights are not Lambertian emitters and are left out.
 pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
-    let area: Vec<u32> = (0..lights.len() as u32).filter(|&i| lights.is_area(i)).collect();
-    let w: Vec<f32> = area.iter().map(|&i| crate::lights::luminance(lights.power(i))).collect();
-    let dist = crate::sampling::Distribution1D::new(&w);
-    if area.is_empty() || count == 0 {
+    // (light, back side) of every emitting side, with its flux.
+    let mut sides: Vec<(u32, bool)> = Vec::new();
+    for i in (0..lights.len() as u32).filter(|&i| lights.is_area(i)) {
+        sides.push((i, false));
+        if lights.is_two_sided(i) {
+            sides.push((i, true));
+        }
+    }
+    let side_power = |&(i, _): &(u32, bool)| lights.power(i) * if lights.is_two_sided(i) { 0.5 } else { 1.0 };
+    let w: Vec<f64> = sides.iter().map(|s| crate::lights::luminance(side_power(s)).max(0.0) as f64).collect();
+    if sides.is_empty() || count == 0 || !(w.iter().sum::<f64>() > 0.0) {
         return VplSet::default();
     }
-    let v: Vec<Vpl> = rng::par_chunks_ordered(count, |i| {
+    let (n, scale) = match allocate_by_power(&w, count) {
+        Some(n) => (n, vec![1.0f64; w.len()]),
+        None => {
+            // Systematic sampling: side k gets n_k ∈ {⌊c p_k⌋, ⌈c p_k⌉} VPLs, E[n_k] = c p_k,
+            // each of flux Φ_k / (c p_k) so that the expected flux is Φ_k.
+            let total: f64 = w.iter().sum();
+            let u0 = rng::Rng::new(seed ^ 0x5ec7_a7e1, 0).f32() as f64;
+            let mut n = vec![0usize; w.len()];
+            let (mut acc, mut next) = (0.0f64, u0);
+            for (k, wk) in w.iter().enumerate() {
+                acc += wk / total * count as f64;
+                while next < acc && n.iter().sum::<usize>() < count {
+                    n[k] += 1;
+                    next += 1.0;
+                }
+            }
+            let scale = w.iter().zip(&n).map(|(wk, &nk)| if nk > 0 { nk as f64 / (wk / total * count as f64) } else { 0.0 }).collect();
+            (n, scale)
+        }
+    };
+    // VPL i belongs to the side whose prefix range holds it.
+    let mut start = Vec::with_capacity(n.len() + 1);
+    start.push(0usize);
+    for &k in &n {
+        start.push(start.last().unwrap() + k);
+    }
+    let total = *start.last().unwrap();
+    let v: Vec<Vpl> = rng::par_chunks_ordered(total, |i| {
+        let k = start.partition_point(|&s| s <= i) - 1;
+        let (light, back) = sides[k];
+        let nk = n[k];
         let mut r = rng::Rng::new(seed ^ 0x5eed_e417, i as u64);
-        let (k, pmf, _) = dist.sample_discrete(r.f32());
-        let le = lights.sample_le_from(area[k], pmf, r.v2(), r.v2())?;
-        // Light k receives count * pmf samples over its emitting area (both sides if two-sided).
-        let a = lights.emitting_area(area[k]) / (count as f32 * pmf);
-        Some(Vpl { position: le.ray.o, normal: le.n, power: le.beta / count as f32, radius: 0.0, area: a })
+        let u = stratum(i - start[k], nk, r.v2());
+        let (p, normal) = lights.area_point(light, u, back)?;
+        let side_area = lights.emitting_area(light) / if lights.is_two_sided(light) { 2.0 } else { 1.0 };
+        let power = side_power(&sides[k]) * (scale[k] / nk as f64) as f32;
+        // On the emitter's surface: shadow rays toward a VPL are offset at both ends.
+        Some(Vpl { position: p, normal, power, radius: 0.0, area: side_area * scale[k] as f32 / nk as f32 })
     });
     v.into_iter().collect()
+}
+
+/// Deterministic allocation of `count` samples to items of weight `w` (≥ 0): one to every
+/// item of positive weight, the rest by largest remainder (Hamilton's method) on
+/// `(count − m) · w / Σw` (m the items of positive weight; ties to the lower index); the
+/// counts sum to `count`. `None` if `count < m` (not every item can get one).
+pub fn allocate_by_power(w: &[f64], count: usize) -> Option<Vec<usize>> {
+    let m = w.iter().filter(|&&x| x > 0.0).count();
+    if count < m {
+        return None;
+    }
+    let total: f64 = w.iter().filter(|&&x| x > 0.0).sum();
+    let rest = (count - m) as f64;
+    let mut n = vec![0usize; w.len()];
+    let mut frac: Vec<(f64, usize)> = Vec::with_capacity(m);
+    let mut given = 0usize;
+    for (k, &x) in w.iter().enumerate() {
+        if x > 0.0 {
+            let q = rest * x / total;
+            let f = q.floor();
+            n[k] = 1 + f as usize;
+            given += n[k];
+            frac.push((q - f, k));
+        }
+    }
+    // Float rounding can put Σ⌊q⌋ one off either way: hand out or take back by remainder.
+    frac.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut j = 0;
+    while given < count && !frac.is_empty() {
+        n[frac[j % frac.len()].1] += 1;
+        given += 1;
+        j += 1;
+    }
+    let mut j = frac.len();
+    while given > count && j > 0 {
+        j -= 1;
+        let k = frac[j].1;
+        if n[k] > 1 {
+            n[k] -= 1;
+            given -= 1;
+        }
+    }
+    Some(n)
+}
+
+/// A point of cell `k` of `n` equal-area cells of the unit square, at `jitter` ∈ [0,1)² within
+/// the cell: r = round(√n) rows, the first n mod r of them with ⌈n/r⌉ cells, the others ⌊n/r⌋,
+/// each row as tall as its share of the cells, so every cell has area 1/n and the cells are
+/// nearly square.
+pub fn stratum(k: usize, n: usize, jitter: glam::Vec2) -> glam::Vec2 {
+    debug_assert!(k < n);
+    let rows = ((n as f64).sqrt().round() as usize).clamp(1, n);
+    let (q, e) = (n / rows, n % rows);
+    let (cells, start, col) = if k < e * (q + 1) {
+        (q + 1, k / (q + 1) * (q + 1), k % (q + 1))
+    } else {
+        let k2 = k - e * (q + 1);
+        (q, e * (q + 1) + k2 / q * q, k2 % q)
+    };
+    let one = 1.0 - f32::EPSILON / 2.0;
+    let x = ((col as f64 + jitter.x as f64) / cells as f64) as f32;
+    let y = ((start as f64 + jitter.y as f64 * cells as f64) / n as f64) as f32;
+    glam::Vec2::new(x.min(one), y.min(one))
 }
