@@ -232,7 +232,7 @@ fn errorpoints_where_the_answer_is_known() {
     fa.accel = Box::new(BruteAccel::new(&fa.scene));
     let mut sv = settings(2000, Direct::Vpl);
     sv.error_points = 64;
-    sv.direct_vpls = 500;
+    sv.direct_vpls = Some(500);
     let (img, st) = fa.render(&pbgi_with(sv.clone(), defaults()), 2);
     let e = st.error_vs_exact.unwrap();
     eprintln!("errorpoints at the defaults, direct=vpl: {e:?}");

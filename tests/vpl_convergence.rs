@@ -51,7 +51,7 @@ fn integrator_in(mode: VplMode, count: usize, eval: VplEval) -> VplIntegrator {
             eval,
             direct: Direct::Sampled,
             direct_samples: 64,
-            direct_vpls: 0,
+            direct_vpls: Some(0),
             strategy: LightStrategy::Power,
             error_points: 0,
         },

@@ -79,10 +79,12 @@ pub fn run(args: VplsArgs) -> Result<i32> {
         .build()
         .map_err(|e| Error::new(format!("cannot start {} threads: {}", threads, e)))?;
     let start = Instant::now();
-    let (generated, scene_hash) = pool.install(|| -> Result<_> {
+    let (generated, scene_hash, settings) = pool.install(|| -> Result<_> {
         let lights = SceneLights::new(&scene, &accel, settings.strategy);
+        // `direct=auto` and the emitter count decided as `render` decides them.
+        let settings = settings.for_lights(&lights);
         let g = pipeline::generate_vpls(&scene, &accel, &lights, &settings, args.seed)?;
-        Ok((g, crate::fingerprint::scene_hash(&scene, &accel)))
+        Ok((g, crate::fingerprint::scene_hash(&scene, &accel), settings))
     })?;
     let seconds = start.elapsed().as_secs_f64();
     let provenance = crate::vpl::Provenance {

@@ -145,7 +145,8 @@ pub struct Options {
 /// The part of a VPL contender's settings that decides its VPLs and shading points (and the
 /// exact sum's evaluation): contenders with equal keys share one `prepare`.
 pub fn generation_key(s: &VplSettings) -> String {
-    let emitters = if s.direct == Direct::Vpl { s.direct_vpls } else { 0 };
+    // Unresolved (`auto`) settings are their own group: the scene decides them in `prepare`.
+    let emitters = if matches!(s.direct, Direct::Vpl | Direct::Auto) { format!("{:?} {:?}", s.direct, s.direct_vpls) } else { "0".into() };
     format!("{:?} emitters={} {:?} {:?}", s.vpl, emitters, s.strategy, s.eval)
 }
 

@@ -18,9 +18,9 @@
 //! | vslk | integer | 8 | k of the k-nearest-VPL distance that sets each VSL radius |
 //! | vslradius | float | 1 | VSL radius scale (× k-NN distance); 0 = point lights |
 //! | clamp | float | 0 | pbrt-v2 igi's `glimit` on G = cos cos / d² (point lights); 0 = off (use VSLs) |
-//! | direct | string | sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become VPLs too; other lights stay sampled), `none` (indirect only) |
-//! | directsamples | integer | 1 | light samples per shading point for `direct=sampled` |
-//! | directvpls | integer | nvpls | emitter VPLs for `direct=vpl` |
+//! | direct | string | pbgi, bidir: auto; vpl: sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become emitter VPLs, in the light tree with the indirect ones; point, spot and distant lights evaluated exactly at each point; infinite lights sampled), `none` (indirect only), `auto` (`vpl` if the scene has an area, point, spot or distant light, else `sampled`) |
+//! | directsamples | integer | 1 | light samples per shading point for the sampled lights |
+//! | directvpls | integer | auto | emitter VPLs for `direct=vpl`; not given: [`default_direct_vpls`] |
 //! | seed | integer | 0 | VPL seed, mixed with the sampler seed (`--seed`) |
 //! | lightsamplestrategy | string | power | light choice: uniform, power (spatial = power) |
 //! | errorpoints | integer | 0 | shading points at which the gathered term is compared with the exact VPL sum (0 = off) |
@@ -50,9 +50,9 @@ pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
     ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
     ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
-    ParamDoc { name: "direct", ty: "string", default: "sampled", doc: "sampled (light sampling), vpl (area lights as VPLs), none (indirect only)" },
-    ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for direct=sampled (at most 4096)" },
-    ParamDoc { name: "directvpls", ty: "integer", default: "nvpls", doc: "emitter VPLs for direct=vpl" },
+    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, clustered with the indirect ones by pbgi and bidir, summed exactly by vpl: 1 shadow ray per emitter VPL and point; point, spot and distant lights exact, 1 shadow ray each per point; infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones); costs measured in ARCHITECTURE.md" },
+    ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" },
+    ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" },
     ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
     ParamDoc { name: "lightsamplestrategy", ty: "string", default: "power", doc: "light choice: uniform, power (spatial = power)" },
     ParamDoc { name: "errorpoints", ty: "integer", default: "0", doc: "shading points where the result is compared with the exact VPL sum (0 = off)" },
@@ -73,7 +73,23 @@ pub enum Direct {
     Sampled,
     Vpl,
     None,
+    /// `Vpl` where the scene has an area, point, spot or distant light, else `Sampled` (only
+    /// infinite lights): decided by [`VplSettings::for_lights`].
+    Auto,
 }
+
+/// `directvpls=auto`: emitter VPLs for a scene's area lights. The direct term's cost in the
+/// light tree grows with the log of the count (the cut), its build linearly, so the count is
+/// generous: at least [`DIRECT_VPLS_MIN`], and [`DIRECT_VPLS_PER_SIDE`] per emitting side so
+/// that every triangle of a finely tessellated emitter is stratified too; at most
+/// [`DIRECT_VPLS_MAX`]. Figures behind the constants: ARCHITECTURE.md, "Emitter VPLs".
+pub fn default_direct_vpls(lights: &SceneLights) -> usize {
+    let sides: usize = (0..lights.len() as u32).filter(|&i| lights.is_area(i)).map(|i| if lights.is_two_sided(i) { 2 } else { 1 }).sum();
+    (sides * DIRECT_VPLS_PER_SIDE).clamp(DIRECT_VPLS_MIN, DIRECT_VPLS_MAX)
+}
+pub const DIRECT_VPLS_MIN: usize = 65_536;
+pub const DIRECT_VPLS_PER_SIDE: usize = 4;
+pub const DIRECT_VPLS_MAX: usize = 4 << 20;
 
 /// The pipeline's settings (public so tests and `compare` can build them directly).
 #[derive(Clone, Debug)]
@@ -82,7 +98,8 @@ pub struct VplSettings {
     pub eval: VplEval,
     pub direct: Direct,
     pub direct_samples: u32,
-    pub direct_vpls: usize,
+    /// `None`: [`default_direct_vpls`] (`directvpls=auto`).
+    pub direct_vpls: Option<usize>,
     pub strategy: LightStrategy,
     pub error_points: usize,
 }
@@ -99,9 +116,15 @@ impl VplSettings {
         let vsl_k = p.int_in("vslk", 8, 0, 256)? as usize;
         let vsl_scale = p.float_in("vslradius", 1.0, 0.0, f32::MAX)?;
         let glimit = p.float_in("clamp", 0.0, 0.0, f32::MAX)?;
-        let direct = p.choice("direct", "sampled", &[("sampled", Direct::Sampled), ("vpl", Direct::Vpl), ("none", Direct::None)])?;
+        // `vpl` is the exact reference: its default stays the unclustered light sampling.
+        let direct_default = if integrator == "vpl" { "sampled" } else { "auto" };
+        let direct = p.choice("direct", direct_default, &[("sampled", Direct::Sampled), ("vpl", Direct::Vpl), ("none", Direct::None), ("auto", Direct::Auto)])?;
         let direct_samples = p.int_in("directsamples", 1, 1, 4096)? as u32;
-        let direct_vpls = p.int_in("directvpls", nvpls as i64, 0, max_vpls)? as usize;
+        // Not given: the rule of `default_direct_vpls`, decided with the scene's lights.
+        let direct_vpls = match p.int_in("directvpls", -1, 0, max_vpls)? {
+            -1 => None,
+            n => Some(n as usize),
+        };
         let seed = p.int_in("seed", 0, i32::MIN as i64, i32::MAX as i64)? as u64;
         let strategy = p.light_strategy("power", diags)?;
         let error_points = p.int_in("errorpoints", 0, 0, 1 << 24)? as usize;
@@ -125,10 +148,32 @@ impl VplSettings {
 }
 
 impl VplSettings {
+    /// These settings for a scene with `lights`: `direct=auto` and `directvpls=auto`
+    /// decided (idempotent).
+    pub fn for_lights(&self, lights: &SceneLights) -> VplSettings {
+        let mut s = self.clone();
+        if s.direct == Direct::Auto {
+            // Area lights become emitter VPLs, point, spot and distant lights are evaluated
+            // exactly (`direct_sampled`): only infinite lights are left to sampling.
+            let any = (0..lights.len() as u32).any(|i| lights.is_area(i) || lights.is_delta(i));
+            s.direct = if any { Direct::Vpl } else { Direct::Sampled };
+        }
+        if s.direct_vpls.is_none() {
+            s.direct_vpls = Some(default_direct_vpls(lights));
+        }
+        s
+    }
+
+    /// The emitter VPL count of resolved settings (0 unless `direct=vpl`).
+    pub fn emitter_count(&self) -> usize {
+        if self.direct == Direct::Vpl { self.direct_vpls.unwrap_or(0) } else { 0 }
+    }
+
     /// The parameters and seeds that decide the VPL set, as (name, value) in a fixed order:
     /// what a VPL file records and `render --vpls` requires to be its own. Only those that
     /// change the set are listed (`maxdepth` for light tracing, `lightsamples` for surface
     /// sampling; the emitter VPL count only with `direct=vpl`); `sampler_seed` is `--seed`.
+    /// Call it on settings resolved by [`VplSettings::for_lights`].
     pub fn generator(&self, sampler_seed: u64) -> Vec<(String, String)> {
         let v = &self.vpl;
         let mut g: Vec<(&str, String)> = Vec::new();
@@ -147,7 +192,7 @@ impl VplSettings {
         g.push(("vslk", v.vsl_k.to_string()));
         g.push(("vslradius", format!("{:?}", v.vsl_scale)));
         g.push(("lightsamplestrategy", format!("{:?}", self.strategy).to_lowercase()));
-        g.push(("emittervpls", if self.direct == Direct::Vpl { self.direct_vpls.to_string() } else { "0".into() }));
+        g.push(("emittervpls", self.emitter_count().to_string()));
         g.push(("seed", (v.seed as i64).to_string()));
         g.push(("samplerseed", sampler_seed.to_string()));
         g.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
@@ -180,12 +225,13 @@ pub struct GeneratedVpls {
 /// Generates a frame's VPLs: [`crate::vpl::generate`] with the pipeline's seed, then the
 /// emitter VPLs of `direct=vpl`. What [`prepare`] does, and `bicluster vpls` writes.
 pub fn generate_vpls(scene: &crate::scene::Scene, accel: &dyn Accel, lights: &SceneLights, s: &VplSettings, sampler_seed: u64) -> Result<GeneratedVpls> {
+    let s = &s.for_lights(lights);
     let mut vp = s.vpl.clone();
     vp.seed = s.vpl_seed(sampler_seed);
     let (mut set, stats) = crate::vpl::generate(scene, accel, lights, &vp)?;
     let mut emitters = 0;
     if s.direct == Direct::Vpl {
-        let mut e = crate::vpl::emitter_vpls(lights, s.direct_vpls, vp.seed ^ 0xd1ec7);
+        let mut e = crate::vpl::emitter_vpls(lights, s.emitter_count(), vp.seed ^ 0xd1ec7);
         e.compute_radii(vp.vsl_k, vp.vsl_scale, false);
         emitters = e.len();
         set.extend(&e);
@@ -203,6 +249,8 @@ pub struct VplInputs<'a> {
     pub seed: u64,
     /// How many of `vpls` (the last ones) stand for emitters (`direct=vpl`).
     pub emitter_vpls: usize,
+    /// The direct-light mode decided for this scene ([`VplSettings::for_lights`]).
+    pub direct: Direct,
 }
 
 /// What a gather step may use.
@@ -230,6 +278,7 @@ pub trait Gather: Sync {
 pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats: &mut RenderStats) -> Result<VplInputs<'a>> {
     let t = StageTimer::start("preprocess");
     let lights = SceneLights::new(ctx.scene, ctx.accel, s.strategy);
+    let s = &s.for_lights(&lights);
     stats.stages.push(t.finish());
 
     let t = StageTimer::start("vpls");
@@ -277,7 +326,7 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
     stats.camera_samples += hits.camera_samples;
     stats.counters.set(&SHADING_POINTS, hits.points.len() as f64);
     stats.stages.push(t.finish());
-    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls })
+    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct })
 }
 
 /// Runs `gather` on prepared inputs (stage "shade").
@@ -310,10 +359,10 @@ pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: V
         let _ = rays;
     }
     let t = StageTimer::start("direct");
-    if s.direct != Direct::None {
+    if inputs.direct != Direct::None {
         // Lights that VPLs cannot stand for stay sampled under direct=vpl.
-        let only_non_area = s.direct == Direct::Vpl;
-        let (d, rays) = direct_sampled(ctx, &inputs.lights, &inputs.hits.points, s.direct_samples, inputs.seed, only_non_area);
+        let vpl_mode = inputs.direct == Direct::Vpl;
+        let (d, rays) = direct_sampled(ctx, &inputs.lights, &inputs.hits.points, s.direct_samples, inputs.seed, vpl_mode);
         stats.rays.shadow += rays;
         for (a, b) in l.iter_mut().zip(d) {
             *a += b;
@@ -389,44 +438,83 @@ pub fn relative_errors(approx: &[f64], exact: &[f64], term: &'static str) -> Err
     ErrorVsExact { points: n as u64, rel_rmse: (sq / n as f64).sqrt(), mean_rel, max_rel: max, term }
 }
 
-/// Direct light at every shading point by light sampling: `n` samples, each a light chosen
-/// by the light strategy and one shadow ray (unbiased for Lambertian receivers). With
-/// `only_non_area`, samples that choose an area light contribute nothing (those lights are
-/// VPLs then).
+/// Most point, spot and distant lights that `direct=vpl` evaluates exactly at every shading
+/// point (one shadow ray each); with more, they are sampled like the infinite lights.
+pub const DELTA_EXACT_MAX: usize = 64;
+
+/// The direct light of the lights no VPL stands for, at every shading point, and the shadow
+/// rays traced. With `vpl_mode` false (`direct=sampled`): `n` samples, each a light chosen by
+/// the light strategy and one shadow ray (unbiased for Lambertian receivers). With
+/// `vpl_mode` (`direct=vpl`) area lights are left out (they are emitter VPLs); point, spot
+/// and distant lights, if at most [`DELTA_EXACT_MAX`], are evaluated exactly (a delta light
+/// has one direction: no noise), the remaining lights (infinite, or deltas beyond the
+/// limit) are sampled `n` times, chosen among themselves by the strategy's weights.
 pub fn direct_sampled(
     ctx: &RenderContext,
     lights: &SceneLights,
     pts: &ShadingPoints,
     n: u32,
     seed: u64,
-    only_non_area: bool,
+    vpl_mode: bool,
 ) -> (Vec<Rgb>, u64) {
+    let (exact, sampled): (Vec<u32>, Vec<u32>) = if vpl_mode {
+        let rest: Vec<u32> = (0..lights.len() as u32).filter(|&i| !lights.is_area(i)).collect();
+        let deltas = rest.iter().filter(|&&i| lights.is_delta(i)).count();
+        if deltas <= DELTA_EXACT_MAX { rest.iter().partition(|&&i| lights.is_delta(i)) } else { (Vec::new(), rest) }
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    // direct=vpl: the sampled lights chosen among themselves with the strategy's weights.
+    let dist = crate::sampling::Distribution1D::new(&sampled.iter().map(|&i| lights.choose_pmf(i)).collect::<Vec<f32>>());
     let res: Vec<(Rgb, u64)> = (0..pts.len())
         .into_par_iter()
         .with_min_len(64)
         .map(|i| {
             let mut r = Rng::new(seed ^ 0xd12e_c7, pts.key[i]);
             let (x, ns, ng, rho) = (pts.position[i], pts.normal[i], pts.ng[i], pts.albedo[i]);
-            let mut sum = Rgb::ZERO;
             let mut rays = 0;
-            for _ in 0..n {
-                let (uc, ul) = (r.f32(), r.v2());
-                let Some((light, pmf)) = lights.choose(uc) else { break };
-                if only_non_area && lights.is_area(light) {
-                    continue;
-                }
-                let Some(ls) = lights.sample_li(light, x, ul) else { continue };
+            let lit = |ls: &crate::lights::LiSample, rays: &mut u64| -> Option<f32> {
                 let cos = ls.wi.dot(ns);
                 if cos <= 0.0 || ls.wi.dot(ng) <= 0.0 {
-                    continue;
+                    return None;
                 }
-                rays += 1;
-                if ctx.accel.occluded(&ls.shadow_ray(x, ng)) {
-                    continue;
+                *rays += 1;
+                if ctx.accel.occluded(&ls.shadow_ray(x, ng)) { None } else { Some(cos) }
+            };
+            let mut exact_sum = Rgb::ZERO;
+            for &light in &exact {
+                // A delta light's sample does not depend on the random numbers.
+                let Some(ls) = lights.sample_li(light, x, crate::geometry::Vec2::ZERO) else { continue };
+                if let Some(cos) = lit(&ls, &mut rays) {
+                    exact_sum += ls.li * (cos / ls.pdf);
                 }
-                sum += ls.li * (cos / (ls.pdf * pmf));
             }
-            (rho * sum * (1.0 / (std::f32::consts::PI * n as f32)), rays)
+            let mut sum = Rgb::ZERO;
+            if !vpl_mode || !sampled.is_empty() {
+                for _ in 0..n {
+                    let (uc, ul) = (r.f32(), r.v2());
+                    let (light, pmf) = if vpl_mode {
+                        let (k, pmf, _) = dist.sample_discrete(uc);
+                        (sampled[k], pmf)
+                    } else {
+                        let Some(c) = lights.choose(uc) else { break };
+                        c
+                    };
+                    if !(pmf > 0.0) {
+                        continue;
+                    }
+                    let Some(ls) = lights.sample_li(light, x, ul) else { continue };
+                    if let Some(cos) = lit(&ls, &mut rays) {
+                        sum += ls.li * (cos / (ls.pdf * pmf));
+                    }
+                }
+            }
+            let l = if exact.is_empty() {
+                rho * sum * (1.0 / (std::f32::consts::PI * n as f32))
+            } else {
+                rho * (sum * (1.0 / n as f32) + exact_sum) * (1.0 / std::f32::consts::PI)
+            };
+            (l, rays)
         })
         .collect();
     let rays = res.iter().map(|r| r.1).sum();

@@ -76,7 +76,7 @@ pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
         eval: VplEval::Vsl,
         direct,
         direct_samples: 1,
-        direct_vpls: nvpls,
+        direct_vpls: Some(nvpls),
         strategy: LightStrategy::Power,
         error_points: 0,
     }
