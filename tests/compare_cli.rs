@@ -33,7 +33,8 @@ resolution = "{RES}"
 spp = 1
 repetitions = 2
 errorpoints = 64
-set = ["nvpls=300"]
+# direct=sampled: one VPL set for vpl, pbgi and bidir (pbgi and bidir default to direct=vpl).
+set = ["nvpls=300", "direct=sampled"]
 [[scene]]
 file = "{scene}"
 name = "with-image"

@@ -41,7 +41,9 @@ fn s(p: &Path) -> &str {
 /// The small frame every test renders: 40x30 (not square, so the grids are not either),
 /// the scene's triangle filter of radius 1 (samples of neighbouring tiles reach across).
 const FRAME: &[&str] = &["--resolution", "40x30", "--spp", "2", "--quiet", "--nthreads", "2"];
-const VPL_SET: &[&str] = &["--set", "nvpls=150", "--seed", "3"];
+// direct=sampled: one VPL file serves vpl and pbgi (pbgi defaults to direct=vpl, whose
+// emitter VPLs would make the file another set).
+const VPL_SET: &[&str] = &["--set", "nvpls=150", "--set", "direct=sampled", "--seed", "3"];
 
 fn render(scene: &Path, integrator: &str, extra: &[&str], out: &Path) {
     let mut a = vec![s(scene), "--integrator", integrator];
@@ -332,7 +334,7 @@ fn merge_refuses_what_is_not_one_frame() {
     let err = merge(&[all[0], all[1], all[2], all[3], &half]);
     assert!(err.contains("tile counts 4 and 2"), "{err}");
     // Mismatched: another seed, other parameters (another VPL set), another scene.
-    let seed = tile(3, 4, &["--set", "nvpls=150", "--seed", "5"], "seed3.exr");
+    let seed = tile(3, 4, &["--set", "nvpls=150", "--set", "direct=sampled", "--seed", "5"], "seed3.exr");
     let err = merge(&[all[0], all[1], all[2], &seed]);
     assert!(err.contains("not tiles of one frame") && err.contains("bicluster.seed"), "{err}");
     let params = tile(3, 4, &["--set", "nvpls=150", "--seed", "3", "--set", "clamp=0.5"], "clamp3.exr");
