@@ -280,7 +280,7 @@ fn check_d1(scene: &str, integrator: &str, spp: u32, tol: f64) {
 
 #[test]
 fn bidir_defaults_match_pbrt_v3_direct_on_the_cornell_box() {
-    // Measured: −0.28% / −0.26% (R, G), se 0.32%.
+    // Measured: −0.33%, −0.34%, −0.37% (R, G, B), se 0.23–0.28% (pbgi the same).
     check_d1("cornell-box", "bidir", 6, 0.01);
 }
 
@@ -291,8 +291,8 @@ fn pbgi_defaults_match_pbrt_v3_direct_on_the_cornell_box() {
 
 #[test]
 fn bidir_defaults_match_pbrt_v3_direct_on_sibenik() {
-    // 2%, not 1%: the light cut's own bias on Sibenik. Measured at 48 spp: −0.81%, −1.40%
-    // (R, G; se 0.24%, 0.40%); against `vpl`'s exact sum of the same emitter VPLs (a 32×19
+    // 2%, not 1%: the light cut's own bias on Sibenik. Measured at 32 spp: −0.79%, −1.38%,
+    // −0.60% (R, G, B; se 0.38%, 0.42%, 0.59%); against `vpl`'s exact sum of the same emitter VPLs (a 32×19
     // crop, 4 spp) pbgi and bidir alike are −1.0%, −1.5%, −1.3% at εL = 0.01 (−0.5 to −0.75%
     // at εL = 0.003), while the exact sum is within 0.3% of light sampling: the emitter VPLs
     // are right, the clusters of the spheres' VPLs read 1-1.5% low (the indirect term's
