@@ -184,7 +184,15 @@ fn compare_runs_reports_and_resumes() {
             assert!(im.width() > 0);
         }
     }
-    for p in ["speedup", "scaling-with-image", "pareto-with-vpl", "equal-time-with-image-relmse"] {
+    // The equal-time plots are per frame (scene, size, the VPL contender's spp).
+    let eq: Vec<String> = std::fs::read_dir(out.join("plots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("equal-time-with-image-") && n.ends_with("-1spp-relmse.svg"))
+        .map(|n| n.trim_end_matches(".svg").to_string())
+        .collect();
+    assert_eq!(eq.len(), 1, "{:?}", eq);
+    for p in ["speedup", "scaling-with-image", "pareto-with-vpl", eq[0].as_str()] {
         let svg = std::fs::read_to_string(out.join(format!("plots/{}.svg", p))).unwrap();
         assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"), "{}", p);
         image::open(out.join(format!("plots/{}.png", p))).unwrap();

@@ -6,7 +6,7 @@
 //! speed-up table, scaling with fitted slopes, Pareto fronts with the fastest settings per
 //! error target, equal-time against a path tracer), then every record, then the renders.
 
-use super::plot::{self, Plot, Series};
+use super::plot::{Plot, Series};
 use super::run::{fit_line, Record, Results};
 use super::suite::Suite;
 use crate::diag::{Error, Result};
@@ -208,15 +208,17 @@ fn speedup(b: &mut Vec<Block>, res: &Results, base: &str, cont: &str) {
         ]);
         let i = cats.len() as f64;
         cats.push((r.scene.clone(), if r.width == r.height { format!("{}²", r.width) } else { format!("{}×{}", r.width, r.height) }));
-        sb.points.push((i, r.gather_median));
-        sc.points.push((i, c.gather_median));
+        // CPU seconds where measured (the machine is shared: wall times vary), else wall.
+        let g = |x: &Record| if x.gather_cpu_median > 0.0 { x.gather_cpu_median } else { x.gather_median };
+        sb.points.push((i, g(r)));
+        sc.points.push((i, g(c)));
     }
     if t.rows.is_empty() {
         b.push(Block::Para("No scene has both contenders yet.".into()));
         return;
     }
     b.push(Block::Table(t));
-    let mut p = Plot::new(format!("Gather time, {} and {}", base, cont), "scene", "gather seconds (median)");
+    let mut p = Plot::new(format!("Gather time, {} and {}", base, cont), "scene", "gather CPU seconds (median)");
     p.y_log = true;
     // One scene (a scaling study): its frames are the categories; else scene names.
     let one_scene = cats.iter().all(|c| c.0 == cats[0].0);
@@ -303,6 +305,18 @@ fn scaling(b: &mut Vec<Block>, res: &Results, suite: &Suite) {
     b.push(Block::Table(t));
 }
 
+/// The most frequent value (the first of equals), None when empty.
+fn mode(v: impl Iterator<Item = u64>) -> Option<u64> {
+    let mut counts: Vec<(u64, usize)> = Vec::new();
+    for x in v {
+        match counts.iter_mut().find(|c| c.0 == x) {
+            Some(c) => c.1 += 1,
+            None => counts.push((x, 1)),
+        }
+    }
+    counts.iter().fold(None, |best: Option<(u64, usize)>, &c| if best.is_none_or(|b| c.1 > b.1) { Some(c) } else { best }).map(|c| c.0)
+}
+
 /// Indices of the Pareto front of (time, error): sorted by time, each with a lower error
 /// than every faster point.
 pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<usize> {
@@ -322,10 +336,12 @@ pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<usize> {
 fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
     b.push(Block::Heading(2, "Error against time".into()));
     b.push(Block::Para(
-        "Every setting's rel_rmse against its total time (setup + gather + finish); lines join each integrator's Pareto front \
+        "Every setting's rel_rmse against its CPU time (process CPU seconds of setup + gather + finish: the machine is shared, \
+         and its wall times vary by 2× or more from run to run); lines join each integrator's Pareto front \
          (no other setting of that integrator is both faster and more accurate), hollow markers are dominated settings. \
          rel_rmse is against the exact sum over the same VPLs, so it measures the clustering error only: settings with fewer \
-         VPLs are measured against their own (noisier) exact sum."
+         VPLs are measured against their own (noisier) exact sum, which leaves out their larger VPL noise; so the table of \
+         fastest settings considers only the scene's main VPL count (the one most settings use)."
             .into(),
     ));
     let mut scenes: Vec<String> = Vec::new();
@@ -334,8 +350,8 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
             scenes.push(r.scene.clone());
         }
     }
-    let mut t = Table::new(&["scene", "target rel_rmse", "integrator", "fastest setting", "total s", "gather s", "rel_rmse"]);
-    let mut fronts = Table::new(&["scene", "integrator", "setting", "total s", "rel_rmse"]);
+    let mut t = Table::new(&["scene", "target rel_rmse", "integrator", "fastest setting", "CPU s", "gather CPU s", "rel_rmse"]);
+    let mut fronts = Table::new(&["scene", "integrator", "setting", "CPU s", "rel_rmse"]);
     for scene in &scenes {
         let rs: Vec<&Record> = res.records.iter().filter(|r| &r.scene == scene && r.error_vs_exact.is_some() && r.matched.is_none()).collect();
         let mut integrators: Vec<String> = Vec::new();
@@ -344,12 +360,12 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
                 integrators.push(r.integrator.clone());
             }
         }
-        let mut p = Plot::new(format!("{}: rel_rmse against total time", scene), "total seconds", "rel_rmse vs exact VPL sum");
+        let mut p = Plot::new(format!("{}: rel_rmse against CPU time", scene), "CPU seconds (setup + gather + finish)", "rel_rmse vs exact VPL sum");
         p.x_log = true;
         p.y_log = true;
         for (ii, ig) in integrators.iter().enumerate() {
             let mine: Vec<&Record> = rs.iter().copied().filter(|r| &r.integrator == ig).collect();
-            let pts: Vec<(f64, f64)> = mine.iter().map(|r| (r.total_seconds, rel_rmse(r).unwrap_or(f64::NAN))).collect();
+            let pts: Vec<(f64, f64)> = mine.iter().map(|r| (r.cpu_total(), rel_rmse(r).unwrap_or(f64::NAN))).collect();
             let front = pareto_front(&pts);
             let mut s = Series::new(format!("{} front", ig), ii);
             s.points = front.iter().map(|&i| pts[i]).collect();
@@ -360,18 +376,19 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
             d.points = (0..pts.len()).filter(|i| !front.contains(i)).map(|i| pts[i]).collect();
             p.series.push(d);
             for &i in &front {
-                fronts.rows.push(vec![scene.clone(), ig.clone(), mine[i].contender.clone(), secs(mine[i].total_seconds), err(pts[i].1)]);
+                fronts.rows.push(vec![scene.clone(), ig.clone(), mine[i].contender.clone(), secs(mine[i].cpu_total()), err(pts[i].1)]);
             }
+            let main_vpls = mode(mine.iter().map(|r| r.vpls));
             for &target in targets {
-                let best = mine.iter().filter(|r| rel_rmse(r).is_some_and(|e| e <= target)).min_by(|a, b| a.total_seconds.total_cmp(&b.total_seconds));
+                let best = mine.iter().filter(|r| Some(r.vpls) == main_vpls && rel_rmse(r).is_some_and(|e| e <= target)).min_by(|a, b| a.cpu_total().total_cmp(&b.cpu_total()));
                 t.rows.push(match best {
                     Some(r) => vec![
                         scene.clone(),
                         format!("{}%", target * 100.0),
                         ig.clone(),
                         r.contender.clone(),
-                        secs(r.total_seconds),
-                        secs(r.gather_median),
+                        secs(r.cpu_total()),
+                        secs(r.gather_cpu_median),
                         opt(rel_rmse(r), err),
                     ],
                     None => vec![scene.clone(), format!("{}%", target * 100.0), ig.clone(), "none reaches it".into(), "–".into(), "–".into(), "–".into()],
@@ -390,23 +407,23 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
     b.push(Block::Heading(2, format!("{} against {} at equal time", vpl, path)));
     b.push(Block::Para(format!(
         "Errors are against the scene's reference image (pbrt-v3's path tracer at maxdepth 2). The path tracer's spp ladder gives \
-         relMSE against time; a least-squares line through log relMSE against log time (slope about −1 for an unbiased estimator) \
+         relMSE against CPU time (process CPU seconds; setup + gather + finish for {vpl}); a least-squares line through log relMSE against log time (slope about −1 for an unbiased estimator) \
          gives the time {path} needs to reach {vpl}'s relMSE. \"{path} at equal time\" is a render whose spp was chosen to take \
-         {vpl}'s total time. A positive or negative mean difference of {vpl} that stays as the path tracer converges is the \
+         {vpl}'s CPU time. A positive or negative mean difference of {vpl} that stays as the path tracer converges is the \
          VPL method's bias (its heatmap shows where)."
     )));
     let mut t = Table::new(&[
         "scene",
-        &format!("{} total s", vpl),
+        &format!("{} CPU s", vpl),
         &format!("{} relMSE", vpl),
         &format!("{} FLIP", vpl),
         &format!("{} mean diff", vpl),
         &format!("{} equal-time spp", path),
-        &format!("{} s", path),
+        &format!("{} CPU s", path),
         &format!("{} relMSE", path),
         &format!("{} FLIP", path),
-        &format!("{} s to {}'s relMSE", path, vpl),
-        &format!("ratio ({} s / {} s)", path, vpl),
+        &format!("{} CPU s to {}'s relMSE", path, vpl),
+        &format!("ratio ({} / {})", path, vpl),
     ]);
     let mut scenes: Vec<Frame> = Vec::new();
     for r in res.records.iter().filter(|r| r.contender == vpl && r.image_error.is_some()) {
@@ -418,39 +435,39 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
         let ladder: Vec<&Record> =
             res.records.iter().filter(|r| r.contender == path && r.scene == f.0 && (r.width, r.height) == (f.1, f.2) && r.matched.is_none() && r.image_error.is_some()).collect();
         let matched = res.records.iter().find(|r| r.scene == f.0 && (r.width, r.height) == (f.1, f.2) && r.matched.as_deref().is_some_and(|m| m.starts_with(&format!("{} {} spp", vpl, f.3))));
-        let lp: Vec<(f64, f64)> = ladder.iter().map(|r| (r.total_seconds.max(1e-9).ln(), r.image_error.as_ref().map_or(f64::NAN, |e| e.relmse.max(1e-30).ln()))).collect();
+        let lp: Vec<(f64, f64)> = ladder.iter().map(|r| (r.cpu_total().max(1e-9).ln(), r.image_error.as_ref().map_or(f64::NAN, |e| e.relmse.max(1e-30).ln()))).collect();
         let fit = fit_line(&lp);
         let t_reach = fit.filter(|(_, s)| *s < 0.0).map(|(a, s)| ((ve.relmse.max(1e-30).ln() - a) / s).exp());
         let me = matched.and_then(|m| m.image_error.as_ref());
         t.rows.push(vec![
             format!("{} {}×{}", f.0, f.1, f.2),
-            secs(v.total_seconds),
+            secs(v.cpu_total()),
             err(ve.relmse),
             err(ve.flip),
             format!("{:+.2}%", 100.0 * ve.rel_mean_diff),
             matched.map_or("–".into(), |m| m.spp.to_string()),
-            matched.map_or("–".into(), |m| secs(m.total_seconds)),
+            matched.map_or("–".into(), |m| secs(m.cpu_total())),
             opt(me.map(|e| e.relmse), err),
             opt(me.map(|e| e.flip), err),
             opt(t_reach, secs),
-            opt(t_reach.map(|x| x / v.total_seconds), |x| format!("{}×", err(x))),
+            opt(t_reach.map(|x| x / v.cpu_total()), |x| format!("{}×", err(x))),
         ]);
         for (metric, label) in [("relmse", "relMSE"), ("flip", "FLIP")] {
             let val = |e: &super::run::ImageError| if metric == "relmse" { e.relmse } else { e.flip };
-            let mut p = Plot::new(format!("{}: {} against time", f.0, label), "total seconds", format!("{} vs reference", label));
+            let mut p = Plot::new(format!("{}, {} {} spp: {} against CPU time", f.0, vpl, f.3, label), "CPU seconds", format!("{} vs reference", label));
             p.x_log = true;
             p.y_log = true;
             let mut s = Series::new(format!("{} spp ladder", path), 0);
             let mut lad = ladder.clone();
-            lad.sort_by(|a, b| a.total_seconds.total_cmp(&b.total_seconds));
-            s.points = lad.iter().map(|r| (r.total_seconds, val(r.image_error.as_ref().expect("filtered")))).collect();
+            lad.sort_by(|a, b| a.cpu_total().total_cmp(&b.cpu_total()));
+            s.points = lad.iter().map(|r| (r.cpu_total(), val(r.image_error.as_ref().expect("filtered")))).collect();
             p.series.push(s);
             if metric == "relmse" {
                 if let (Some((a, sl)), Some(first), Some(last)) = (fit, lad.first(), lad.last()) {
                     let mut fl = Series::new(format!("fit, slope {:.2}", sl), 0);
                     fl.dashed = true;
                     fl.marker = 0.0;
-                    let (t0, t1) = (first.total_seconds.min(v.total_seconds), last.total_seconds.max(t_reach.unwrap_or(0.0)).max(v.total_seconds));
+                    let (t0, t1) = (first.cpu_total().min(v.cpu_total()), last.cpu_total().max(t_reach.unwrap_or(0.0)).max(v.cpu_total()));
                     fl.points = [t0, t1].iter().map(|&x| (x, (a + sl * x.ln()).exp())).collect();
                     p.series.push(fl);
                 }
@@ -458,28 +475,30 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
             let mut vs = Series::new(vpl, 1);
             vs.line = false;
             vs.marker = 5.0;
-            vs.points = vec![(v.total_seconds, val(ve))];
+            vs.points = vec![(v.cpu_total(), val(ve))];
             p.series.push(vs);
             if let Some((m, e)) = matched.zip(me) {
                 let mut ms = Series::new(format!("{} at equal time", path), 2);
                 ms.line = false;
                 ms.marker = 5.0;
-                ms.points = vec![(m.total_seconds, val(e))];
+                ms.points = vec![(m.cpu_total(), val(e))];
                 p.series.push(ms);
             }
-            b.push(Block::Plot(format!("equal-time-{}-{}", f.0, metric), p));
+            // One plot per frame: the contender's spp is in the name, else a second spp's plot would
+            // overwrite the first's file.
+            b.push(Block::Plot(format!("equal-time-{}-{}x{}-{}spp-{}", f.0, f.1, f.2, f.3, metric), p));
         }
     }
     b.push(Block::Table(t));
     // The ladder itself.
-    let mut l = Table::new(&["scene", "contender", "spp", "total s", "relMSE", "FLIP", "mean diff"]);
+    let mut l = Table::new(&["scene", "contender", "spp", "CPU s", "relMSE", "FLIP", "mean diff"]);
     for r in res.records.iter().filter(|r| r.image_error.is_some() && (r.contender == path || r.contender == vpl || r.matched.is_some())) {
         let e = r.image_error.as_ref().expect("filtered");
         let name = match &r.matched {
             Some(m) => format!("{} (equal time to {})", r.contender, m),
             None => r.contender.clone(),
         };
-        l.rows.push(vec![r.scene.clone(), name, r.spp.to_string(), secs(r.total_seconds), err(e.relmse), err(e.flip), format!("{:+.2}%", 100.0 * e.rel_mean_diff)]);
+        l.rows.push(vec![r.scene.clone(), name, r.spp.to_string(), secs(r.cpu_total()), err(e.relmse), err(e.flip), format!("{:+.2}%", 100.0 * e.rel_mean_diff)]);
     }
     b.push(Block::Heading(3, "Every render against the reference".into()));
     b.push(Block::Table(l));
@@ -488,7 +507,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
 fn all_records(b: &mut Vec<Block>, res: &Results) {
     b.push(Block::Heading(2, "All results".into()));
     let any_image = res.records.iter().any(|r| r.image_error.is_some());
-    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "gather CPU s", "total s", "rel_rmse", "max_rel"];
+    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "gather CPU s", "total s", "total CPU s", "rel_rmse", "max_rel"];
     if any_image {
         h.extend(["relMSE", "FLIP"]);
     }
@@ -508,6 +527,7 @@ fn all_records(b: &mut Vec<Block>, res: &Results) {
             time_range(r),
             cpu(r),
             secs(r.total_seconds),
+            secs(r.cpu_total()),
             opt(rel_rmse(r), err),
             opt(r.error_vs_exact.as_ref().map(|e| e.max_rel), err),
         ];
@@ -550,11 +570,11 @@ fn galleries(b: &mut Vec<Block>, res: &Results) {
             g.images.push(Figure { caption: what, path: r.reference_png.clone().expect("found") });
         }
         for r in &rs {
-            let mut cap = format!("{}: {} s", r.contender, secs(r.total_seconds));
+            let mut cap = format!("{}: {} s", r.contender, secs(r.cpu_total()));
             if r.matched.is_some() {
-                cap = format!("{} {} spp (equal time): {} s", r.contender, r.spp, secs(r.total_seconds));
+                cap = format!("{} {} spp (equal time): {} s", r.contender, r.spp, secs(r.cpu_total()));
             } else if r.spp != f.3 {
-                cap = format!("{} {} spp: {} s", r.contender, r.spp, secs(r.total_seconds));
+                cap = format!("{} {} spp: {} s", r.contender, r.spp, secs(r.cpu_total()));
             }
             if let Some(e) = rel_rmse(r) {
                 cap += &format!(", rel_rmse {}", err(e));
@@ -643,7 +663,7 @@ table{border-collapse:collapse;margin:10px 0 18px;font-size:13px;display:block;o
 th,td{border:1px solid #ccc;padding:3px 8px;text-align:right;white-space:nowrap}
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}
 tr:nth-child(even) td{background:#fafafa}
-.plot{margin:8px 0}
+.plot{margin:8px 0}.plot svg{max-width:100%;height:auto}
 .gallery{border:1px solid #ddd;padding:10px;margin:14px 0;border-radius:6px}
 .thumbs{display:flex;flex-wrap:wrap;gap:10px}
 figure{margin:0;max-width:260px}figure img{width:256px;image-rendering:pixelated;border:1px solid #aaa;display:block}
@@ -705,7 +725,8 @@ fn html(blocks: &[Block], out: &Path, svgs: &BTreeMap<String, String>) -> Result
             }
             Block::Plot(name, _) => {
                 let svg = svgs.get(name).cloned().unwrap_or_default();
-                let _ = writeln!(s, "<div class=\"plot\">{}</div>", svg.replace("id=\"area\"", &format!("id=\"area-{}\"", name)).replace("url(#area)", &format!("url(#area-{})", name)));
+                // plotters' SVG has no ids, so several can share one page.
+                let _ = writeln!(s, "<div class=\"plot\">{}</div>", svg);
             }
             Block::Gallery(g) => {
                 gid += 1;
@@ -753,11 +774,11 @@ pub fn write(suite: &Suite, res: &Results, out: &Path) -> Result<()> {
     let mut svgs = BTreeMap::new();
     for bl in &blocks {
         if let Block::Plot(name, p) = bl {
-            let svg = p.svg();
+            let svg = p.svg()?;
             let sp = plots.join(format!("{}.svg", name));
             std::fs::write(&sp, &svg).map_err(|e| io(&sp, e))?;
             let pp = plots.join(format!("{}.png", name));
-            std::fs::write(&pp, plot::svg_to_png(&svg, 1.0)?).map_err(|e| io(&pp, e))?;
+            std::fs::write(&pp, p.png()?).map_err(|e| io(&pp, e))?;
             svgs.insert(name.clone(), svg);
         }
     }
@@ -788,6 +809,9 @@ mod tests {
         let pts = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (0.5, 0.9), (4.0, 0.1)];
         assert_eq!(pareto_front(&pts), vec![3, 0, 2]);
         assert!(pareto_front(&[]).is_empty());
+        assert_eq!(mode([5u64, 7, 7, 5, 7].into_iter()), Some(7));
+        assert_eq!(mode([5u64, 7].into_iter()), Some(5));
+        assert_eq!(mode(std::iter::empty()), None);
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! - one group of the non-VPL contenders (path, direct): each renders the whole image
 //!   `repetitions` times, interleaved the same way;
 //! - after the scene's resolution, the `match_time` contenders, with the spp that makes
-//!   their time that of the contender they match (a least-squares line t = a + b·spp through
+//!   their CPU time ([`Record::cpu_total`]) that of the contender they match (a least-squares line t = a + b·spp through
 //!   the ladder of the same integrator, else a 1-spp calibration render).
 //!
 //! A finished record is kept (`--resume`, the default) when its key (scene, resolution, spp,
@@ -97,6 +97,12 @@ pub struct Record {
     pub finish_seconds: f64,
     /// setup + median gather + finish: the render's time without scene loading.
     pub total_seconds: f64,
+    /// Process CPU seconds of the setup and of the finish (0 in results written before
+    /// they were measured: see [`Record::cpu_total`]).
+    #[serde(default)]
+    pub setup_cpu_seconds: f64,
+    #[serde(default)]
+    pub finish_cpu_seconds: f64,
     pub shadow_rays: u64,
     pub counters: serde_json::Value,
     pub error_vs_exact: Option<ExactError>,
@@ -181,6 +187,20 @@ fn median(v: &[f64]) -> f64 {
         s[n / 2]
     } else {
         0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+impl Record {
+    /// The render's process CPU seconds without scene loading: setup + median gather +
+    /// finish. What the trade-off and equal-time analyses compare, because on a machine
+    /// shared with other work the wall time varies by 2x or more from run to run while the
+    /// CPU time does not. Records from before setup and finish had CPU times use their wall
+    /// seconds there (a shared group setup, small beside the gather).
+    pub fn cpu_total(&self) -> f64 {
+        let gather = if self.gather_cpu_median > 0.0 { self.gather_cpu_median } else { self.gather_median };
+        let setup = if self.setup_cpu_seconds > 0.0 { self.setup_cpu_seconds } else { self.setup_seconds };
+        let finish = if self.finish_cpu_seconds > 0.0 { self.finish_cpu_seconds } else { self.finish_seconds };
+        setup + gather + finish
     }
 }
 
@@ -276,7 +296,7 @@ fn csv_field(s: &str) -> String {
 
 pub const CSV_COLUMNS: &[&str] = &[
     "scene", "width", "height", "spp", "contender", "integrator", "parameters", "shading_points", "vpls", "repetitions",
-    "setup_seconds", "gather_median", "gather_min", "gather_max", "gather_cpu_median", "finish_seconds", "total_seconds", "shadow_rays",
+    "setup_seconds", "gather_median", "gather_min", "gather_max", "gather_cpu_median", "finish_seconds", "total_seconds", "total_cpu_seconds", "shadow_rays",
     "rel_rmse", "mean_rel", "max_rel", "error_points", "image_reference", "relmse", "flip", "rel_mean_diff",
 ];
 
@@ -305,6 +325,7 @@ pub fn csv_text(r: &Results) -> String {
             format!("{}", x.gather_cpu_median),
             format!("{}", x.finish_seconds),
             format!("{}", x.total_seconds),
+            format!("{}", x.cpu_total()),
             x.shadow_rays.to_string(),
             opt(e.map(|e| e.rel_rmse)),
             opt(e.map(|e| e.mean_rel)),
@@ -553,9 +574,11 @@ struct Outcome {
     image: Image,
     stats: RenderStats,
     setup: f64,
+    setup_cpu: f64,
     gathers: Vec<f64>,
     gathers_cpu: Vec<f64>,
     finish: f64,
+    finish_cpu: f64,
     exact_error: Option<ExactError>,
     group: String,
     vpls: u64,
@@ -660,6 +683,8 @@ impl Ctx<'_> {
             gather_cpu_seconds: o.gathers_cpu,
             finish_seconds: o.finish,
             total_seconds: o.setup + gm + o.finish,
+            setup_cpu_seconds: o.setup_cpu,
+            finish_cpu_seconds: o.finish_cpu,
             shadow_rays: o.stats.rays.shadow,
             counters,
             error_vs_exact: o.exact_error,
@@ -797,7 +822,7 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                     .records
                     .iter()
                     .filter(|r| r.scene == sc.name && (r.width, r.height) == res && r.contender == target && r.matched.is_none())
-                    .map(|r| (r.spp, r.total_seconds))
+                    .map(|r| (r.spp, r.cpu_total()))
                     .collect();
                 for (tspp, tsec) in targets {
                     let l = load(&mut loaded, sc, cx.bar)?;
@@ -812,7 +837,7 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                         .records
                         .iter()
                         .filter(|r| r.scene == sc.name && (r.width, r.height) == res && r.integrator == c.integrator.name && r.matched.is_none())
-                        .map(|r| (r.spp as f64, r.total_seconds))
+                        .map(|r| (r.spp as f64, r.cpu_total()))
                         .collect();
                     let spp = match fit_line(&ladder) {
                         Some((a, b)) if b > 0.0 => ((tsec - a) / b).round().max(1.0) as u32,
@@ -820,12 +845,12 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                             let probe = Item::new(suite, sc, &l.scene, c, res, 1, Some(format!("{} (calibration)", label)))?;
                             let mut d = Diagnostics::new(false);
                             let f = frame(l, sc, res, 1, threads, &mut d)?;
-                            let t = Instant::now();
+                            let c0 = cpu_seconds();
                             let ig = (c.integrator.create)(&probe.params, &mut d)?;
                             let mut film = f.fresh_film();
                             let hidden = Progress::hidden();
                             ig.render(&f.ctx(&hidden), &mut film, &mut RenderStats::default())?;
-                            (tsec / t.elapsed().as_secs_f64().max(1e-6)).round().max(1.0) as u32
+                            (tsec / (cpu_seconds() - c0).max(1e-6)).round().max(1.0) as u32
                         }
                     };
                     let item = Item::new(suite, sc, &l.scene, c, res, spp, Some(label))?;
@@ -923,9 +948,9 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         cx.bar.message(&format!("{}: VPLs", where_));
         let s0 = &runs[0].settings;
         let mut prep_stats = RenderStats::default();
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         let inputs = pipeline::prepare(&ctx, s0, &f.film, &mut prep_stats)?;
-        let setup = t.elapsed().as_secs_f64();
+        let (setup, setup_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
         let n = inputs.hits.points.len();
         let vpls = inputs.vpls.len() as u64;
 
@@ -996,9 +1021,9 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             let mut s = r.settings.clone();
             s.error_points = 0;
             let mut film = f.fresh_film();
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), cpu_seconds());
             pipeline::finish(&ctx, &s, &inputs, l, &mut film, &mut st);
-            let finish = t.elapsed().as_secs_f64();
+            let (finish, finish_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
             for (stat, v) in prep_stats.counters.iter() {
                 if st.counters.get(stat).is_none() {
                     if let crate::stats::StatValue::Number(x) = v {
@@ -1009,7 +1034,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             st.rays.shadow += prep_stats.rays.shadow;
             st.camera_samples = inputs.hits.camera_samples;
             let image = film.image();
-            let o = Outcome { image, stats: st, setup, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
+            let o = Outcome { image, stats: st, setup, setup_cpu, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, finish_cpu, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
             let reference = scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
             let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
             let img = o.image.clone();
@@ -1055,7 +1080,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         let mut recs = Vec::new();
         for (k, it) in others.iter().enumerate() {
             let (image, st) = outs[k].take().expect("rendered");
-            let o = Outcome { image, stats: st, setup: 0.0, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
+            let o = Outcome { image, stats: st, setup: 0.0, setup_cpu: 0.0, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish: 0.0, finish_cpu: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
             let reference = scene_ref.as_ref().map(|(i, w)| (i, w.as_str()));
             let rec = cx.record(sc, res, it, o, reference, None)?;
             cx.bar.println(&summary_line(&rec));
