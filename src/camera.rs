@@ -41,20 +41,61 @@ pub struct Camera {
     focal_distance: f32,
 }
 
+/// The screen window a camera uses: the declared one, else pbrt-v3's default from the frame
+/// aspect ratio.
+fn screen_window(cam: &CameraDesc, film: &FilmDesc) -> Result<[f32; 4]> {
+    if film.xres == 0 || film.yres == 0 {
+        return Err(Error::new("film resolution must be at least 1x1"));
+    }
+    let frame = cam.frame_aspect_ratio.unwrap_or(film.xres as f32 / film.yres as f32);
+    if !(frame.is_finite() && frame > 0.0) {
+        return Err(Error::new(format!("camera: frameaspectratio {} must be positive", frame)));
+    }
+    Ok(cam.screen_window.unwrap_or(if frame > 1.0 {
+        [-frame, frame, -1.0, 1.0]
+    } else {
+        [-1.0, 1.0, -1.0 / frame, 1.0 / frame]
+    }))
+}
+
+/// The single-view cameras of a multi-view camera ([`crate::scene::MultiView`]), row-major
+/// (view `row * cols + col`); a single-view camera gives itself. View (row, col) is the
+/// camera moved by its offset o = (ox, oy, 0) in camera space, with the screen window moved
+/// by -o / (convergence tan(fov/2)): a camera-space point at depth `convergence` then lands
+/// on the same raster position in every view. Each is an ordinary pbrt-v3 camera (what a
+/// stock file with that `LookAt` and `screenwindow` declares).
+pub fn view_descs(cam: &CameraDesc, film: &FilmDesc) -> Result<Vec<CameraDesc>> {
+    let Some(mv) = cam.multiview else { return Ok(vec![cam.clone()]) };
+    let Projection::Perspective { fov_deg } = cam.projection else {
+        return Err(Error::new("camera: multi-view cameras need the perspective projection"));
+    };
+    let tan_half = (fov_deg.to_radians() * 0.5).tan();
+    let screen = screen_window(cam, film)?;
+    let mut out = Vec::with_capacity(mv.count());
+    for row in 0..mv.rows {
+        for col in 0..mv.cols {
+            let ox = (col as f32 - (mv.cols as f32 - 1.0) * 0.5) * mv.spacing;
+            let oy = ((mv.rows as f32 - 1.0) * 0.5 - row as f32) * mv.spacing;
+            let (sx, sy) = match mv.convergence {
+                Some(d) => (ox / (d * tan_half), oy / (d * tan_half)),
+                None => (0.0, 0.0),
+            };
+            let mut v = cam.clone();
+            v.multiview = None;
+            v.camera_to_world = cam.camera_to_world * Mat4::from_translation(Vec3::new(ox, oy, 0.0));
+            v.screen_window = Some([screen[0] - sx, screen[1] - sx, screen[2] - sy, screen[3] - sy]);
+            out.push(v);
+        }
+    }
+    Ok(out)
+}
+
 impl Camera {
     pub fn new(cam: &CameraDesc, film: &FilmDesc) -> Result<Camera> {
-        if film.xres == 0 || film.yres == 0 {
-            return Err(Error::new("film resolution must be at least 1x1"));
+        if cam.multiview.is_some() {
+            return Err(Error::new("camera: a multi-view camera is a list of views (camera::view_descs)"));
         }
-        let frame = cam.frame_aspect_ratio.unwrap_or(film.xres as f32 / film.yres as f32);
-        if !(frame.is_finite() && frame > 0.0) {
-            return Err(Error::new(format!("camera: frameaspectratio {} must be positive", frame)));
-        }
-        let screen = cam.screen_window.unwrap_or(if frame > 1.0 {
-            [-frame, frame, -1.0, 1.0]
-        } else {
-            [-1.0, 1.0, -1.0 / frame, 1.0 / frame]
-        });
+        let screen = screen_window(cam, film)?;
         if screen.iter().any(|v| !v.is_finite()) || screen[0] == screen[1] || screen[2] == screen[3] {
             return Err(Error::new(format!("camera: degenerate screenwindow {:?}", screen)));
         }
@@ -182,6 +223,52 @@ mod tests {
         let pb = b.at((3.0 - b.o.z) / b.d.z);
         assert!((pa - pb).length() < 1e-5);
         assert_ne!(a.o, b.o);
+    }
+
+    #[test]
+    fn views_agree_on_the_convergence_plane() {
+        use crate::scene::{MultiView, MultiViewKind};
+        let mut d = desc(Projection::Perspective { fov_deg: 40.0 });
+        d.camera_to_world = Mat4::from_translation(Vec3::new(0.5, -1.0, 2.0)) * Mat4::from_rotation_y(0.3);
+        d.multiview = Some(MultiView { kind: MultiViewKind::LightField, cols: 3, rows: 2, spacing: 0.2, convergence: Some(4.0) });
+        let f = film(60, 40);
+        let views = view_descs(&d, &f).unwrap();
+        assert_eq!(views.len(), 6);
+        let cams: Vec<Camera> = views.iter().map(|v| Camera::new(v, &f).unwrap()).collect();
+        // View (row, col) sits at ((col - 1) 0.2, (0.5 - row) 0.2, 0) in camera space.
+        let world = |p: Vec3| d.camera_to_world.transform_point3(p);
+        for (v, c) in cams.iter().enumerate() {
+            let (row, col) = (v / 3, v % 3);
+            let o = Vec3::new((col as f32 - 1.0) * 0.2, (0.5 - row as f32) * 0.2, 0.0);
+            assert!((c.position() - world(o)).length() < 1e-5, "view {v}");
+        }
+        // The ray through a raster position meets the plane z = 4 (camera space) at the same
+        // point in every view, and elsewhere the views disagree (parallax).
+        let inv = d.camera_to_world.inverse();
+        for pf in [Vec2::new(10.0, 7.5), Vec2::new(44.0, 31.0)] {
+            let s = CameraSample { p_film: pf, p_lens: Vec2::ZERO };
+            let hit = |c: &Camera, z: f32| {
+                let r = c.generate_ray(&s);
+                let (o, dir) = (inv.transform_point3(r.o), inv.transform_vector3(r.d));
+                o + dir * ((z - o.z) / dir.z)
+            };
+            let p0 = hit(&cams[0], 4.0);
+            for c in &cams[1..] {
+                assert!((hit(c, 4.0) - p0).length() < 1e-4);
+            }
+            assert!((hit(&cams[5], 8.0) - hit(&cams[0], 8.0)).length() > 0.1);
+        }
+        // Parallel views (no convergence): the same direction through a raster position.
+        d.multiview = Some(MultiView { kind: MultiViewKind::Stereo, cols: 2, rows: 1, spacing: 0.1, convergence: None });
+        let v = view_descs(&d, &f).unwrap();
+        let (a, b) = (Camera::new(&v[0], &f).unwrap(), Camera::new(&v[1], &f).unwrap());
+        let s = CameraSample { p_film: Vec2::new(13.0, 22.0), p_lens: Vec2::ZERO };
+        assert!((a.generate_ray(&s).d - b.generate_ray(&s).d).length() < 1e-6);
+        assert!(((a.position() - b.position()).length() - 0.1).abs() < 1e-6);
+        // A single-view camera is its own only view; a multi-view one is not a Camera.
+        assert!(Camera::new(&d, &f).is_err());
+        d.multiview = None;
+        assert_eq!(view_descs(&d, &f).unwrap(), vec![d.clone()]);
     }
 
     #[test]

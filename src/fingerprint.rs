@@ -359,6 +359,14 @@ pub fn view_hash(camera: &CameraDesc, filter: &FilterDesc, full_resolution: [u32
     h.f32s(&[camera.lens_radius, camera.focal_distance, camera.shutter_open, camera.shutter_close]);
     h.opt(camera.screen_window, |h, w| h.f32s(&w));
     h.opt(camera.frame_aspect_ratio, Hasher64::f32);
+    // Single-view cameras hash as before the extension (existing tiles still merge).
+    if let Some(mv) = &camera.multiview {
+        h.str("multiview");
+        h.u32(mv.cols);
+        h.u32(mv.rows);
+        h.f32(mv.spacing);
+        h.opt(mv.convergence, Hasher64::f32);
+    }
     match filter.kind {
         FilterKind::Box => h.u64(0),
         FilterKind::Triangle => h.u64(1),

@@ -24,6 +24,7 @@ pub mod sh;
 pub mod cluster;
 pub mod shading_points;
 pub mod stats;
+pub mod memory;
 pub mod compare;
 pub mod cli;
 /// Where tests and benchmarks find the scene pack and reference images (not the renderer).

@@ -11,7 +11,12 @@
 //! - *other samples* (misses, black materials): only their emission or environment radiance.
 //!
 //! Every camera sample ends as exactly one film sample ([`CameraHits::splat`]), so pixel
-//! filter-weight sums stay right. 92 bytes per shading point.
+//! filter-weight sums stay right. 92 bytes per shading point ([`BYTES_PER_POINT`]).
+//!
+//! A multi-view camera (stereo pair, light field) puts every view's points into the one
+//! set, view after view ([`CameraHits::generate_views`]); `views` records each view's range
+//! of points and of other samples, and [`CameraHits::splat_views`] adds each view's samples
+//! to that view's own film only, so no filter reaches across views.
 //!
 //! Points are in camera order (rows of the sample bounds, pixels left to right, samples in
 //! order), and every random number drawn for a point is keyed by its camera sample
@@ -57,7 +62,27 @@ crate::soa! {
 /// shading point (direct light, light-cut visibility).
 #[inline]
 pub fn sample_key(x: i32, y: i32, i: u32) -> u64 {
-    crate::sampling::rng::hash_words(&[(x as u32 as u64) | ((y as u32 as u64) << 32), i as u64])
+    sample_key_view(0, x, y, i)
+}
+
+/// [`sample_key`] of view `view` of a multi-view camera: distinct for every view, and view
+/// 0's is the single-view key (a single camera's points draw what they always drew).
+#[inline]
+pub fn sample_key_view(view: u32, x: i32, y: i32, i: u32) -> u64 {
+    crate::sampling::rng::hash_words(&[(x as u32 as u64) | ((y as u32 as u64) << 32), i as u64 | ((view as u64) << 32)])
+}
+
+/// Bytes one shading point takes in [`ShadingPoints`] (the SoA columns).
+pub const BYTES_PER_POINT: u64 = (4 * 12 + 12 + 4 + 8 + 12 + 8) as u64;
+
+/// Bytes one non-shading camera sample takes in [`CameraHits::others`].
+pub const BYTES_PER_OTHER: u64 = std::mem::size_of::<FilmSample>() as u64;
+
+/// Where one view's records are in a [`CameraHits`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ViewRange {
+    pub points: std::ops::Range<usize>,
+    pub others: std::ops::Range<usize>,
 }
 
 /// Every camera sample of a frame: the shading points and the samples that are none.
@@ -68,6 +93,8 @@ pub struct CameraHits {
     pub others: Vec<FilmSample>,
     /// All camera samples (shading points + others).
     pub camera_samples: u64,
+    /// Each view's records, in view order (one entry for a single camera).
+    pub views: Vec<ViewRange>,
 }
 
 impl CameraHits {
@@ -81,6 +108,50 @@ impl CameraHits {
         film: &Film,
         sampler: &SamplerSettings,
     ) -> (CameraHits, u64) {
+        Self::generate_views(scene, accel, lights, &[(camera, film)], sampler)
+    }
+
+    /// [`generate`](Self::generate) for several views, each a camera with its film: view v's
+    /// points follow view v-1's, keyed by [`sample_key_view`]. Every view draws its camera
+    /// samples (film and lens positions) as a single camera would: the views of a light
+    /// field share one pixel-sample pattern, and each view is the single-view render of its
+    /// camera but for the keys of its points' random streams.
+    pub fn generate_views(
+        scene: &Scene,
+        accel: &dyn Accel,
+        lights: &SceneLights,
+        views: &[(&Camera, &Film)],
+        sampler: &SamplerSettings,
+    ) -> (CameraHits, u64) {
+        let per_view: Vec<Vec<CameraHits>> =
+            views.iter().enumerate().map(|(v, (camera, film))| Self::generate_view(scene, accel, lights, camera, film, sampler, v as u32)).collect();
+        // One allocation of the exact size, filled row by row while each row is dropped: the
+        // resident peak stays near one copy of the points (untouched capacity is not resident).
+        let np: usize = per_view.iter().flatten().map(|r| r.points.len()).sum();
+        let no: usize = per_view.iter().flatten().map(|r| r.others.len()).sum();
+        let mut out = CameraHits { points: ShadingPoints::with_capacity(np), others: Vec::with_capacity(no), ..Default::default() };
+        for rows in per_view {
+            let (p0, o0) = (out.points.len(), out.others.len());
+            for r in rows {
+                out.points.append(r.points);
+                out.others.extend(r.others);
+                out.camera_samples += r.camera_samples;
+            }
+            out.views.push(ViewRange { points: p0..out.points.len(), others: o0..out.others.len() });
+        }
+        let rays = out.camera_samples;
+        (out, rays)
+    }
+
+    fn generate_view(
+        scene: &Scene,
+        accel: &dyn Accel,
+        lights: &SceneLights,
+        camera: &Camera,
+        film: &Film,
+        sampler: &SamplerSettings,
+        view: u32,
+    ) -> Vec<CameraHits> {
         let b = film.sample_bounds();
         let rows: Vec<CameraHits> = (b.min[1]..b.max[1])
             .into_par_iter()
@@ -110,32 +181,37 @@ impl CameraHits {
                         if ns.dot(ng) < 0.0 {
                             ns = -ns;
                         }
-                        row.points.push(ShadingPoint { position: hit.p, normal: ns, ng, albedo: rho, wo, weight: 1.0, p_film, emitted: le, key: sample_key(x, y, i) });
+                        row.points.push(ShadingPoint { position: hit.p, normal: ns, ng, albedo: rho, wo, weight: 1.0, p_film, emitted: le, key: sample_key_view(view, x, y, i) });
                     }
                 }
                 row
             })
             .collect();
-        let mut out = CameraHits::default();
-        for r in rows {
-            out.points.append(r.points);
-            out.others.extend(r.others);
-            out.camera_samples += r.camera_samples;
-        }
-        let rays = out.camera_samples;
-        (out, rays)
+        rows
     }
 
     /// Adds every camera sample to the film: the others with their radiance, shading point i
     /// with `emitted[i] + reflected[i]`. `reflected` has one entry per shading point.
+    /// For a single view (use [`splat_views`](Self::splat_views) for several).
     pub fn splat(&self, film: &mut Film, reflected: &[Rgb]) {
+        assert!(self.views.len() <= 1, "splat: {} views need one film each (splat_views)", self.views.len());
+        self.splat_views(std::slice::from_mut(film), reflected);
+    }
+
+    /// Adds each view's camera samples to `films[view]` (one film per view, in view order).
+    pub fn splat_views(&self, films: &mut [Film], reflected: &[Rgb]) {
         let p = &self.points;
         assert_eq!(reflected.len(), p.len(), "one reflected radiance per shading point");
-        let mut samples = Vec::with_capacity(self.others.len() + p.len());
-        samples.extend_from_slice(&self.others);
-        for i in 0..p.len() {
-            samples.push(FilmSample { p_film: p.p_film[i], l: p.emitted[i] + reflected[i], weight: p.weight[i] });
+        let whole = [ViewRange { points: 0..p.len(), others: 0..self.others.len() }];
+        let views: &[ViewRange] = if self.views.is_empty() { &whole } else { &self.views };
+        assert_eq!(views.len(), films.len(), "one film per view");
+        for (v, film) in views.iter().zip(films) {
+            let mut samples = Vec::with_capacity(v.others.len() + v.points.len());
+            samples.extend_from_slice(&self.others[v.others.clone()]);
+            for i in v.points.clone() {
+                samples.push(FilmSample { p_film: p.p_film[i], l: p.emitted[i] + reflected[i], weight: p.weight[i] });
+            }
+            film.add_samples(&samples);
         }
-        film.add_samples(&samples);
     }
 }

@@ -258,6 +258,35 @@ pub struct RenderStats {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vpl_set: Option<String>,
     pub peak_rss_bytes: u64,
+    /// The large allocations (what they hold and their bytes) and the per-record sizes.
+    pub memory: MemoryStats,
+}
+
+/// `--stats` memory: the render's large allocations, in the order they were made, with the
+/// bytes of one shading point and of one shading-tree node (the per-stage peak resident
+/// sets are in `stages`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct MemoryStats {
+    /// The budget checked (`--max-memory`, default the machine's memory; 0 = none).
+    pub budget_bytes: u64,
+    /// Bytes per shading point in the shading-point set.
+    pub bytes_per_shading_point: u64,
+    /// Bytes per shading-tree node (`bidir`), and per point of the tree's copies.
+    pub bytes_per_shading_node: u64,
+    pub bytes_per_shading_tree_point: u64,
+    pub allocations: Vec<MemoryItem>,
+}
+
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct MemoryItem {
+    pub what: String,
+    pub bytes: u64,
+}
+
+impl MemoryStats {
+    pub fn push(&mut self, (what, bytes): (String, u64)) {
+        self.allocations.push(MemoryItem { what, bytes });
+    }
 }
 
 impl RenderStats {

@@ -85,7 +85,7 @@ fn one_film_sample_per_camera_sample_and_the_drivers_image() {
     // The per-sample side: the same value from the hit, through the driver.
     let mut film_drv = new_film();
     let progress = Progress::hidden();
-    let ctx = RenderContext { scene: &scene, accel: &accel, camera: &camera, sampler, threads: 2, progress: &progress, vpls: None };
+    let ctx = RenderContext { scene: &scene, accel: &accel, camera: &camera, sampler, threads: 2, progress: &progress, vpls: None, budget: Default::default() };
     let mut stats = RenderStats::default();
     render_camera_samples(&ctx, &mut film_drv, &mut stats, |ray, _sampler, _counts| {
         let Some(hit) = accel.intersect(ray) else { return lights.le_escape(ray.d) };

@@ -74,6 +74,7 @@ fn render_crop(s: &Setup, it: &VplIntegrator, x0: usize, y0: usize) -> (Image, R
         threads: 2,
         progress: &progress,
         vpls: None,
+        budget: Default::default(),
     };
     let mut stats = RenderStats::default();
     it.render(&ctx, &mut film, &mut stats).unwrap();

@@ -72,11 +72,33 @@ pub struct RenderArgs {
     /// Also write an sRGB PNG beside the EXR/PFM.
     #[arg(long)]
     pub png: bool,
+    /// A light field of COLSxROWS views (overrides the scene's multi-view camera; 1x1 = a
+    /// single view): one shading-point set, one image per view.
+    #[arg(long, value_name = "NxM")]
+    pub views: Option<String>,
+    /// Distance between neighbouring views (scene units) of --views or the scene's
+    /// multi-view camera.
+    #[arg(long, value_name = "B")]
+    pub baseline: Option<f32>,
+    /// Zero-disparity distance of a multi-view camera's views (default: the scene's, else
+    /// the thin lens' focaldistance, else parallel views).
+    #[arg(long, value_name = "D")]
+    pub convergence: Option<f32>,
+    /// Memory budget (e.g. 16G, 512M; default: the machine's memory), checked before the
+    /// large allocations (shading points, shading tree, accumulators).
+    #[arg(long, value_name = "SIZE")]
+    pub max_memory: Option<String>,
 }
 
 /// A finished render (before files are written).
 pub struct Rendered {
+    /// The image; for a multi-view camera the mosaic of every view (row-major, view (0, 0)
+    /// top left).
     pub image: Image,
+    /// A multi-view camera's views, row-major (empty for a single view).
+    pub views: Vec<Image>,
+    /// The multi-view camera (None for a single view).
+    pub multiview: Option<crate::scene::MultiView>,
     pub stats: RenderStats,
     pub metadata: ImageMetadata,
     /// The Film's filename (the default output).
@@ -132,9 +154,26 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     let integrator = (info.create)(&params, diags)?;
     params.report_unused(&format!("Integrator \"{}\"", name), diags)?;
 
+    apply_multiview_args(scene, args)?;
+    let multiview = scene.camera.multiview;
+    if multiview.is_some() && args.tile.is_some() {
+        return Err(Error::new("--tile: not available with a multi-view camera (render a crop window of every view, or the views as separate frames)"));
+    }
+    if multiview.is_some() && args.vpls.is_some() && info.vpl_gather.is_none() {
+        return Err(Error::new(format!("--vpls: integrator \"{}\" uses no VPLs (use vpl, pbgi or bidir)", name)));
+    }
+    let budget = match &args.max_memory {
+        Some(m) => crate::memory::MemoryBudget::flag(crate::memory::parse_bytes(m).map_err(|e| Error::new(format!("--max-memory {e}")))?),
+        None => crate::memory::MemoryBudget::machine(),
+    };
+
     let kind = SamplerKind::from_pbrt_name(&scene.sampler.name, None, diags)?;
     let sampler = SamplerSettings { kind, spp, seed: args.seed };
-    let camera = Camera::new(&scene.camera, &scene.film)?;
+    let cameras: Vec<Camera> =
+        crate::camera::view_descs(&scene.camera, &scene.film)?.iter().map(|d| Camera::new(d, &scene.film)).collect::<Result<_>>()?;
+    let camera = &cameras[0];
+    let film_bytes = crate::film::film_bytes(&scene.film) * cameras.len() as u64;
+    budget.check(&format!("the films of {} views", cameras.len()), film_bytes, crate::integrators::pipeline::POINT_KNOBS)?;
     let mut film = Film::new(&scene.film, Filter::new(&scene.filter));
     let mut tile = None;
     if let Some(t) = &args.tile {
@@ -196,13 +235,32 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     }
 
     let progress_placeholder = Progress::hidden();
-    let ctx0 = RenderContext { scene, accel, camera: &camera, sampler, threads, progress: &progress_placeholder, vpls: shared.as_ref().map(|s| &s.0) };
-    let total = integrator.progress_total(&ctx0, &film);
+    let ctx0 = RenderContext { scene, accel, camera, sampler, threads, progress: &progress_placeholder, vpls: shared.as_ref().map(|s| &s.0), budget };
+    let total = integrator.progress_total(&ctx0, &film) * cameras.len() as u64;
     let progress = Progress::new(total, name, args.quiet);
     let ctx = RenderContext { progress: &progress, ..ctx0 };
     let t = StageTimer::start("render");
     let start = Instant::now();
-    pool.install(|| integrator.render(&ctx, &mut film, &mut stats))?;
+    let mut view_films: Vec<Film> = Vec::new();
+    if cameras.len() == 1 {
+        pool.install(|| integrator.render(&ctx, &mut film, &mut stats))?;
+    } else {
+        view_films = vec![film.clone(); cameras.len()];
+        match info.vpl_gather {
+            // One shading-point set over every view: one gather (one shading tree for bidir).
+            Some(make) => {
+                let (settings, gather) = make(&params, diags)?;
+                pool.install(|| integrators::pipeline::render_views(&ctx, &settings, &*gather, &cameras, &mut view_films, &mut stats))?;
+            }
+            // Per-sample integrators have nothing to share: each view is its own frame.
+            None => {
+                for (cam, f) in cameras.iter().zip(view_films.iter_mut()) {
+                    let cv = RenderContext { camera: cam, ..ctx };
+                    pool.install(|| integrator.render(&cv, f, &mut stats))?;
+                }
+            }
+        }
+    }
     let render_seconds = start.elapsed().as_secs_f64();
     progress.finish();
     // "render" excludes the integrator's own preprocess stage.
@@ -210,10 +268,14 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     timing.seconds = (render_seconds - stats.stage_seconds("preprocess")).max(0.0);
     timing.cpu_seconds = (timing.cpu_seconds - stats.stages.iter().filter(|s| s.stage == "preprocess").map(|s| s.cpu_seconds).sum::<f64>()).max(0.0);
     stats.stages.push(timing);
-    stats.rejected_samples += film.rejected_samples;
+    stats.rejected_samples += film.rejected_samples + view_films.iter().map(|f| f.rejected_samples).sum::<u64>();
     stats.peak_rss_bytes = crate::stats::peak_rss_bytes();
 
-    let image = film.image();
+    let views: Vec<Image> = view_films.iter().map(Film::image).collect();
+    let image = match multiview {
+        Some(mv) if !views.is_empty() => mosaic(&views, mv.cols as usize),
+        _ => film.image(),
+    };
     let pb = film.pixel_bounds;
     let mut metadata: ImageMetadata = vec![
         (meta::INTEGRATOR.into(), name.into()),
@@ -237,10 +299,114 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     if let Some(v) = &stats.vpl_set {
         metadata.push((meta::VPL_SET.into(), v.clone()));
     }
+    if let Some(mv) = multiview {
+        metadata.push((meta::VIEWS.into(), format!("{}x{}", mv.cols, mv.rows)));
+        metadata.push((meta::VIEW_SPACING.into(), format!("{}", mv.spacing)));
+        metadata.push((meta::CONVERGENCE.into(), mv.convergence.map_or("parallel".into(), |c| c.to_string())));
+    }
     if let Some((sv, _)) = &shared {
         metadata.push((meta::VPL_FILE.into(), sv.path.clone()));
     }
-    Ok(Rendered { image, stats, metadata, film_filename: scene.film.filename.clone() })
+    Ok(Rendered { image, views, multiview, stats, metadata, film_filename: scene.film.filename.clone() })
+}
+
+/// `--views`, `--baseline` and `--convergence` applied to the scene's camera.
+fn apply_multiview_args(scene: &mut Scene, args: &RenderArgs) -> Result<()> {
+    use crate::scene::{MultiView, MultiViewKind};
+    if let Some(v) = &args.views {
+        let (cols, rows) = crate::film::parse_resolution(v).map_err(|m| Error::new(format!("--views {}", m.replace("pixels", "views").replace("640x480", "4x4"))))?;
+        let max = crate::scene::builder::MAX_VIEWS_PER_AXIS;
+        if cols > max || rows > max {
+            return Err(Error::new(format!("--views {v}: at most {max} views per axis")));
+        }
+        let old = scene.camera.multiview;
+        scene.camera.multiview = if cols * rows == 1 {
+            None
+        } else {
+            let spacing = match (args.baseline, old) {
+                (Some(b), _) => b,
+                (None, Some(o)) => o.spacing,
+                (None, None) => return Err(Error::new(format!("--views {v}: give the distance between views with --baseline B"))),
+            };
+            let convergence = match old {
+                Some(o) => o.convergence,
+                None if scene.camera.lens_radius > 0.0 => Some(scene.camera.focal_distance),
+                None => None,
+            };
+            let kind = if (cols, rows) == (2, 1) && old.is_some_and(|o| o.kind == MultiViewKind::Stereo) { MultiViewKind::Stereo } else { MultiViewKind::LightField };
+            Some(MultiView { kind, cols, rows, spacing, convergence })
+        };
+    }
+    if args.views.is_none() && (args.baseline.is_some() || args.convergence.is_some()) && scene.camera.multiview.is_none() {
+        return Err(Error::new("--baseline/--convergence: the scene's camera has one view (add --views NxM)"));
+    }
+    if let Some(mv) = &mut scene.camera.multiview {
+        if let Some(b) = args.baseline {
+            mv.spacing = b;
+        }
+        if let Some(c) = args.convergence {
+            mv.convergence = Some(c);
+        }
+        if !(mv.spacing.is_finite() && mv.spacing >= 0.0) {
+            return Err(Error::new(format!("--baseline {}: must be finite and >= 0", mv.spacing)));
+        }
+        if mv.convergence.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+            return Err(Error::new(format!("--convergence {:?}: must be positive", mv.convergence.unwrap())));
+        }
+        if scene.camera.projection == crate::scene::Projection::Orthographic {
+            return Err(Error::new("multi-view cameras need the perspective camera"));
+        }
+    }
+    Ok(())
+}
+
+/// The views tiled row-major, `cols` to a row (all views have one size).
+pub fn mosaic(views: &[Image], cols: usize) -> Image {
+    let (w, h) = (views[0].width, views[0].height);
+    let rows = views.len().div_ceil(cols);
+    let mut m = Image::new(w * cols, h * rows);
+    for (v, im) in views.iter().enumerate() {
+        let (r, c) = (v / cols, v % cols);
+        for y in 0..h {
+            let dst = (r * h + y) * m.width + c * w;
+            m.pixels[dst..dst + w].copy_from_slice(&im.pixels[y * w..(y + 1) * w]);
+        }
+    }
+    m
+}
+
+/// The files a multi-view render writes beside `outfile` (NAME.ext): every view as
+/// `NAME_v{row}_{col}.exr`, and for a light field the sub-aperture images as the 4D light
+/// field benchmark of Honauer et al. (HCI) lays them out: `NAME_lf/input_Cam{k:03}.png`,
+/// k = row * cols + col, with `parameters.cfg`.
+pub fn view_path(outfile: &Path, row: u32, col: u32) -> PathBuf {
+    let stem = outfile.file_stem().map_or("pbrt".into(), |s| s.to_string_lossy().into_owned());
+    outfile.with_file_name(format!("{stem}_v{row}_{col}.exr"))
+}
+
+fn lightfield_dir(outfile: &Path) -> PathBuf {
+    let stem = outfile.file_stem().map_or("pbrt".into(), |s| s.to_string_lossy().into_owned());
+    outfile.with_file_name(format!("{stem}_lf"))
+}
+
+/// HCI's parameters.cfg for a light field: what bicluster knows of it (resolution, views,
+/// baseline, focus distance, field of view).
+fn hci_parameters(mv: &crate::scene::MultiView, w: usize, h: usize, fov_deg: Option<f32>) -> String {
+    let mut s = String::new();
+    s.push_str("# written by bicluster: the light field's sub-aperture images input_CamNNN.png,\n");
+    s.push_str("# NNN = row * num_cams_x + col, row 0 on top, col 0 on the left; scene units for lengths.\n");
+    s.push_str("[intrinsics]\n");
+    s.push_str(&format!("image_resolution_x_px = {w}\nimage_resolution_y_px = {h}\n"));
+    if let Some(f) = fov_deg {
+        s.push_str(&format!("fov_deg = {f}\n"));
+    }
+    s.push_str("\n[extrinsics]\n");
+    s.push_str(&format!("num_cams_x = {}\nnum_cams_y = {}\nbaseline = {}\n", mv.cols, mv.rows, mv.spacing));
+    match mv.convergence {
+        Some(c) => s.push_str(&format!("focus_distance = {c}\n")),
+        None => s.push_str("focus_distance = inf\n"),
+    }
+    s
 }
 
 /// The integrator a command line asks for (`--integrator`, else the scene's) and its
@@ -283,6 +449,14 @@ pub mod meta {
     pub const VPL_SET: &str = "bicluster.vplSet";
     /// With `--vpls`: the VPL file read (informative).
     pub const VPL_FILE: &str = "bicluster.vplFile";
+    /// A multi-view camera's grid, "COLSxROWS".
+    pub const VIEWS: &str = "bicluster.views";
+    /// The distance between neighbouring views.
+    pub const VIEW_SPACING: &str = "bicluster.viewSpacing";
+    /// The views' zero-disparity distance, or "parallel".
+    pub const CONVERGENCE: &str = "bicluster.convergence";
+    /// A view file's place in the grid, "ROW COL".
+    pub const VIEW: &str = "bicluster.view";
     pub const INTEGRATOR: &str = "bicluster.integrator";
     pub const PARAMETERS: &str = "bicluster.parameters";
     pub const SAMPLER: &str = "bicluster.sampler";
@@ -334,16 +508,41 @@ pub fn run(args: RenderArgs) -> Result<i32> {
     for w in diags.grouped() {
         eprintln!("{}", w);
     }
-    let Rendered { image, mut stats, metadata, film_filename } = rendered;
+    let fov = match scene.camera.projection {
+        crate::scene::Projection::Perspective { fov_deg } => Some(fov_deg),
+        _ => None,
+    };
+    let Rendered { image, views, multiview, mut stats, metadata, film_filename } = rendered;
 
     let t = StageTimer::start("output");
     let outfile = out.unwrap_or_else(|| PathBuf::from(if film_filename.is_empty() { "pbrt.exr" } else { &film_filename }));
     let format = crate::film::image::ImageFormat::from_path(&outfile)?;
     // Written under a temporary name and renamed: `merge` never sees half a tile.
     write_file(&outfile, args.quiet, |p| crate::outfile::write_atomically(p, |tmp| image.write(tmp, &metadata)))?;
-    if args.png && format != crate::film::image::ImageFormat::Png {
+    if (args.png || multiview.is_some()) && format != crate::film::image::ImageFormat::Png {
         let png = outfile.with_extension("png");
         write_file(&png, args.quiet, |p| image.write_png(p))?;
+    }
+    if let Some(mv) = multiview {
+        for (v, im) in views.iter().enumerate() {
+            let (row, col) = (v as u32 / mv.cols, v as u32 % mv.cols);
+            let mut md = metadata.clone();
+            md.push((meta::VIEW.into(), format!("{row} {col}")));
+            write_file(&view_path(&outfile, row, col), args.quiet, |p| crate::outfile::write_atomically(p, |tmp| im.write(tmp, &md)))?;
+        }
+        if mv.kind == crate::scene::MultiViewKind::LightField {
+            let dir = lightfield_dir(&outfile);
+            std::fs::create_dir_all(&dir).map_err(|e| Error::new(format!("{}: {}", dir.display(), e)))?;
+            for (v, im) in views.iter().enumerate() {
+                im.write_png(&dir.join(format!("input_Cam{v:03}.png")))?;
+            }
+            let cfg = dir.join("parameters.cfg");
+            let text = hci_parameters(&mv, views[0].width, views[0].height, fov);
+            std::fs::write(&cfg, text).map_err(|e| Error::new(format!("{}: {}", cfg.display(), e)))?;
+            if !args.quiet {
+                eprintln!("wrote {} ({} sub-aperture images and parameters.cfg)", dir.display(), views.len());
+            }
+        }
     }
     stats.stages.push(t.finish());
     stats.peak_rss_bytes = crate::stats::peak_rss_bytes();

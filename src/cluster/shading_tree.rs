@@ -23,6 +23,28 @@ pub struct ShadingTree {
     pub cone: Vec<Cone>,
 }
 
+/// Bytes per shading-tree node: the octree's 60 (node, parent, sphere, box) and the cone.
+pub const BYTES_PER_NODE: u64 = 60 + std::mem::size_of::<Cone>() as u64;
+/// Bytes per point the tree holds: the octree's order and ours (4 + 4) and the tree-order
+/// copies of position, shading and geometric normal (36).
+pub const BYTES_PER_TREE_POINT: u64 = 44;
+/// Bytes per point the build needs on top, freed when it ends: the sorted (Morton code,
+/// index) keys (16) and the positions in tree order (12).
+pub const BUILD_BYTES_PER_POINT: u64 = 28;
+
+/// What building the tree over `n` points with leaves of `leafsize` will allocate, at most
+/// about: the points' share exactly, the nodes estimated as `NODES_PER_LEAF_SLOT` n /
+/// leafsize (an octree's node count depends on the points' layout; see ARCHITECTURE.md's
+/// measured densities, which this bound is above).
+pub fn estimate_bytes(n: usize, leafsize: usize) -> u64 {
+    let nodes = (n as u64 * NODES_PER_LEAF_SLOT).div_ceil(leafsize.max(1) as u64);
+    n as u64 * (BYTES_PER_TREE_POINT + BUILD_BYTES_PER_POINT) + nodes * BYTES_PER_NODE
+}
+
+/// The estimate's nodes per point times the leaf size (measured below 1.5 on the scenes of
+/// ARCHITECTURE.md's table).
+pub const NODES_PER_LEAF_SLOT: u64 = 2;
+
 impl ShadingTree {
     pub fn build(pts: &ShadingPoints, leafsize: usize) -> ShadingTree {
         let octree = Octree::build(&pts.position, leafsize);

@@ -18,7 +18,7 @@
 //! A finished record is kept (`--resume`, the default) when its key (scene, resolution, spp,
 //! contender) and its configuration hash (files, parameters, settings) are unchanged.
 
-use super::suite::{Contender, Images, Scene as SceneSpec, Suite};
+use super::suite::{CameraOverride, Contender, Images, Scene as SceneSpec, Suite};
 use crate::accel::Accel;
 use crate::camera::Camera;
 use crate::diag::{Diagnostics, Error, Result};
@@ -325,6 +325,8 @@ pub fn csv_text(r: &Results) -> String {
 struct Loaded {
     scene: Scene,
     accel: crate::accel::cwbvh::CwBvhAccel,
+    /// The scene file's camera (a scene's camera overrides start from it).
+    camera0: crate::scene::CameraDesc,
 }
 
 /// One contender at one scene, resolution and spp, ready to run.
@@ -417,7 +419,7 @@ impl<'s> Item<'s> {
         };
         let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
         let config = hash(&format!(
-            "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}",
+            "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}{}",
             env!("CARGO_PKG_VERSION"),
             sc.file.display(),
             sc.crop,
@@ -429,7 +431,9 @@ impl<'s> Item<'s> {
             reference,
             sc.reference,
             suite.threads,
-            key
+            key,
+            // Camera overrides change the frame; none hashes as before (reports resume).
+            if sc.camera.is_empty() { String::new() } else { format!("|{:?}", sc.camera) }
         ));
         Ok(Item { contender: c, spp, key, config, params, parameters, matched })
     }
@@ -438,6 +442,8 @@ impl<'s> Item<'s> {
 /// The render set-up of one scene at one resolution and spp.
 struct Frame<'a> {
     camera: Camera,
+    /// Every view's camera (one for a single-view camera; `camera` is the first).
+    cameras: Vec<Camera>,
     film: Film,
     sampler: SamplerSettings,
     scene: &'a Scene,
@@ -447,10 +453,25 @@ struct Frame<'a> {
 
 impl<'a> Frame<'a> {
     fn ctx<'b>(&'b self, progress: &'b Progress) -> RenderContext<'b> {
-        RenderContext { scene: self.scene, accel: self.accel, camera: &self.camera, sampler: self.sampler, threads: self.threads, progress, vpls: None }
+        RenderContext { scene: self.scene, accel: self.accel, camera: &self.camera, sampler: self.sampler, threads: self.threads, progress, vpls: None, budget: crate::memory::MemoryBudget::unlimited() }
     }
     fn fresh_film(&self) -> Film {
         Film::new(&self.scene.film, Filter::new(&self.scene.filter))
+    }
+    fn fresh_films(&self) -> Vec<Film> {
+        vec![self.fresh_film(); self.cameras.len()]
+    }
+    /// One film per view, each view's reconstruction in its own film.
+    fn views(&self) -> Vec<(&Camera, &Film)> {
+        self.cameras.iter().map(|c| (c, &self.film)).collect()
+    }
+    /// The image of a render into [`fresh_films`](Self::fresh_films): the view, or the
+    /// mosaic of the views.
+    fn image(&self, films: &[Film]) -> Image {
+        match self.scene.camera.multiview {
+            Some(mv) if films.len() > 1 => crate::cli::render::mosaic(&films.iter().map(Film::image).collect::<Vec<_>>(), mv.cols as usize),
+            _ => films[0].image(),
+        }
     }
 }
 
@@ -462,12 +483,16 @@ fn frame<'a>(l: &'a mut Loaded, sc: &SceneSpec, res: (u32, u32), spp: u32, threa
     }
     let kind = SamplerKind::from_pbrt_name(&l.scene.sampler.name, None, diags)?;
     let sampler = SamplerSettings { kind, spp, seed: sc.seed };
-    let camera = Camera::new(&l.scene.camera, &l.scene.film)?;
+    l.scene.camera = l.camera0.clone();
+    CameraOverride::apply(&sc.camera, &mut l.scene.camera).map_err(|m| Error::new(format!("{}: {}", sc.name, m)))?;
+    let cameras: Vec<Camera> =
+        crate::camera::view_descs(&l.scene.camera, &l.scene.film)?.iter().map(|d| Camera::new(d, &l.scene.film)).collect::<Result<_>>()?;
+    let camera = cameras[0].clone();
     let film = Film::new(&l.scene.film, Filter::new(&l.scene.filter));
     if film.pixel_bounds.is_empty() {
         return Err(Error::new(format!("{}: the crop window contains no pixels", sc.name)));
     }
-    Ok(Frame { camera, film, sampler, scene: &l.scene, accel: &l.accel, threads })
+    Ok(Frame { camera, cameras, film, sampler, scene: &l.scene, accel: &l.accel, threads })
 }
 
 /// A render's image, reduced for the report by an integer box filter when larger than `max`.
@@ -864,7 +889,8 @@ fn load<'a>(slot: &'a mut Option<Loaded>, sc: &SceneSpec, bar: &Bar) -> Result<&
         }
         let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
         bar.println(&format!("{}: loaded {} in {:.2} s", sc.name, sc.file.display(), t.elapsed().as_secs_f64()));
-        *slot = Some(Loaded { scene, accel });
+        let camera0 = scene.camera.clone();
+        *slot = Some(Loaded { scene, accel, camera0 });
     }
     Ok(slot.as_mut().expect("loaded above"))
 }
@@ -924,7 +950,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         let s0 = &runs[0].settings;
         let mut prep_stats = RenderStats::default();
         let t = Instant::now();
-        let inputs = pipeline::prepare(&ctx, s0, &f.film, &mut prep_stats)?;
+        let inputs = pipeline::prepare_views(&ctx, s0, &f.views(), &mut prep_stats)?;
         let setup = t.elapsed().as_secs_f64();
         let n = inputs.hits.points.len();
         let vpls = inputs.vpls.len() as u64;
@@ -956,9 +982,9 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
                 let (mut rs, rg) = (info.vpl_gather.expect("checked in Suite::load"))(&params, &mut Diagnostics::new(false))?;
                 rs.error_points = 0;
                 let l = pipeline::gather(&ctx, &rs, &inputs, rg.as_ref(), &mut RenderStats::default())?;
-                let mut film = f.fresh_film();
-                pipeline::finish(&ctx, &rs, &inputs, l, &mut film, &mut RenderStats::default());
-                Some((film.image(), name.clone()))
+                let mut films = f.fresh_films();
+                pipeline::finish_views(&ctx, &rs, &inputs, l, &mut films, &mut RenderStats::default());
+                Some((f.image(&films), name.clone()))
             }
             None => None,
         };
@@ -995,9 +1021,9 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             });
             let mut s = r.settings.clone();
             s.error_points = 0;
-            let mut film = f.fresh_film();
+            let mut films = f.fresh_films();
             let t = Instant::now();
-            pipeline::finish(&ctx, &s, &inputs, l, &mut film, &mut st);
+            pipeline::finish_views(&ctx, &s, &inputs, l, &mut films, &mut st);
             let finish = t.elapsed().as_secs_f64();
             for (stat, v) in prep_stats.counters.iter() {
                 if st.counters.get(stat).is_none() {
@@ -1008,7 +1034,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             }
             st.rays.shadow += prep_stats.rays.shadow;
             st.camera_samples = inputs.hits.camera_samples;
-            let image = film.image();
+            let image = f.image(&films);
             let o = Outcome { image, stats: st, setup, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
             let reference = scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
             let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
@@ -1024,6 +1050,9 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
     }
 
     // The other integrators: whole renders, interleaved.
+    if !others.is_empty() && f.cameras.len() > 1 {
+        return Err(Error::new(format!("{}: contender \"{}\": multi-view cameras are for the VPL integrators in suites", sc.name, others[0].contender.name)));
+    }
     if !others.is_empty() {
         let reps = sc.repetitions as usize;
         let mut made = Vec::new();

@@ -15,6 +15,9 @@
 //! set = ["nvpls=100000"]       # parameters of every contender whose integrator has them
 //!                              # (nvpls goes to vpl, pbgi, bidir, not to path), before its own
 //! crop = [0.0, 1.0, 0.0, 1.0]  # optional crop window (NDC x0 x1 y0 y1, as --cropwindow)
+//! camera = ["views=4x4", "baseline=0.05"]  # optional camera overrides: views=NxM, baseline,
+//!                              # convergence (as render's --views, --baseline, --convergence),
+//!                              # lensradius, focaldistance (pbrt-v3's thin lens)
 //! images = "all"               # renders the report shows: "all", "none" or one "WxH"
 //! image_max = 512              # renders wider or taller are box-filtered down for the report
 //!
@@ -118,6 +121,7 @@ struct Settings {
     threads: Option<usize>,
     set: Option<Vec<Spanned<String>>>,
     crop: Option<Spanned<[f32; 4]>>,
+    camera: Option<Vec<Spanned<String>>>,
     images: Option<Spanned<String>>,
     image_max: Option<usize>,
 }
@@ -128,7 +132,7 @@ impl Settings {
         macro_rules! take {
             ($($f:ident),*) => {$(if over.$f.is_some() { self.$f = over.$f.clone(); })*};
         }
-        take!(resolution, spp, repetitions, errorpoints, seed, threads, set, crop, images, image_max);
+        take!(resolution, spp, repetitions, errorpoints, seed, threads, set, crop, camera, images, image_max);
     }
 }
 
@@ -145,6 +149,7 @@ struct SceneSpec {
     seed: Option<u64>,
     set: Option<Vec<Spanned<String>>>,
     crop: Option<Spanned<[f32; 4]>>,
+    camera: Option<Vec<Spanned<String>>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -266,6 +271,81 @@ pub struct Scene {
     /// integrator has the parameter ([`applies`]).
     pub set: Vec<String>,
     pub crop: Option<[f32; 4]>,
+    /// Camera overrides ([`CameraOverride`]), the scene's replacing the suite's.
+    pub camera: Vec<CameraOverride>,
+}
+
+/// One `camera = [...]` entry of a suite.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CameraOverride {
+    Views(u32, u32),
+    Baseline(f32),
+    Convergence(f32),
+    LensRadius(f32),
+    FocalDistance(f32),
+}
+
+impl CameraOverride {
+    pub fn parse(s: &str) -> std::result::Result<CameraOverride, String> {
+        let (k, v) = s.split_once('=').ok_or_else(|| format!("camera \"{}\": expected NAME=VALUE", s))?;
+        let (k, v) = (k.trim(), v.trim());
+        let num = || -> std::result::Result<f32, String> {
+            match v.parse::<f32>() {
+                Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+                _ => Err(format!("camera \"{}\": {} must be a number >= 0", s, k)),
+            }
+        };
+        Ok(match k {
+            "views" => {
+                let (c, r) = parse_resolution(v).map_err(|_| format!("camera \"{}\": views=NxM (columns x rows), e.g. views=4x4", s))?;
+                if c > 64 || r > 64 {
+                    return Err(format!("camera \"{}\": at most 64 views per axis", s));
+                }
+                CameraOverride::Views(c, r)
+            }
+            "baseline" => CameraOverride::Baseline(num()?),
+            "convergence" => CameraOverride::Convergence(num()?),
+            "lensradius" => CameraOverride::LensRadius(num()?),
+            "focaldistance" => CameraOverride::FocalDistance(num()?),
+            _ => return Err(format!("camera \"{}\": unknown (views, baseline, convergence, lensradius, focaldistance)", s)),
+        })
+    }
+
+    /// Applies the overrides to a loaded scene's camera, in order (views needs a baseline
+    /// among them or in the scene).
+    pub fn apply(list: &[CameraOverride], cam: &mut crate::scene::CameraDesc) -> std::result::Result<(), String> {
+        use crate::scene::{MultiView, MultiViewKind};
+        let mut views = None;
+        let mut baseline = None;
+        let mut convergence = None;
+        for o in list {
+            match *o {
+                CameraOverride::Views(c, r) => views = Some((c, r)),
+                CameraOverride::Baseline(b) => baseline = Some(b),
+                CameraOverride::Convergence(d) => convergence = Some(d),
+                CameraOverride::LensRadius(r) => cam.lens_radius = r,
+                CameraOverride::FocalDistance(f) => cam.focal_distance = f,
+            }
+        }
+        if let Some((cols, rows)) = views {
+            cam.multiview = if cols * rows == 1 {
+                None
+            } else {
+                let spacing = baseline.or(cam.multiview.map(|m| m.spacing)).ok_or("camera: views=NxM needs baseline=B")?;
+                let conv = cam.multiview.and_then(|m| m.convergence).or((cam.lens_radius > 0.0).then_some(cam.focal_distance));
+                Some(MultiView { kind: MultiViewKind::LightField, cols, rows, spacing, convergence: conv })
+            };
+        }
+        if let Some(mv) = &mut cam.multiview {
+            if let Some(b) = baseline {
+                mv.spacing = b;
+            }
+            if let Some(d) = convergence {
+                mv.convergence = Some(d);
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Scene {
@@ -478,6 +558,14 @@ impl Suite {
                 None => vec![(256, 256)],
             };
             let crop = sc.crop.as_ref().or(s.crop.as_ref()).map(crop_ok).transpose()?;
+            let camera = sc
+                .camera
+                .as_ref()
+                .or(s.camera.as_ref())
+                .into_iter()
+                .flatten()
+                .map(|c| CameraOverride::parse(c.get_ref()).or_else(|m| src.err(c.span(), m)))
+                .collect::<Result<Vec<_>>>()?;
             let reference = match &sc.reference {
                 Some(r) => {
                     let p = src.path(r)?;
@@ -505,6 +593,7 @@ impl Suite {
                 seed: sc.seed.or(s.seed).unwrap_or(0),
                 set: s.set.iter().flatten().chain(sc.set.iter().flatten()).map(|x| x.get_ref().clone()).collect(),
                 crop,
+                camera,
             });
         }
 

@@ -91,6 +91,11 @@ fn crop_pixel_bounds(xres: u32, yres: u32, crop: [f32; 4]) -> Bounds2i {
     Bounds2i::new([c(xres, crop[0]), c(yres, crop[2])], [c(xres, crop[1]), c(yres, crop[3])])
 }
 
+/// Bytes of a film's pixels for `desc` (its crop window), before it is made.
+pub fn film_bytes(desc: &FilmDesc) -> u64 {
+    crop_pixel_bounds(desc.xres, desc.yres, desc.crop_window).area() * std::mem::size_of::<Pixel>() as u64
+}
+
 /// pbrt-v3's GetSampleBounds for pixels `b` and filter radius `r`.
 fn sample_bounds_of(b: Bounds2i, r: Vec2) -> Bounds2i {
     Bounds2i::new(

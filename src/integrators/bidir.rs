@@ -129,6 +129,10 @@ impl super::Integrator for BidirIntegrator {
 /// `bidir`'s gather.
 pub struct Bidirectional(pub BidirSettings);
 
+/// Per shading point: the result in camera order and the output in tree order (12 + 12)
+/// and the cut size (4).
+const ACCUMULATOR_BYTES_PER_POINT: u64 = 28;
+
 /// Most levels counted per tree in the statistics.
 const LEVELS: usize = 32;
 
@@ -388,6 +392,12 @@ impl Traversal<'_> {
 impl Gather for Bidirectional {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
         let lt = pbgi::build_light_tree(g.vpls, self.0.cut.tree, stats);
+        let n = g.points.len();
+        let tree_bytes = crate::cluster::shading_tree::estimate_bytes(n, self.0.shading_leafsize);
+        // The tree, then the per-point results, cut sizes and the tree-order output.
+        let acc_bytes = n as u64 * ACCUMULATOR_BYTES_PER_POINT;
+        let knobs = format!("{} or a larger shadingleafsize", pipeline::POINT_KNOBS);
+        g.budget.check(&format!("bidir's shading tree and accumulators over {} shading points", n), tree_bytes + acc_bytes, &knobs)?;
         let t = std::time::Instant::now();
         let st = ShadingTree::build(g.points, self.0.shading_leafsize);
         let s = st.octree.stats();
@@ -395,7 +405,11 @@ impl Gather for Bidirectional {
         stats.counters.set(&SHADING_NODES, s.nodes as f64);
         stats.counters.set(&SHADING_DEPTH, s.depth as f64);
         stats.counters.set(&SHADING_BYTES, st.bytes() as f64);
-        let n = g.points.len();
+        stats.memory.bytes_per_shading_node = crate::cluster::shading_tree::BYTES_PER_NODE;
+        stats.memory.bytes_per_shading_tree_point = crate::cluster::shading_tree::BYTES_PER_TREE_POINT;
+        stats.memory.push(("shading tree (estimate)".into(), tree_bytes));
+        stats.memory.push(("shading tree".into(), st.bytes()));
+        stats.memory.push(("bidir accumulators".into(), acc_bytes));
         let mut result = vec![Rgb::ZERO; n];
         let (Some(re), Some(rl)) = (st.root(), lt.root()) else { return Ok(result) };
         let tr = Traversal { lt: &lt, st: &st, s: self.0, g, eval: g.eval, order: self.0.cut.tree.sh_order };

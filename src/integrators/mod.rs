@@ -183,6 +183,8 @@ pub struct RenderContext<'a> {
     /// A VPL set read from a file (`render --vpls`), for the VPL integrators to use instead
     /// of generating one (after checking it is this scene's, with these parameters).
     pub vpls: Option<&'a pipeline::SharedVpls>,
+    /// Checked before the large allocations (shading points, shading tree, accumulators).
+    pub budget: crate::memory::MemoryBudget,
 }
 
 pub trait Integrator: Send + Sync {

@@ -30,6 +30,7 @@
 
 use super::{Params, ParamDoc, RenderContext};
 use crate::accel::Accel;
+use crate::camera::Camera;
 use crate::diag::{Diagnostics, Result};
 use crate::film::Film;
 use crate::geometry::Rgb;
@@ -66,6 +67,7 @@ crate::stat!(pub VPL_POWER = "vpl/total power", Watts, "luminance of the VPLs' t
 crate::stat!(pub VPL_GENERATE_SECONDS = "vpl/generate seconds", Seconds, "VPL generation");
 crate::stat!(pub VPL_RADIUS_SECONDS = "vpl/radius seconds", Seconds, "VSL radii (k nearest neighbours)");
 crate::stat!(pub SHADING_POINTS = "shading points", Count, "diffuse camera hits");
+crate::stat!(pub VIEWS = "views", Count, "camera views whose shading points share the set (multi-view cameras)");
 crate::stat!(pub ERROR_SECONDS = "errorpoints/seconds", Seconds, "the exact sum at the error points");
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -214,6 +216,8 @@ pub struct GatherContext<'a> {
     pub seed: u64,
     pub threads: usize,
     pub progress: &'a Progress,
+    /// Checked before a gather's large allocations (the shading tree, accumulators).
+    pub budget: crate::memory::MemoryBudget,
 }
 
 /// An integrator's part of the pipeline: the light the VPL set reflects at every shading
@@ -228,6 +232,23 @@ pub trait Gather: Sync {
 /// `ctx.vpls` when it was checked to come from this scene and these parameters; their
 /// checksum goes to `stats.vpl_checksum` either way (tiles of one frame must agree on it).
 pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats: &mut RenderStats) -> Result<VplInputs<'a>> {
+    prepare_views(ctx, s, &[(ctx.camera, film)], stats)
+}
+
+/// What to turn down when the shading points do not fit.
+pub const POINT_KNOBS: &str = "fewer views (--views), a lower resolution (--resolution, --scale), fewer samples per pixel (--spp) or a crop window";
+
+/// [`prepare`] for several views (a multi-view camera: each view's camera and film): every
+/// view's shading points go into the one set, so a gather sees them all at once (one
+/// shading tree for `bidir`).
+pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Camera, &Film)], stats: &mut RenderStats) -> Result<VplInputs<'a>> {
+    // Every camera sample becomes a shading point at most: refuse before tracing any.
+    let samples: u64 = views.iter().map(|(_, f)| f.sample_bounds().area()).sum::<u64>() * ctx.sampler.spp as u64;
+    let bytes = samples * crate::shading_points::BYTES_PER_POINT.max(crate::shading_points::BYTES_PER_OTHER);
+    stats.memory.push(("shading points (bound)".into(), bytes));
+    stats.memory.bytes_per_shading_point = crate::shading_points::BYTES_PER_POINT;
+    stats.memory.budget_bytes = if ctx.budget.limit == u64::MAX { 0 } else { ctx.budget.limit };
+    ctx.budget.check(&format!("{} camera samples ({} views) as shading points", samples, views.len()), bytes, POINT_KNOBS)?;
     let t = StageTimer::start("preprocess");
     let lights = SceneLights::new(ctx.scene, ctx.accel, s.strategy);
     stats.stages.push(t.finish());
@@ -272,10 +293,13 @@ pub fn prepare<'a>(ctx: &RenderContext<'a>, s: &VplSettings, film: &Film, stats:
     }));
 
     let t = StageTimer::start("shading points");
-    let (hits, camera_rays) = CameraHits::generate(ctx.scene, ctx.accel, &lights, ctx.camera, film, &ctx.sampler);
+    let (hits, camera_rays) = CameraHits::generate_views(ctx.scene, ctx.accel, &lights, views, &ctx.sampler);
     stats.rays.camera += camera_rays;
     stats.camera_samples += hits.camera_samples;
     stats.counters.set(&SHADING_POINTS, hits.points.len() as f64);
+    stats.counters.set(&VIEWS, views.len() as f64);
+    stats.memory.push(("shading points".into(), hits.points.len() as u64 * crate::shading_points::BYTES_PER_POINT));
+    stats.memory.push(("other camera samples".into(), hits.others.len() as u64 * crate::shading_points::BYTES_PER_OTHER));
     stats.stages.push(t.finish());
     Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls })
 }
@@ -291,6 +315,7 @@ pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn 
         seed: inputs.seed,
         threads: ctx.threads,
         progress: ctx.progress,
+        budget: ctx.budget,
     };
     let l = g.gather(&gc, stats)?;
     assert_eq!(l.len(), inputs.hits.points.len(), "a gather returns one radiance per shading point");
@@ -299,7 +324,12 @@ pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn 
 }
 
 /// Measures `errorpoints`, adds the sampled direct term and splats every camera sample.
-pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, film: &mut Film, stats: &mut RenderStats) {
+pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, l: Vec<Rgb>, film: &mut Film, stats: &mut RenderStats) {
+    finish_views(ctx, s, inputs, l, std::slice::from_mut(film), stats)
+}
+
+/// [`finish`] for several views: each view's samples go to its own film (`films[view]`).
+pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, films: &mut [Film], stats: &mut RenderStats) {
     if s.error_points > 0 {
         let t = std::time::Instant::now();
         let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
@@ -321,7 +351,7 @@ pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: V
     }
     stats.stages.push(t.finish());
     ctx.progress.inc(inputs.hits.camera_samples);
-    inputs.hits.splat(film, &l);
+    inputs.hits.splat_views(films, &l);
 }
 
 /// The whole pipeline with one gather.
@@ -329,6 +359,17 @@ pub fn render(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, film: &mut F
     let inputs = prepare(ctx, s, film, stats)?;
     let l = gather(ctx, s, &inputs, g, stats)?;
     finish(ctx, s, &inputs, l, film, stats);
+    Ok(())
+}
+
+/// The whole pipeline over several views (`cameras[v]` renders into `films[v]`), with one
+/// gather over all their shading points.
+pub fn render_views(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, cameras: &[Camera], films: &mut [Film], stats: &mut RenderStats) -> Result<()> {
+    assert_eq!(cameras.len(), films.len(), "one film per view");
+    let views: Vec<(&Camera, &Film)> = cameras.iter().zip(films.iter()).collect();
+    let inputs = prepare_views(ctx, s, &views, stats)?;
+    let l = gather(ctx, s, &inputs, g, stats)?;
+    finish_views(ctx, s, &inputs, l, films, stats);
     Ok(())
 }
 

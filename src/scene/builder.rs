@@ -816,15 +816,19 @@ impl Builder {
             Some(v) => return Err(Error::at(&e.loc, format!("\"screenwindow\" needs 4 values, found {}", v.len()))),
             None => None,
         };
+        let lens_radius = p.float("lensradius", 0.0)?;
+        let focal_distance = p.float("focaldistance", 1e6)?;
+        let multiview = multiview_params(p, &e.loc, &projection, lens_radius, focal_distance)?;
         let desc = CameraDesc {
             projection,
             camera_to_world,
-            lens_radius: p.float("lensradius", 0.0)?,
-            focal_distance: p.float("focaldistance", 1e6)?,
+            lens_radius,
+            focal_distance,
             screen_window,
             frame_aspect_ratio: p.float_opt("frameaspectratio")?,
             shutter_open,
             shutter_close,
+            multiview,
         };
         e.params.report_unused(&format!("camera \"{}\"", e.name), &mut self.diags)?;
         Ok(desc)
@@ -928,4 +932,58 @@ impl Builder {
         p.report_unused(&format!("filter \"{}\"", e.name), &mut self.diags)?;
         Ok(FilterDesc { kind, xwidth, ywidth })
     }
+}
+
+/// Most views a multi-view camera may have (per axis): 64 x 64.
+pub const MAX_VIEWS_PER_AXIS: u32 = 64;
+
+/// bicluster's multi-view extension of pbrt-v3's `Camera` (README, "Multi-view cameras"):
+///
+/// - `"string multiview" "stereo"`: `"float interocular"` (default 0.065, scene units),
+///   `"float convergence"` (zero-disparity distance);
+/// - `"string multiview" "lightfield"`: `"integer views" [cols rows]`, `"float viewspacing"`
+///   (distance between neighbouring views), `"float convergence"`.
+///
+/// `convergence` defaults to `focaldistance` with a thin lens (`lensradius` > 0: the shared
+/// focal plane), else to parallel views. The extension's other parameters are only read with
+/// `multiview`: given alone they are unused (a warning; an error under `--strict`), so a
+/// stock pbrt-v3 file parses exactly as before.
+fn multiview_params(p: &ParamSet, loc: &FileLoc, projection: &Projection, lens_radius: f32, focal_distance: f32) -> Result<Option<MultiView>> {
+    let Some(kind) = p.string_opt("multiview")? else { return Ok(None) };
+    let kind = match kind.as_str() {
+        "stereo" => MultiViewKind::Stereo,
+        "lightfield" => MultiViewKind::LightField,
+        other => return Err(Error::at(loc, format!("camera: \"multiview\" \"{}\" unknown (stereo or lightfield)", other))),
+    };
+    if *projection == Projection::Orthographic {
+        return Err(Error::at(loc, "camera: \"multiview\" needs the perspective camera (orthographic views would all see the same image)"));
+    }
+    let (cols, rows, spacing) = match kind {
+        MultiViewKind::Stereo => (2, 1, p.float("interocular", 0.065)?),
+        MultiViewKind::LightField => {
+            let (c, r) = match p.ints("views")? {
+                Some([c, r]) => (*c, *r),
+                Some(v) => return Err(Error::at(loc, format!("camera: \"views\" needs 2 values [cols rows], found {}", v.len()))),
+                None => return Err(Error::at(loc, "camera: \"multiview\" \"lightfield\" needs \"integer views\" [cols rows]")),
+            };
+            let max = MAX_VIEWS_PER_AXIS as f64;
+            if !(1.0..=max).contains(&c) || !(1.0..=max).contains(&r) {
+                return Err(Error::at(loc, format!("camera: \"views\" [{} {}] out of range (1 to {} per axis)", c, r, max)));
+            }
+            let Some(spacing) = p.float_opt("viewspacing")? else {
+                return Err(Error::at(loc, "camera: \"multiview\" \"lightfield\" needs \"float viewspacing\" (distance between neighbouring views)"));
+            };
+            (c as u32, r as u32, spacing)
+        }
+    };
+    if !(spacing.is_finite() && spacing >= 0.0) {
+        return Err(Error::at(loc, format!("camera: view spacing {} must be finite and >= 0", spacing)));
+    }
+    let convergence = match p.float_opt("convergence")? {
+        Some(c) if c.is_finite() && c > 0.0 => Some(c),
+        Some(c) => return Err(Error::at(loc, format!("camera: \"convergence\" {} must be positive", c))),
+        None if lens_radius > 0.0 => Some(focal_distance),
+        None => None,
+    };
+    Ok(Some(MultiView { kind, cols, rows, spacing, convergence }))
 }

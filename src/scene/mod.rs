@@ -164,6 +164,41 @@ pub struct CameraDesc {
     pub frame_aspect_ratio: Option<f32>,
     pub shutter_open: f32,
     pub shutter_close: f32,
+    /// bicluster's extension: several views of one camera (stereo pair, light field);
+    /// `None` = pbrt-v3's single view.
+    pub multiview: Option<MultiView>,
+}
+
+/// Which multi-view camera a scene declared (only for messages and output layout: both are
+/// a grid of views).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MultiViewKind {
+    Stereo,
+    LightField,
+}
+
+/// A grid of `cols` x `rows` views of one camera (bicluster's extension of pbrt-v3's
+/// `Camera`; `camera::view_descs` builds them). Every view has the camera's orientation,
+/// projection, lens and film; view (row, col) sits at camera-space offset
+/// ((col - (cols-1)/2) spacing, ((rows-1)/2 - row) spacing, 0) (row 0 on top, column 0 on the
+/// left of the image), and its screen window is shifted so that the plane at `convergence`
+/// (camera-space z) projects to the same raster position in every view (off-axis frusta:
+/// no vertical parallax, zero disparity on that plane). `convergence = None`: parallel
+/// frusta (zero disparity at infinity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultiView {
+    pub kind: MultiViewKind,
+    pub cols: u32,
+    pub rows: u32,
+    /// Distance between neighbouring views (stereo: the interocular distance).
+    pub spacing: f32,
+    pub convergence: Option<f32>,
+}
+
+impl MultiView {
+    pub fn count(&self) -> usize {
+        self.cols as usize * self.rows as usize
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -214,6 +249,7 @@ impl Default for CameraDesc {
             frame_aspect_ratio: None,
             shutter_open: 0.0,
             shutter_close: 1.0,
+            multiview: None,
         }
     }
 }

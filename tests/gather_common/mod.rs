@@ -124,7 +124,7 @@ impl Frame {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let progress = Progress::hidden();
-            let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads, progress: &progress, vpls: None };
+            let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads, progress: &progress, vpls: None, budget: Default::default() };
             let mut film = self.film();
             let mut stats = RenderStats::default();
             it.render(&ctx, &mut film, &mut stats).unwrap();
@@ -135,7 +135,7 @@ impl Frame {
     /// `prepare` once, `modify` the inputs, then each gather and `finish` on those inputs.
     pub fn run(&self, s: &VplSettings, modify: &dyn Fn(&mut VplInputs), gathers: &[&dyn Gather]) -> (Prepared, Vec<Run>) {
         let progress = Progress::hidden();
-        let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads: 2, progress: &progress, vpls: None };
+        let ctx = RenderContext { scene: &self.scene, accel: &*self.accel, camera: &self.camera, sampler: self.sampler(), threads: 2, progress: &progress, vpls: None, budget: Default::default() };
         let mut prepare_stats = RenderStats::default();
         let mut inputs = pipeline::prepare(&ctx, s, &self.film(), &mut prepare_stats).unwrap();
         modify(&mut inputs);
