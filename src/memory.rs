@@ -93,7 +93,7 @@ pub fn parse_bytes(s: &str) -> std::result::Result<u64, String> {
         _ => return Err(bad()),
     };
     let b = v * mult;
-    if !(b.is_finite() && b >= 1.0 && b < 1.8e19) {
+    if !(1.0..1.8e19).contains(&b) {
         return Err(bad());
     }
     Ok(b as u64)

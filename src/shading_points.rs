@@ -123,26 +123,21 @@ impl CameraHits {
         views: &[(&Camera, &Film)],
         sampler: &SamplerSettings,
     ) -> (CameraHits, u64) {
-        let per_view: Vec<Vec<CameraHits>> =
-            views.iter().enumerate().map(|(v, (camera, film))| Self::generate_view(scene, accel, lights, camera, film, sampler, v as u32)).collect();
-        // One allocation of the exact size, filled row by row while each row is dropped: the
-        // resident peak stays near one copy of the points (untouched capacity is not resident).
-        let np: usize = per_view.iter().flatten().map(|r| r.points.len()).sum();
-        let no: usize = per_view.iter().flatten().map(|r| r.others.len()).sum();
-        let mut out = CameraHits { points: ShadingPoints::with_capacity(np), others: Vec::with_capacity(no), ..Default::default() };
-        for rows in per_view {
+        // The points' columns reserved once for every camera sample (an upper bound: pages
+        // never written are never resident), each view's rows appended as it is traced, so
+        // the resident peak is the points plus one view's rows; the other samples grow.
+        let bound: usize = views.iter().map(|(_, f)| f.sample_bounds().area() as usize).sum::<usize>() * sampler.spp as usize;
+        let mut out = CameraHits { points: ShadingPoints::with_capacity(bound), ..Default::default() };
+        for (v, (camera, film)) in views.iter().enumerate() {
             let (p0, o0) = (out.points.len(), out.others.len());
-            for r in rows {
-                out.points.append(r.points);
-                out.others.extend(r.others);
-                out.camera_samples += r.camera_samples;
-            }
+            Self::generate_view(scene, accel, lights, camera, film, sampler, v as u32, &mut out);
             out.views.push(ViewRange { points: p0..out.points.len(), others: o0..out.others.len() });
         }
         let rays = out.camera_samples;
         (out, rays)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn generate_view(
         scene: &Scene,
         accel: &dyn Accel,
@@ -151,9 +146,37 @@ impl CameraHits {
         film: &Film,
         sampler: &SamplerSettings,
         view: u32,
-    ) -> Vec<CameraHits> {
+        out: &mut CameraHits,
+    ) {
         let b = film.sample_bounds();
-        let rows: Vec<CameraHits> = (b.min[1]..b.max[1])
+        // Rows in parallel, in batches appended in order: a batch's rows are all that is
+        // held twice.
+        let batch = 64;
+        let mut y0 = b.min[1];
+        while y0 < b.max[1] {
+            let y1 = (y0 + batch).min(b.max[1]);
+            let rows = Self::trace_rows(scene, accel, lights, camera, b, y0..y1, sampler, view);
+            for r in rows {
+                out.points.append(r.points);
+                out.others.extend(r.others);
+                out.camera_samples += r.camera_samples;
+            }
+            y0 = y1;
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn trace_rows(
+        scene: &Scene,
+        accel: &dyn Accel,
+        lights: &SceneLights,
+        camera: &Camera,
+        b: crate::film::Bounds2i,
+        ys: std::ops::Range<i32>,
+        sampler: &SamplerSettings,
+        view: u32,
+    ) -> Vec<CameraHits> {
+        let rows: Vec<CameraHits> = ys
             .into_par_iter()
             .map(|y| {
                 let mut s = Sampler::new(sampler);

@@ -32,18 +32,18 @@ pub const BYTES_PER_TREE_POINT: u64 = 44;
 /// index) keys (16) and the positions in tree order (12).
 pub const BUILD_BYTES_PER_POINT: u64 = 28;
 
-/// What building the tree over `n` points with leaves of `leafsize` will allocate, at most
-/// about: the points' share exactly, the nodes estimated as `NODES_PER_LEAF_SLOT` n /
-/// leafsize (an octree's node count depends on the points' layout; see ARCHITECTURE.md's
-/// measured densities, which this bound is above).
+/// What building the tree over `n` points with leaves of `leafsize` will allocate: the
+/// points' share exactly, the nodes estimated as `NODES_PER_LEAF_SLOT` n / leafsize (an
+/// octree's node count depends on the points' layout).
 pub fn estimate_bytes(n: usize, leafsize: usize) -> u64 {
     let nodes = (n as u64 * NODES_PER_LEAF_SLOT).div_ceil(leafsize.max(1) as u64);
     n as u64 * (BYTES_PER_TREE_POINT + BUILD_BYTES_PER_POINT) + nodes * BYTES_PER_NODE
 }
 
-/// The estimate's nodes per point times the leaf size (measured below 1.5 on the scenes of
-/// ARCHITECTURE.md's table).
-pub const NODES_PER_LEAF_SLOT: u64 = 2;
+/// The estimate's nodes per point times the leaf size: an upper estimate, not a bound (the
+/// plain octree's leaves hold 1 to leafsize points; measured 2.4 to 3.0 on the Cornell box,
+/// ARCHITECTURE.md, "Multi-view and memory").
+pub const NODES_PER_LEAF_SLOT: u64 = 4;
 
 impl ShadingTree {
     pub fn build(pts: &ShadingPoints, leafsize: usize) -> ShadingTree {
