@@ -7,7 +7,9 @@
 //! - as spherical harmonics of a direction ω leaving the cluster: the projected area
 //!   A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺ per colour.
 //!
-//! VPLs are copied into tree order so that a node's VPLs are one contiguous range.
+//! The VPLs are in tree order so that a node's VPLs are one contiguous range: a copy
+//! ([`LightTree::build`]), or the caller's own set reordered ([`LightTree::build_in_place`],
+//! which the render pipeline uses so that the largest VPL sets are held once).
 //! The cluster's irradiance at a receiver x is `I(ω)/d² · ⟨n_x, −ω⟩⁺` (see
 //! `../shared/paper/NOTES.md`); leaves are evaluated VPL by VPL as the exact sum does.
 
@@ -19,6 +21,7 @@ use crate::sh;
 use crate::vpl::rng::Rng;
 use crate::vpl::VplSet;
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::f32::consts::FRAC_1_PI;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,11 +43,12 @@ impl Default for LightTreeParams {
     }
 }
 
-pub struct LightTree {
+pub struct LightTree<'v> {
     pub params: LightTreeParams,
     pub octree: Octree,
-    /// The VPLs in tree order: node `n` owns `vpls[n.start..n.end]`.
-    pub vpls: VplSet,
+    /// The VPLs in tree order: node `n` owns `vpls[n.start..n.end]`. Borrowed when built in
+    /// place, a copy otherwise.
+    pub vpls: Cow<'v, VplSet>,
     /// Per node, `4 × num_coeffs(order)` floats: A(ω), then I(ω) for R, G, B.
     sh: Vec<f32>,
     stride: usize,
@@ -77,7 +81,7 @@ struct SamplingNode {
     sh: [f32; 9],
 }
 
-impl LightTree {
+impl LightTree<'_> {
     /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
     /// at 0 (Y(Φ) where x is the centroid).
     #[inline]
@@ -102,12 +106,31 @@ impl LightTree {
     }
 }
 
-impl LightTree {
-    /// Builds the tree over `vpls` (non-finite positions are left out, see `Octree`).
-    pub fn build(vpls: &VplSet, params: LightTreeParams) -> LightTree {
+impl LightTree<'static> {
+    /// Builds the tree over a tree-order copy of `vpls` (non-finite positions are left out,
+    /// see `Octree`).
+    pub fn build(vpls: &VplSet, params: LightTreeParams) -> LightTree<'static> {
         assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
         let octree = Octree::build(&vpls.position, params.leafsize);
         let vpls = vpls.gather(octree.order());
+        LightTree::from_ordered(params, octree, Cow::Owned(vpls))
+    }
+}
+
+impl<'v> LightTree<'v> {
+    /// [`LightTree::build`] without the copy: `vpls` itself is put into tree order (and loses
+    /// any non-finite position) before the node data are allocated, and the tree borrows it,
+    /// so a large set is held once. The same tree, bit for bit, as `build` of the original.
+    /// A sum over the reordered set differs from one over the original only in rounding.
+    pub fn build_in_place(vpls: &'v mut VplSet, params: LightTreeParams) -> LightTree<'v> {
+        assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
+        let octree = Octree::build(&vpls.position, params.leafsize);
+        *vpls = vpls.gather(octree.order());
+        LightTree::from_ordered(params, octree, Cow::Borrowed(&*vpls))
+    }
+
+    /// The node data over `vpls`, already in `octree`'s order.
+    fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>) -> LightTree<'v> {
         let nc = sh::num_coeffs(params.sh_order);
         let stride = 4 * nc;
         let n_nodes = octree.num_nodes();
@@ -334,11 +357,17 @@ impl LightTree {
         }
     }
 
-    /// Bytes of the tree: octree, per-node data and the VPLs in tree order.
+    /// Bytes of the tree: octree, per-node data and, when it holds a copy
+    /// ([`LightTree::build`]), its VPLs in tree order. Built in place, the VPLs are the
+    /// caller's set and not counted here.
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
         let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4 + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<SamplingNode>()) as u64;
-        self.octree.stats().bytes as u64 + n * per_node + self.vpls.len() as u64 * crate::vpl::VPL_BYTES as u64
+        let copy = match &self.vpls {
+            Cow::Owned(v) => v.len() as u64 * crate::vpl::VPL_BYTES as u64,
+            Cow::Borrowed(_) => 0,
+        };
+        self.octree.stats().bytes as u64 + n * per_node + copy
     }
 }
 

@@ -219,7 +219,7 @@ fn ratio(x: f32, eps: f32) -> f32 {
 }
 
 struct Traversal<'a> {
-    lt: &'a LightTree,
+    lt: &'a LightTree<'a>,
     st: &'a ShadingTree,
     s: BidirSettings,
     g: &'a GatherContext<'a>,
@@ -391,7 +391,8 @@ impl Traversal<'_> {
 
 impl Gather for Bidirectional {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let lt = pbgi::build_light_tree(g.vpls, self.0.cut.tree, stats);
+        let mut slot = None;
+        let lt = pbgi::light_tree_for(g, self.0.cut.tree, stats, &mut slot);
         let n = g.points.len();
         let tree_bytes = crate::cluster::shading_tree::estimate_bytes(n, self.0.shading_leafsize);
         // The tree, then the per-point results, cut sizes and the tree-order output.
@@ -412,7 +413,7 @@ impl Gather for Bidirectional {
         stats.memory.push(("bidir accumulators".into(), acc_bytes));
         let mut result = vec![Rgb::ZERO; n];
         let (Some(re), Some(rl)) = (st.root(), lt.root()) else { return Ok(result) };
-        let tr = Traversal { lt: &lt, st: &st, s: self.0, g, eval: g.eval, order: self.0.cut.tree.sh_order };
+        let tr = Traversal { lt, st: &st, s: self.0, g, eval: g.eval, order: self.0.cut.tree.sh_order };
         let mut out = vec![Rgb::ZERO; n];
         let mut cut = vec![0u32; n];
         let counts = tr.node(re, vec![rl], Incoming::ZERO, &mut out, &mut cut);
@@ -432,5 +433,9 @@ impl Gather for Bidirectional {
         stats.counters.set_list(&PAIRS_BY_LIGHT_LEVEL, list(&counts.by_light_level));
         stats.counters.set_list(&PAIRS_BY_SHADING_LEVEL, list(&counts.by_shading_level));
         Ok(result)
+    }
+
+    fn light_tree(&self) -> Option<crate::cluster::light_tree::LightTreeParams> {
+        Some(self.0.cut.tree)
     }
 }

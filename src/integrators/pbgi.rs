@@ -67,7 +67,7 @@ crate::stat!(pub LEAF_EVALS = "pbgi/leaf evaluations", Count, "VPLs evaluated ex
 crate::stat!(pub CULLED = "pbgi/culled nodes", Count, "nodes behind the tangent plane or facing away");
 crate::stat!(pub TREE_NODES = "light tree/nodes", Count, "light-tree nodes");
 crate::stat!(pub TREE_DEPTH = "light tree/depth", Count, "light-tree depth");
-crate::stat!(pub TREE_BYTES = "light tree/bytes", Bytes, "light tree with its VPLs in tree order");
+crate::stat!(pub TREE_BYTES = "light tree/bytes", Bytes, "light tree (with its VPL copy if it keeps one, not if built in the VPL set)");
 crate::stat!(pub TREE_SECONDS = "light tree/seconds", Seconds, "light-tree build (part of the shade stage)");
 
 /// How an accepted cluster's visibility V is estimated.
@@ -128,16 +128,42 @@ impl super::Integrator for PbgiIntegrator {
     }
 }
 
-/// The light-tree build with its statistics, shared by `pbgi` and `bidir`.
-pub fn build_light_tree(vpls: &crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree {
+/// The light-tree build (a tree-order copy of `vpls`) with its statistics, shared by `pbgi`
+/// and `bidir`.
+pub fn build_light_tree(vpls: &crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree<'static> {
     let t = std::time::Instant::now();
     let tree = LightTree::build(vpls, p);
+    tree_stats(&tree, t, stats);
+    tree
+}
+
+/// [`build_light_tree`] in the set's own memory ([`LightTree::build_in_place`]).
+pub fn build_light_tree_in_place<'v>(vpls: &'v mut crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree<'v> {
+    let t = std::time::Instant::now();
+    let tree = LightTree::build_in_place(vpls, p);
+    tree_stats(&tree, t, stats);
+    tree
+}
+
+/// The tree a gather clusters with: the pipeline's ([`pipeline::gather_in_place`]) or, if
+/// it built none, one built here into `slot`.
+pub fn light_tree_for<'g>(g: &'g GatherContext, p: LightTreeParams, stats: &mut RenderStats, slot: &'g mut Option<LightTree<'static>>) -> &'g LightTree<'g> {
+    match g.light_tree {
+        Some(t) => {
+            assert_eq!(t.params, p, "the pipeline's light tree was built with this gather's parameters");
+            t
+        }
+        None => slot.insert(build_light_tree(g.vpls, p, stats)),
+    }
+}
+
+fn tree_stats(tree: &LightTree, t: std::time::Instant, stats: &mut RenderStats) {
     let s = tree.octree.stats();
     stats.counters.set(&TREE_SECONDS, t.elapsed().as_secs_f64());
     stats.counters.set(&TREE_NODES, s.nodes as f64);
     stats.counters.set(&TREE_DEPTH, s.depth as f64);
     stats.counters.set(&TREE_BYTES, tree.bytes() as f64);
-    tree
+    stats.memory.push(("light tree".into(), tree.bytes()));
 }
 
 /// `pbgi`'s gather: one light cut per shading point.
@@ -154,7 +180,8 @@ pub struct CutCounts {
 
 impl Gather for LightCuts {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let tree = build_light_tree(g.vpls, self.0.tree, stats);
+        let mut slot = None;
+        let tree = light_tree_for(g, self.0.tree, stats, &mut slot);
         let n = g.points.len();
         let res: Vec<(Rgb, CutCounts)> = (0..n)
             .into_par_iter()
@@ -180,6 +207,10 @@ impl Gather for LightCuts {
         stats.counters.set(&LEAF_EVALS, leaves as f64);
         stats.counters.set(&CULLED, culled as f64);
         Ok(res.into_iter().map(|r| r.0).collect())
+    }
+
+    fn light_tree(&self) -> Option<LightTreeParams> {
+        Some(self.0.tree)
     }
 }
 

@@ -30,6 +30,7 @@
 
 use super::{Params, ParamDoc, RenderContext};
 use crate::accel::Accel;
+use crate::cluster::light_tree::{LightTree, LightTreeParams};
 use crate::camera::Camera;
 use crate::diag::{Diagnostics, Result};
 use crate::film::Film;
@@ -250,7 +251,8 @@ pub struct VplInputs<'a> {
     pub hits: CameraHits,
     /// The VPL seed mixed with the sampler seed: the root of the gathers' random streams.
     pub seed: u64,
-    /// How many of `vpls` (the last ones) stand for emitters (`direct=vpl`).
+    /// How many of `vpls` stand for emitters (`direct=vpl`): the last ones, until
+    /// [`gather_in_place`] puts the set into tree order.
     pub emitter_vpls: usize,
     /// The direct-light mode decided for this scene ([`VplSettings::for_lights`]).
     pub direct: Direct,
@@ -260,6 +262,10 @@ pub struct VplInputs<'a> {
 pub struct GatherContext<'a> {
     pub accel: &'a dyn Accel,
     pub vpls: &'a VplSet,
+    /// The light tree over `vpls` when the pipeline built it ([`gather_in_place`]): then
+    /// `vpls` is in its tree order and there is no second copy. `None`: a gather that needs
+    /// one builds it from `vpls` ([`Gather::light_tree`]).
+    pub light_tree: Option<&'a LightTree<'a>>,
     pub points: &'a ShadingPoints,
     pub eval: VplEval,
     pub seed: u64,
@@ -274,6 +280,12 @@ pub struct GatherContext<'a> {
 /// its own go into `stats`; shadow rays into `stats.rays.shadow`.
 pub trait Gather: Sync {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>>;
+
+    /// The light tree this gather clusters the VPLs with, if any: [`gather_in_place`]
+    /// builds it in the VPL set's own memory and hands it over in the context.
+    fn light_tree(&self) -> Option<LightTreeParams> {
+        None
+    }
 }
 
 /// The VPLs and the shading points of a frame, timed as stages "preprocess", "vpls" and
@@ -331,6 +343,7 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
             (std::borrow::Cow::Owned(g.set), g.emitters)
         }
     };
+    stats.memory.push(("VPL set".into(), vpls.len() as u64 * crate::vpl::VPL_BYTES as u64));
     stats.stages.push(t.finish());
     let c = &mut stats.counters;
     c.set(&VPLS, vpls.len() as f64);
@@ -354,22 +367,45 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
     Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct })
 }
 
-/// Runs `gather` on prepared inputs (stage "shade").
+/// Runs `gather` on prepared inputs (stage "shade"). The inputs are left as they are, so
+/// several gathers can share them (`compare`); a light tree is a copy of the VPLs.
 pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let t = StageTimer::start("shade");
+    let l = run_gather(ctx, s, &inputs.hits.points, &inputs.vpls, None, inputs.seed, g, stats)?;
+    stats.stages.push(t.finish());
+    Ok(l)
+}
+
+/// [`gather`] for a single gather: a light tree it asks for is built in the generated VPL
+/// set's own memory ([`LightTree::build_in_place`]), which leaves `inputs.vpls` in tree
+/// order, so the set is held once. VPLs borrowed from a file are copied as by [`gather`].
+pub fn gather_in_place(ctx: &RenderContext, s: &VplSettings, inputs: &mut VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
+    let t = StageTimer::start("shade");
+    let l = match (g.light_tree(), &mut inputs.vpls) {
+        (Some(p), std::borrow::Cow::Owned(set)) => {
+            let tree = super::pbgi::build_light_tree_in_place(set, p, stats);
+            run_gather(ctx, s, &inputs.hits.points, &tree.vpls, Some(&tree), inputs.seed, g, stats)?
+        }
+        _ => run_gather(ctx, s, &inputs.hits.points, &inputs.vpls, None, inputs.seed, g, stats)?,
+    };
+    stats.stages.push(t.finish());
+    Ok(l)
+}
+
+fn run_gather(ctx: &RenderContext, s: &VplSettings, points: &ShadingPoints, vpls: &VplSet, light_tree: Option<&LightTree>, seed: u64, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let gc = GatherContext {
         accel: ctx.accel,
-        vpls: &inputs.vpls,
-        points: &inputs.hits.points,
+        vpls,
+        light_tree,
+        points,
         eval: s.eval,
-        seed: inputs.seed,
+        seed,
         threads: ctx.threads,
         progress: ctx.progress,
         budget: ctx.budget,
     };
     let l = g.gather(&gc, stats)?;
-    assert_eq!(l.len(), inputs.hits.points.len(), "a gather returns one radiance per shading point");
-    stats.stages.push(t.finish());
+    assert_eq!(l.len(), points.len(), "a gather returns one radiance per shading point");
     Ok(l)
 }
 
@@ -408,8 +444,8 @@ pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mu
 
 /// The whole pipeline with one gather.
 pub fn render(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, film: &mut Film, stats: &mut RenderStats) -> Result<()> {
-    let inputs = prepare(ctx, s, film, stats)?;
-    let l = gather(ctx, s, &inputs, g, stats)?;
+    let mut inputs = prepare(ctx, s, film, stats)?;
+    let l = gather_in_place(ctx, s, &mut inputs, g, stats)?;
     finish(ctx, s, &inputs, l, film, stats);
     Ok(())
 }
@@ -419,8 +455,8 @@ pub fn render(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, film: &mut F
 pub fn render_views(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, cameras: &[Camera], films: &mut [Film], stats: &mut RenderStats) -> Result<()> {
     assert_eq!(cameras.len(), films.len(), "one film per view");
     let views: Vec<(&Camera, &Film)> = cameras.iter().zip(films.iter()).collect();
-    let inputs = prepare_views(ctx, s, &views, stats)?;
-    let l = gather(ctx, s, &inputs, g, stats)?;
+    let mut inputs = prepare_views(ctx, s, &views, stats)?;
+    let l = gather_in_place(ctx, s, &mut inputs, g, stats)?;
     finish_views(ctx, s, &inputs, l, films, stats);
     Ok(())
 }
