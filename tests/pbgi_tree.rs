@@ -112,9 +112,9 @@ fn check_tree(t: &LightTree, input: &VplSet) {
         for k in node.range() {
             let d = (t.vpls.position[k].as_dvec3() - s.center.as_dvec3()).length();
             assert!(d <= s.radius as f64, "node {id}: VPL at {d} outside radius {}", s.radius);
-            assert!(t.vpls.radius[k] <= t.vsl_radius[id as usize]);
+            assert!(t.vpls.radius[k] <= t.vsl_radius(id));
         }
-        assert!(t.power[id as usize].is_finite() && t.centroid[id as usize].is_finite());
+        assert!(t.power[id as usize].is_finite() && t.centroid(id).is_finite());
         assert!(t.sh(id).iter().all(|x| x.is_finite()));
     }
     // Sums at the root: power, and the area from A's band-0 coefficient (c_00 = √π/2 · Σ a).
@@ -162,7 +162,7 @@ fn ten_thousand_vpls_at_one_point() {
     for id in 0..t.octree.num_nodes() as u32 {
         assert_eq!(t.sphere(id).radius, 0.0);
         // A power-weighted mean of equal points, in f64: within an ulp or two.
-        assert!((t.centroid[id as usize] - p0).abs().max_element() <= 4.0 * f32::EPSILON * 3.0);
+        assert!((t.centroid(id) - p0).abs().max_element() <= 4.0 * f32::EPSILON * 3.0);
     }
     // Cuts from receivers on the axis: every normal lies within 0.6 rad of the axis, so the
     // hybrid lobes are exact for receivers within π/2 − 0.6 of it, and with the cluster a
@@ -202,11 +202,9 @@ fn thread_count_does_not_change_the_tree() {
         assert!(a.octree == b.octree, "octree differs at {n} threads");
         assert_eq!(a.vpls, b.vpls);
         assert_eq!(a.power, b.power);
-        assert_eq!(a.centroid, b.centroid);
-        assert_eq!(a.cone, b.cone);
-        assert_eq!(a.vsl_radius, b.vsl_radius);
         assert_eq!(a.lobe_vectors, b.lobe_vectors);
         for id in 0..a.octree.num_nodes() as u32 {
+            assert_eq!((a.centroid(id), a.cone(id), a.vsl_radius(id)), (b.centroid(id), b.cone(id), b.vsl_radius(id)), "node {id} differs at {n} threads");
             assert!(a.sh(id).iter().zip(b.sh(id)).all(|(x, y)| x.to_bits() == y.to_bits()), "SH of node {id} differs at {n} threads");
         }
     }
@@ -262,7 +260,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
         }
         assert_eq!((c.clusters, c.leaves, c.culled), (1, 0, 0), "point {i}: the cut is the root alone");
         // The closed form ρ/π · I(ω)/d² · ⟨n_x, −ω⟩⁺ from the centroid, with the tree's I(ω).
-        let to_x = x - t.centroid[root as usize];
+        let to_x = x - t.centroid(root);
         let d2 = to_x.length_squared();
         let w = to_x / d2.sqrt();
         let (_, i_tree) = t.area_and_intensity(root, w);
@@ -277,7 +275,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
         // I(ω) against Σ Φ_s/π ⟨n_s, ω⟩⁺ in f64, and the cluster against the exact VPL sum.
         let direct: [f64; 3] = [0, 1, 2].map(|k| (0..v.len()).map(|s| v.power[s][k] as f64 / PI * (v.normal[s].dot(w) as f64).max(0.0)).sum());
         let total: [f64; 3] = [0, 1, 2].map(|k| (0..v.len()).map(|s| v.power[s][k] as f64 / PI).sum());
-        let cone = t.cone[root as usize];
+        let cone = t.cone(root);
         let a = bicluster::cluster::cone::angle(cone.axis, w) as f64;
         let one_side = a + (cone.theta as f64) < 0.5 * PI;
         for k in 0..3 {
@@ -359,7 +357,7 @@ fn disc_of_vpls_projected_area() {
     for exact_lobes in [true, false] {
         let t = LightTree::build(&v, LightTreeParams { exact_lobes, ..Default::default() });
         let root = t.root().unwrap();
-        let cone = t.cone[root as usize];
+        let cone = t.cone(root);
         assert!(cone.theta < 1e-3, "one normal: cone {cone:?}");
         let mut worst: f64 = 0.0;
         let mut worst_horizon: f64 = 0.0;
@@ -394,7 +392,7 @@ fn disc_of_vpls_projected_area() {
     // lobes fall back to the SH; outside it they are exact against Σ a_s ⟨n_s, ω⟩⁺.
     let t = LightTree::build(&bumpy_set, LightTreeParams::default());
     let root = t.root().unwrap();
-    let cone = t.cone[root as usize];
+    let cone = t.cone(root);
     let (mut n_band, mut n_out) = (0, 0);
     for &w in &dirs {
         let ex: f64 = bumpy_set.normal.iter().map(|ns| a as f64 / n as f64 * (ns.dot(w) as f64).max(0.0)).sum();

@@ -53,32 +53,46 @@ pub struct LightTree<'v> {
     sh: Vec<f32>,
     stride: usize,
     pub power: Vec<Rgb>,
-    pub centroid: Vec<Vec3>,
-    pub cone: Vec<Cone>,
-    /// The largest VSL radius of the node's VPLs.
-    pub vsl_radius: Vec<f32>,
     /// Σ a_s n_s, Σ Φ_s/π n_s (R, G, B): where every normal of the cone faces ω (or every one
     /// faces away) the lobes' sum is exactly this vector's projection on ω (or 0).
     pub lobe_vectors: Vec<[Vec3; 4]>,
-    /// Per node, what [`LightTree::sample_vpl_toward`] reads of a child, packed (a node's
-    /// children are contiguous, so one level's weights are a few cache lines).
-    sampling: Vec<SamplingNode>,
+    /// Per node, what the cut traversals and [`LightTree::sample_vpl_toward`] read of it.
+    nodes: Vec<ClusterNode>,
 }
 
-/// What the descent of [`LightTree::sample_vpl_toward`] reads of a node, in one record (a
-/// node's children are contiguous, so one level is a few cache lines): the node's luminous
-/// intensity Y(I(ω)), evaluated as [`LightTree::area_and_intensity`] evaluates I(ω).
+/// What a cut traversal reads of a node, packed in two cache lines (a node's children are
+/// contiguous, so a refined node's children are one run of memory): the first line decides
+/// culling, the bounding-sphere test and refinement; the second holds the exact-lobe area
+/// and the luminous intensity Y(I(ω)) that the visibility descent weighs children by,
+/// evaluated as [`LightTree::area_and_intensity`] evaluates I(ω).
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-struct SamplingNode {
+#[repr(C, align(64))]
+struct ClusterNode {
+    sphere: Sphere,
+    cone: Cone,
+    /// The power-weighted centroid: where the cluster is seen from.
     centroid: Vec3,
-    /// Y(Φ): the weight where the receiver coincides with the centroid, and the fallback.
-    power: f32,
+    /// The largest VSL radius of the node's VPLs.
+    vsl_radius: f32,
+    first_child: u32,
+    child_count: u32,
     /// Σ Y(Φ_s)/π n_s: the exact intensity where the cone is wholly on one side of ω.
     v: Vec3,
-    cone: Cone,
     /// Y of the order-2 SH of I(ω) (zero for other orders, which take the general path).
     sh: [f32; 9],
+    /// Σ a_s n_s: the exact A(ω) where the cone is wholly above ω's horizon.
+    area_lobe: Vec3,
+    /// VPLs in the node.
+    len: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<ClusterNode>() == 128);
+
+/// Per-node data that only the build reads as arrays (the tree keeps them in [`ClusterNode`]).
+struct BuildData {
+    centroid: Vec<Vec3>,
+    cone: Vec<Cone>,
+    vsl_radius: Vec<f32>,
 }
 
 impl LightTree<'_> {
@@ -86,11 +100,11 @@ impl LightTree<'_> {
     /// at 0 (Y(Φ) where x is the centroid).
     #[inline]
     fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
-        let c = &self.sampling[n];
+        let c = &self.nodes[n];
         let d = x - c.centroid;
         let d2 = d.length_squared();
         if !(d2 > 0.0) {
-            return c.power;
+            return luminance(self.power[n]);
         }
         let w = d / d2.sqrt();
         let y = if self.params.exact_lobes && c.cone.all_above(w) {
@@ -139,16 +153,13 @@ impl<'v> LightTree<'v> {
             sh: vec![0.0; n_nodes * stride],
             stride,
             power: vec![Rgb::ZERO; n_nodes],
-            centroid: vec![Vec3::ZERO; n_nodes],
-            cone: vec![Cone::ALL; n_nodes],
-            vsl_radius: vec![0.0; n_nodes],
             lobe_vectors: vec![[Vec3::ZERO; 4]; n_nodes],
-            sampling: Vec::new(),
+            nodes: Vec::new(),
             octree,
             vpls,
         };
-        t.compute_node_data();
-        t.sampling = (0..n_nodes)
+        let b = t.compute_node_data();
+        t.nodes = (0..n_nodes)
             .map(|i| {
                 let lv = &t.lobe_vectors[i];
                 let lum = |k: usize| luminance(Rgb::new(lv[1][k], lv[2][k], lv[3][k]));
@@ -159,14 +170,29 @@ impl<'v> LightTree<'v> {
                         *yk = luminance(Rgb::new(c[9 + k], c[18 + k], c[27 + k]));
                     }
                 }
-                SamplingNode { centroid: t.centroid[i], power: luminance(t.power[i]), v: Vec3::new(lum(0), lum(1), lum(2)), cone: t.cone[i], sh: y }
+                let node = t.octree.node(i as u32);
+                ClusterNode {
+                    sphere: t.octree.spheres()[i],
+                    cone: b.cone[i],
+                    centroid: b.centroid[i],
+                    vsl_radius: b.vsl_radius[i],
+                    first_child: node.first_child,
+                    child_count: node.child_count as u32,
+                    v: Vec3::new(lum(0), lum(1), lum(2)),
+                    sh: y,
+                    area_lobe: lv[0],
+                    len: node.len() as u32,
+                }
             })
             .collect();
         t
     }
 
-    /// Node data bottom-up, one level at a time (deepest first), each level in parallel.
-    fn compute_node_data(&mut self) {
+    /// Node data bottom-up, one level at a time (deepest first), each level in parallel:
+    /// power, lobe vectors and SH into the tree, what [`ClusterNode`] packs returned.
+    fn compute_node_data(&mut self) -> BuildData {
+        let n_nodes = self.octree.num_nodes();
+        let mut b = BuildData { centroid: vec![Vec3::ZERO; n_nodes], cone: vec![Cone::ALL; n_nodes], vsl_radius: vec![0.0; n_nodes] };
         let levels: Vec<std::ops::Range<u32>> = self.octree.levels().to_vec();
         let (order, stride, window) = (self.params.sh_order, self.stride, self.params.window);
         let nc = stride / 4;
@@ -181,6 +207,7 @@ impl<'v> LightTree<'v> {
             let ids = lv.start as usize..lv.end as usize;
             let mut sh_level = vec![0.0f32; ids.len() * stride];
             let this = &*self;
+            let bd = &b;
             let data: Vec<Data> = sh_level
                 .par_chunks_mut(stride)
                 .zip(ids.clone().into_par_iter())
@@ -232,9 +259,9 @@ impl<'v> LightTree<'v> {
                             power += this.power[c];
                             let y = luminance(this.power[c]).max(0.0) as f64;
                             wsum += y;
-                            psum += this.centroid[c].as_dvec3() * y;
-                            cones[j] = (this.cone[c], this.octree.node(c as u32).len() as f32);
-                            vsl = vsl.max(this.vsl_radius[c]);
+                            psum += bd.centroid[c].as_dvec3() * y;
+                            cones[j] = (bd.cone[c], this.octree.node(c as u32).len() as f32);
+                            vsl = vsl.max(bd.vsl_radius[c]);
                         }
                         let sphere = this.octree.spheres()[id];
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
@@ -246,19 +273,47 @@ impl<'v> LightTree<'v> {
             self.sh[ids.start * stride..ids.end * stride].copy_from_slice(&sh_level);
             for (id, d) in ids.zip(data) {
                 self.power[id] = d.power;
-                self.centroid[id] = d.centroid;
-                self.cone[id] = d.cone;
-                self.vsl_radius[id] = d.vsl;
+                b.centroid[id] = d.centroid;
+                b.cone[id] = d.cone;
+                b.vsl_radius[id] = d.vsl;
                 self.lobe_vectors[id] = d.lv;
             }
         }
+        b
     }
 
     pub fn root(&self) -> Option<u32> {
         self.octree.root()
     }
+    #[inline]
     pub fn sphere(&self, n: u32) -> Sphere {
-        self.octree.spheres()[n as usize]
+        self.nodes[n as usize].sphere
+    }
+    /// The power-weighted centroid of node `n`: where the cluster is seen from.
+    #[inline]
+    pub fn centroid(&self, n: u32) -> Vec3 {
+        self.nodes[n as usize].centroid
+    }
+    /// The bounding cone of node `n`'s VPL normals.
+    #[inline]
+    pub fn cone(&self, n: u32) -> Cone {
+        self.nodes[n as usize].cone
+    }
+    /// The largest VSL radius of node `n`'s VPLs.
+    #[inline]
+    pub fn vsl_radius(&self, n: u32) -> f32 {
+        self.nodes[n as usize].vsl_radius
+    }
+    /// VPLs in node `n`.
+    #[inline]
+    pub fn len(&self, n: u32) -> usize {
+        self.nodes[n as usize].len as usize
+    }
+    /// The children of node `n` (empty for a leaf), from the packed record.
+    #[inline]
+    pub fn children(&self, n: u32) -> std::ops::Range<u32> {
+        let c = &self.nodes[n as usize];
+        c.first_child..c.first_child + c.child_count
     }
     /// The SH of node `n`: A, then I_R, I_G, I_B, each `num_coeffs(order)` long.
     pub fn sh(&self, n: u32) -> &[f32] {
@@ -269,26 +324,59 @@ impl<'v> LightTree<'v> {
     /// clamped at 0 (SH ringing can go negative).
     #[inline]
     pub fn area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
+        (self.area(n, w), self.intensity(n, w))
+    }
+
+    /// A(ω) of [`LightTree::area_and_intensity`] alone: what the εL test needs, from the
+    /// packed record where the cone is on one side of ω's horizon.
+    #[inline]
+    pub fn area(&self, n: u32, w: Vec3) -> f32 {
         if self.params.exact_lobes {
-            let c = self.cone[n as usize];
+            let c = &self.nodes[n as usize];
+            if c.cone.all_above(w) {
+                return c.area_lobe.dot(w).max(0.0);
+            }
+            if c.cone.all_below(w) {
+                return 0.0;
+            }
+        }
+        let nc = sh::num_coeffs(self.params.sh_order);
+        let a = &self.sh(n)[..nc];
+        let v = if self.params.sh_order == 2 {
+            sh::dot9(&sh::eval_basis_order2(w), a.try_into().unwrap())
+        } else {
+            let mut b = [0.0f32; sh::MAX_COEFFS];
+            sh::eval_basis(self.params.sh_order, w, &mut b);
+            sh::eval4_any(self.params.sh_order, &b, self.sh(n))[0]
+        };
+        v.max(0.0)
+    }
+
+    /// I(ω) (RGB) of [`LightTree::area_and_intensity`] alone.
+    #[inline]
+    pub fn intensity(&self, n: u32, w: Vec3) -> Rgb {
+        if self.params.exact_lobes {
+            let c = self.nodes[n as usize].cone;
             if c.all_above(w) {
                 let v = &self.lobe_vectors[n as usize];
-                return (v[0].dot(w).max(0.0), Rgb::new(v[1].dot(w), v[2].dot(w), v[3].dot(w)).max(Rgb::ZERO));
+                return Rgb::new(v[1].dot(w), v[2].dot(w), v[3].dot(w)).max(Rgb::ZERO);
             }
             if c.all_below(w) {
-                return (0.0, Rgb::ZERO);
+                return Rgb::ZERO;
             }
         }
         let order = self.params.sh_order;
         let v = if order == 2 {
             let b = sh::eval_basis_order2(w);
-            sh::eval4(&b, self.sh(n).try_into().unwrap())
+            let c = self.sh(n);
+            let set = |k: usize| -> &[f32; 9] { c[9 * k..9 * k + 9].try_into().unwrap() };
+            [0.0, sh::dot9(&b, set(1)), sh::dot9(&b, set(2)), sh::dot9(&b, set(3))]
         } else {
             let mut b = [0.0f32; sh::MAX_COEFFS];
             sh::eval_basis(order, w, &mut b);
             sh::eval4_any(order, &b, self.sh(n))
         };
-        (v[0].max(0.0), Rgb::new(v[1], v[2], v[3]).max(Rgb::ZERO))
+        Rgb::new(v[1], v[2], v[3]).max(Rgb::ZERO)
     }
 
     /// A VPL of node `n` drawn in proportion to its power (luminance), descending the tree
@@ -315,9 +403,9 @@ impl<'v> LightTree<'v> {
     pub fn sample_vpl_toward(&self, mut n: u32, x: Vec3, r: &mut Rng) -> usize {
         let v = &self.vpls;
         loop {
-            let node = self.octree.node(n);
-            if node.is_leaf() {
-                let range = node.range();
+            let ch = self.children(n);
+            if ch.is_empty() {
+                let range = self.octree.node(n).range();
                 let weight = |s: usize| {
                     let d = x - v.position[s];
                     let d2 = d.length_squared();
@@ -342,7 +430,6 @@ impl<'v> LightTree<'v> {
                 }
                 return range.start + pick(w.iter().copied(), r.f32()).unwrap_or(0);
             }
-            let ch = node.children();
             let mut w = [0.0f32; 8];
             let w = &mut w[..ch.len()];
             for (wi, c) in w.iter_mut().zip(ch.clone()) {
@@ -350,7 +437,7 @@ impl<'v> LightTree<'v> {
             }
             if !w.iter().any(|&x| x > 0.0) {
                 for (wi, c) in w.iter_mut().zip(ch.clone()) {
-                    *wi = self.sampling[c as usize].power;
+                    *wi = luminance(self.power[c as usize]);
                 }
             }
             n = ch.start + pick(w.iter().copied(), r.f32()).unwrap_or(0) as u32;
@@ -362,7 +449,7 @@ impl<'v> LightTree<'v> {
     /// caller's set and not counted here.
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
-        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4 + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<SamplingNode>()) as u64;
+        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<ClusterNode>()) as u64;
         let copy = match &self.vpls {
             Cow::Owned(v) => v.len() as u64 * crate::vpl::VPL_BYTES as u64,
             Cow::Borrowed(_) => 0,

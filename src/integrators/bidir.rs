@@ -235,7 +235,7 @@ impl Traversal<'_> {
         let (sl, se) = (self.lt.sphere(l), self.st.sphere(e));
         let u = sl.center - se.center;
         let d = u.length();
-        let reach = sl.radius + self.lt.vsl_radius[l as usize] + se.radius;
+        let reach = sl.radius + self.lt.vsl_radius(l) + se.radius;
         if !(d > reach) {
             return false;
         }
@@ -243,7 +243,7 @@ impl Traversal<'_> {
         if self.st.cone[e as usize].all_face_away(u, reach / d) {
             return true;
         }
-        self.lt.cone[l as usize].all_face_away(-u, (sl.radius + se.radius) / d)
+        self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d)
     }
 
     fn pair(&self, l: u32, e: u32) -> Pair {
@@ -252,16 +252,16 @@ impl Traversal<'_> {
         let d2 = (se.center - sl.center).length_squared();
         let (rl2, re2) = (sl.radius * sl.radius, se.radius * se.radius);
         let overlap = !(d2 > (sl.radius + se.radius) * (sl.radius + se.radius));
-        let to = se.center - self.lt.centroid[l as usize];
+        let to = se.center - self.lt.centroid(l);
         let dc2 = to.length_squared();
         let theta_ok = self.st.cone[e as usize].theta <= self.s.alpha;
         let (omega_tl, omega_te) = (PI * rl2 / d2, PI * re2 / d2);
         let (mut omega_l, mut term) = (f32::INFINITY, None);
         if !overlap && dc2 > 0.0 {
             let w = to / dc2.sqrt();
-            let (area, intensity) = self.lt.area_and_intensity(l, w);
-            omega_l = area / dc2;
+            omega_l = self.lt.area(l, w) / dc2;
             if omega_l < c.epsl && omega_tl < c.epsltilde && omega_te < self.s.epsetilde && theta_ok {
+                let intensity = self.lt.intensity(l, w);
                 let cone = self.st.cone[e as usize];
                 term = Some(if !self.s.hybrid || cone.all_above(-w) {
                     Pair::Terminate { s: -w, w: intensity / dc2 }
@@ -280,7 +280,7 @@ impl Traversal<'_> {
         }
         let h_l = ratio(omega_l, c.epsl).max(ratio(omega_tl, c.epsltilde));
         let h_e = if theta_ok { ratio(omega_te, self.s.epsetilde) } else { f32::INFINITY };
-        if h_l > h_e && !self.lt.octree.node(l).is_leaf() { Pair::RefineLight } else { Pair::RefineShading }
+        if h_l > h_e && !self.lt.children(l).is_empty() { Pair::RefineLight } else { Pair::RefineShading }
     }
 
     /// The visibility of a terminated pair: one shadow ray from a point of `e` drawn at
@@ -296,7 +296,7 @@ impl Traversal<'_> {
         let (x, ng) = (self.st.position[k], self.st.ng[k]);
         *rays += 1;
         let ray = if vis == Visibility::Centre {
-            shadow_ray(x, ng, self.lt.centroid[l as usize], Vec3::ZERO)
+            shadow_ray(x, ng, self.lt.centroid(l), Vec3::ZERO)
         } else {
             let v = self.lt.sample_vpl_toward(l, x, &mut r);
             shadow_ray(x, ng, self.lt.vpls.position[v], self.lt.vpls.normal[v])
@@ -331,7 +331,7 @@ impl Traversal<'_> {
                         }
                     }
                     Pair::RefineLight => {
-                        let ch = self.lt.octree.node(l).children();
+                        let ch = self.lt.children(l);
                         stack.extend(ch.rev());
                     }
                     Pair::RefineShading => down.push(l),

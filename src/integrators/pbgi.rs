@@ -220,7 +220,7 @@ impl Gather for LightCuts {
 pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     let s = tree.sphere(n);
     let dc = s.center - x;
-    if nx.dot(dc) < -(s.radius + tree.vsl_radius[n as usize]) {
+    if nx.dot(dc) < -(s.radius + tree.vsl_radius(n)) {
         return true;
     }
     let d2 = dc.length_squared();
@@ -229,7 +229,7 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     }
     let d = d2.sqrt();
     // The directions from the node's VPLs to x lie within asin(r/d) of the centre's.
-    tree.cone[n as usize].all_face_away(-dc / d, s.radius / d)
+    tree.cone(n).all_face_away(-dc / d, s.radius / d)
 }
 
 /// A cluster's contribution at x in the exact sum's units (Σ Φ·G, before ρ/π²), if node `n`
@@ -244,16 +244,17 @@ pub fn cluster_term(tree: &LightTree, cut: &CutSettings, n: u32, x: Vec3, nx: Ve
         return None;
     }
 
-    let to_x = x - tree.centroid[n as usize];
+    let to_x = x - tree.centroid(n);
     let dc2 = to_x.length_squared();
     if !(dc2 > 0.0) {
         return None;
     }
     let w = to_x / dc2.sqrt();
-    let (area, intensity) = tree.area_and_intensity(n, w);
-    if !(area < cut.epsl * dc2) {
+    // A(ω) first: I(ω) only for an accepted cluster.
+    if !(tree.area(n, w) < cut.epsl * dc2) {
         return None;
     }
+    let intensity = tree.intensity(n, w);
     let cos_x = (-nx.dot(w)).max(0.0);
     // I(ω)/d² · cos_x is irradiance; × π gives the Φ·G units of the exact sum.
     Some(intensity * (PI * cos_x / dc2))
@@ -266,7 +267,7 @@ pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, 
         Visibility::None => true,
         Visibility::Centre => {
             *rays += 1;
-            !accel.occluded(&shadow_ray(x, ngx, tree.centroid[n as usize], Vec3::ZERO))
+            !accel.occluded(&shadow_ray(x, ngx, tree.centroid(n), Vec3::ZERO))
         }
         Visibility::Stochastic => {
             let s = tree.sample_vpl_toward(n, x, &mut Rng::new(key, n as u64));
@@ -350,8 +351,7 @@ pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn 
             c.culled += 1;
             continue;
         }
-        let node = tree.octree.node(n);
-        if node.len() > 1 {
+        if tree.len(n) > 1 {
             if let Some(l) = cluster_term(tree, cut, n, x, nx) {
                 c.clusters += 1;
                 if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, ngx, p.key, &mut c.rays) {
@@ -360,10 +360,11 @@ pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn 
                 continue;
             }
         }
-        if node.is_leaf() {
+        let children = tree.children(n);
+        if children.is_empty() {
             sum += leaf_exact(tree, cut.visibility, eval, accel, n, x, nx, ngx, &mut c);
         } else {
-            stack.extend(node.children());
+            stack.extend(children);
         }
     }
     (sum, c)
