@@ -123,7 +123,7 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
     g.throughput(Throughput::Elements(s.pts.len() as u64));
     g.bench_function("shade_64x40_100k", |b| b.iter(|| cuts(&s.tree, &cut_settings(), &s.accel, &s.pts, SEED)));
     let progress = Progress::hidden();
-    let gc = GatherContext { accel: &s.accel, vpls: &s.v100k, points: &s.pts, eval: VplEval::Vsl, seed: SEED, threads: rayon::current_num_threads(), progress: &progress, budget: Default::default() };
+    let gc = GatherContext { accel: &s.accel, vpls: &s.v100k, deltas: &[], points: &s.pts, eval: VplEval::Vsl, seed: SEED, threads: rayon::current_num_threads(), progress: &progress, budget: Default::default() };
     g.bench_function("gather_pbgi_64x40_100k", |b| b.iter(|| LightCuts(cut_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
     g.bench_function("gather_bidir_64x40_100k", |b| b.iter(|| Bidirectional(bidir_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
     g.finish();
@@ -155,7 +155,7 @@ fn report() {
 
     // The whole gather as `pbgi` runs it (tree build, cuts, statistics).
     let progress = Progress::hidden();
-    let gc = GatherContext { accel, vpls: v100k, points: pts, eval: VplEval::Vsl, seed, threads, progress: &progress, budget: Default::default() };
+    let gc = GatherContext { accel, vpls: v100k, deltas: &[], points: pts, eval: VplEval::Vsl, seed, threads, progress: &progress, budget: Default::default() };
     let mut st = RenderStats::default();
     let (_, w, cpu) = timed(|| LightCuts(cut).gather(&gc, &mut st).unwrap());
     println!(
@@ -183,7 +183,7 @@ fn report() {
         })
         .collect();
     let small = pts.gather(&crop);
-    let ((exact, rays), w_vpl, c_vpl) = timed(|| bicluster::vpl::brute::shade(accel, &small, v100k, VplEval::Vsl));
+    let ((exact, rays), w_vpl, c_vpl) = timed(|| bicluster::vpl::brute::shade(accel, &small, v100k, &[], VplEval::Vsl));
     let (approx, w_pbgi, c_pbgi) = timed(|| {
         let mut st = RenderStats::default();
         let gc = GatherContext { points: &small, ..gc };

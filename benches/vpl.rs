@@ -38,16 +38,16 @@ fn bench(c: &mut Criterion) {
     let sampler = SamplerSettings { kind: SamplerKind::Sobol, spp: 1, seed: 0 };
     let pts = CameraHits::generate(&scene, &accel, &lights, &camera, &film, &sampler).0.points;
     let (vpls, _) = generate(&scene, &accel, &lights, &params(2000)).unwrap();
-    let (_, rays) = bicluster::vpl::brute::shade(&accel, &pts, &vpls, VplEval::Vsl);
+    let (_, rays) = bicluster::vpl::brute::shade(&accel, &pts, &vpls, &[], VplEval::Vsl);
     g.throughput(Throughput::Elements(rays));
-    g.bench_function("shade_brute", |b| b.iter(|| bicluster::vpl::brute::shade(&accel, &pts, &vpls, VplEval::Vsl)));
+    g.bench_function("shade_brute", |b| b.iter(|| bicluster::vpl::brute::shade(&accel, &pts, &vpls, &[], VplEval::Vsl)));
     g.finish();
 
     // A plain figure for reports: shadow rays per second over a few repetitions.
     let t = Instant::now();
     let mut total = 0;
     for _ in 0..3 {
-        total += bicluster::vpl::brute::shade(&accel, &pts, &vpls, VplEval::Vsl).1;
+        total += bicluster::vpl::brute::shade(&accel, &pts, &vpls, &[], VplEval::Vsl).1;
     }
     let s = t.elapsed().as_secs_f64();
     println!(

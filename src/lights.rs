@@ -207,6 +207,15 @@ impl<'a> SceneLights<'a> {
     pub fn is_delta(&self, light: u32) -> bool {
         matches!(self.kinds[light as usize], Kind::Point { .. } | Kind::Spot { .. } | Kind::Distant { .. })
     }
+    /// A point or spot light's position, intensity I (W/sr) and, for a spot, its axis and
+    /// pbrt-v3's cosines of the total width and of the falloff start; `None` for other lights.
+    pub fn point_or_spot(&self, light: u32) -> Option<(Vec3, Rgb, Option<(Vec3, f32, f32)>)> {
+        match &self.kinds[light as usize] {
+            Kind::Point { pos, intensity } => Some((*pos, *intensity, None)),
+            Kind::Spot { pos, frame, intensity, cos_total, cos_start } => Some((*pos, *intensity, Some((frame.n, *cos_total, *cos_start)))),
+            _ => None,
+        }
+    }
     /// The emitting surface area of an area light (both sides of a two-sided one); 0 for
     /// other lights.
     pub fn emitting_area(&self, light: u32) -> f32 {
@@ -529,7 +538,7 @@ pub fn barycentrics(b: Vec2) -> [f32; 3] {
 }
 
 /// pbrt-v3's spot falloff: 0 outside the cone, 1 inside the inner cone, delta^4 between.
-fn spot_falloff(cos_theta: f32, cos_total: f32, cos_start: f32) -> f32 {
+pub fn spot_falloff(cos_theta: f32, cos_total: f32, cos_start: f32) -> f32 {
     if cos_theta < cos_total {
         0.0
     } else if cos_theta >= cos_start {

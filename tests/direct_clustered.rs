@@ -1,7 +1,8 @@
 //! The direct term with emitters clustered with the VPLs (issue 23): stratified emitter VPLs
 //! (exact flux, every light served, equal-area strata), `pbgi` and `bidir` at ε = 0 equal
-//! to `vpl`'s exact sum of the same emitter VPLs, point and spot lights evaluated exactly
-//! under `direct=vpl` against light sampling, the defaults against pbrt-v3's `d1.pfm` (Cornell
+//! to `vpl`'s exact sum of the same emitter VPLs, point and spot lights as light-tree members
+//! under `direct=vpl` (against light sampling to noise, at ε = 0 the exact sum, spots never
+//! clustered, 200 point lights clustered within the cut's usual error), the defaults against pbrt-v3's `d1.pfm` (Cornell
 //! box, Sibenik; skipped without the pack), and an environment-map-only scene (direct light
 //! sampled, no warnings). Float tolerances: `gather_common`'s header.
 
@@ -187,48 +188,198 @@ fn clustered_emitters_at_eps_zero_equal_the_exact_sum_on_the_cornell_box() {
     check_eps_zero(&f.resized(40, 40), "cornell 40²", 3000);
 }
 
-// ---- point and spot lights under direct=vpl ---------------------------------------------------
+// ---- point and spot lights in the light tree ---------------------------------------------------
 
-/// direct=vpl evaluates point and spot lights exactly at every shading point; direct=sampled
-/// draws one of them by power per sample. The same shading points (same camera samples), so
-/// per pixel the difference exact − sampled is the sampled estimate's zero-mean noise,
-/// independent between pixels (streams keyed by camera sample): its image mean must be within
-/// 4 standard errors of 0 (estimated from the pixels), and the standard error small (below
-/// 0.3% of the term), so that this tests the level to well under 1.2%.
-#[test]
-fn point_and_spot_lights_exact_equal_sampled_to_noise() {
-    let mut f = room(1.0).resized(48, 48);
-    f.scene.lights.push(Light::Spot {
+/// A spot light in gather_common's room, aimed at the floor beside the box.
+fn spot() -> Light {
+    Light::Spot {
         pos: Vec3::new(-1.2, 1.8, 2.0),
         dir: Vec3::new(0.3, -1.0, 0.4).normalize(),
         intensity: Rgb::new(20.0, 16.0, 10.0),
         cos_total_width: 35f32.to_radians().cos(),
         cos_falloff_start: 20f32.to_radians().cos(),
-    });
+    }
+}
+
+/// The room (48², its point light) with `lights` instead of its own.
+fn room_with(lights: Vec<Light>) -> Frame {
+    let mut f = room(1.0).resized(48, 48);
+    f.scene.lights = lights;
     f.accel = Box::new(BruteAccel::new(&f.scene));
-    let mut sv = settings(0, Direct::Vpl);
-    sv.direct_vpls = Some(0);
-    let mut ss = settings(0, Direct::Sampled);
-    ss.direct_samples = 512;
-    let (_, rv) = f.run(&sv, &|_| {}, &[&ExactSum]);
-    let (_, rs) = f.run(&ss, &|_| {}, &[&ExactSum]);
-    let (a, b) = (&rv[0].image.pixels, &rs[0].image.pixels);
-    let npx = a.len() as f64;
-    // Exact: one shadow ray per light (2) where the light is above the horizon.
-    let points = rv[0].stats.counter(&pipeline::SHADING_POINTS);
-    assert!(rv[0].finish_rays as f64 <= 2.0 * points && rv[0].finish_rays as f64 > 0.5 * points, "{} rays for {points} points", rv[0].finish_rays);
+    f
+}
+
+/// 200 point lights on a 20 × 10 grid just under the room's ceiling, 4 W/sr in all.
+fn grid_lights() -> Vec<Light> {
+    (0..200)
+        .map(|k| {
+            let (i, j) = ((k % 20) as f32, (k / 20) as f32);
+            Light::Point { pos: Vec3::new(-1.9 + 3.8 * (i + 0.5) / 20.0, 1.8, -0.8 + 4.6 * (j + 0.5) / 10.0), intensity: Rgb::new(0.024, 0.02, 0.016) }
+        })
+        .collect()
+}
+
+fn bidir_cut(cut: bicluster::integrators::pbgi::CutSettings, epsetilde: f32) -> Bidirectional {
+    Bidirectional(BidirSettings { cut, epsetilde, alpha: 0.1, shading_leafsize: 8, hybrid: true })
+}
+
+/// `a` and `b` rendered from the same camera samples, `b` by light sampling: per pixel a − b
+/// is the sampled estimate's zero-mean noise (plus `a`'s own error), independent between
+/// pixels (streams keyed by camera sample). Its image mean must be within 4 standard errors
+/// of 0 (estimated from the pixels) and `rel` of the term, and the standard error small
+/// (below 0.3% of the term), so that this tests the level to about 1.2%. Returns the
+/// largest relative mean difference.
+fn equal_to_noise(label: &str, a: &bicluster::film::Image, b: &bicluster::film::Image, rel: f64) -> f64 {
+    let npx = a.pixels.len() as f64;
+    let mut worst = 0.0f64;
     for c in 0..3 {
-        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x[c] as f64 - y[c] as f64).collect();
+        let d: Vec<f64> = a.pixels.iter().zip(&b.pixels).map(|(x, y)| x[c] as f64 - y[c] as f64).collect();
         let md = d.iter().sum::<f64>() / npx;
         let sd = (d.iter().map(|x| (x - md).powi(2)).sum::<f64>() / (npx - 1.0)).sqrt();
         let se = sd / npx.sqrt();
-        let m = b.iter().map(|x| x[c] as f64).sum::<f64>() / npx;
-        eprintln!("channel {c}: exact − sampled {md:+.3e} ({:+.3}% of {m:.4}), standard error {:.3}%", md / m * 100.0, se / m * 100.0);
-        assert!(m > 0.01);
-        assert!(se <= 0.003 * m, "channel {c}: too noisy to compare");
-        assert!(md.abs() <= 4.0 * se, "channel {c}: exact and sampled differ by {:.1} standard errors", md / se);
+        let m = b.pixels.iter().map(|x| x[c] as f64).sum::<f64>() / npx;
+        eprintln!("{label}: channel {c}: − sampled {md:+.3e} ({:+.3}% of {m:.4}), standard error {:.3}%", md / m * 100.0, se / m * 100.0);
+        assert!(m > 0.001, "{label}: a lit frame");
+        assert!(se <= 0.003 * m, "{label}: channel {c}: too noisy to compare");
+        assert!(md.abs() <= 4.0 * se || md.abs() <= rel * m, "{label}: channel {c}: differs from light sampling by {:.1} standard errors ({:+.2}%)", md / se, md / m * 100.0);
+        worst = worst.max((md / m).abs());
     }
-    assert!(all_finite(&rv[0].image));
+    worst
+}
+
+/// Direct light only (no VPL of any kind) from `lights`: the exact sum (`vpl`), `pbgi` and
+/// `bidir` at the defaults and at ε = 0, all with `direct=vpl` (the lights in the tree and
+/// the exact sum, nothing left to `finish`), against `direct=sampled` with `samples` light
+/// samples from the same camera samples. Returns the runs (exact, pbgi, bidir, pbgi ε = 0,
+/// bidir ε = 0) and the sampled run.
+fn lights_only(label: &str, f: &Frame, n_lights: usize, samples: u32) -> (Vec<gather_common::Run>, gather_common::Run) {
+    let mut sv = settings(0, Direct::Vpl);
+    sv.direct_vpls = Some(0);
+    let zero = cut(0.0, 0.0, Visibility::Stochastic);
+    let (pb, bd, pb0, bd0) = (LightCuts(defaults()), bidir_cut(defaults(), 1e-4), LightCuts(zero), bidir_cut(zero, 0.0));
+    let (p, runs) = f.run(&sv, &|_| {}, &[&ExactSum as &dyn Gather, &pb, &bd, &pb0, &bd0]);
+    assert_eq!(p.vpls.len(), 0, "{label}: no VPL");
+    let mut ss = settings(0, Direct::Sampled);
+    ss.direct_samples = samples;
+    let (_, mut rs) = f.run(&ss, &|_| {}, &[&ExactSum]);
+    let tol = sum_tolerance(n_lights);
+    for (k, r) in runs.iter().enumerate() {
+        assert_eq!(r.stats.counter(&pipeline::DELTA_LIGHTS), n_lights as f64, "{label}: the lights in the gather");
+        assert_eq!(r.finish_rays, 0, "{label}: nothing left to sample in finish");
+        assert!(all_finite(&r.image));
+        if k >= 3 {
+            let e = max_rel(&r.gathered, &runs[0].gathered);
+            eprintln!("{label}: {} at ε = 0 against vpl direct=vpl: max rel. difference {e:.2e} (tolerance {tol:.2e})", ["", "", "", "pbgi", "bidir"][k]);
+            assert!(e <= tol, "{label}: ε = 0 differs from the exact sum by {e}");
+            assert_eq!(r.gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow, "{label}: the same light-point pairs");
+        }
+    }
+    // The exact sum casts one shadow ray per light and point that the light reaches.
+    let points = runs[0].stats.counter(&pipeline::SHADING_POINTS);
+    assert!(runs[0].gather_stats.rays.shadow as f64 <= n_lights as f64 * points);
+    (runs, rs.remove(0))
+}
+
+#[test]
+fn a_point_light_in_the_tree_equals_sampled_to_noise() {
+    let f = room(1.0).resized(48, 48);
+    // One light: direct=sampled always picks it, so it is noise-free, and so is the exact sum.
+    let (runs, sampled) = lights_only("point light", &f, 1, 16);
+    for (k, name) in [(0, "vpl"), (1, "pbgi"), (2, "bidir")] {
+        equal_to_noise(&format!("point light, {name} direct=vpl"), &runs[k].image, &sampled.image, 0.0);
+    }
+    // One light is a leaf of one row: pbgi's defaults evaluate it exactly too (bidir pairs
+    // it with shading clusters: to noise above).
+    assert!(max_rel(&runs[1].gathered, &runs[0].gathered) <= sum_tolerance(1));
+}
+
+#[test]
+fn a_spot_light_in_the_tree_equals_sampled_to_noise() {
+    let f = room_with(vec![spot()]);
+    let (runs, sampled) = lights_only("spot light", &f, 1, 16);
+    for (k, name) in [(0, "vpl"), (1, "pbgi"), (2, "bidir")] {
+        equal_to_noise(&format!("spot light, {name} direct=vpl"), &runs[k].image, &sampled.image, 0.0);
+    }
+    // A spot is never a cluster, not even a one-row leaf in bidir's pairs: exact in both.
+    for k in [1, 2] {
+        assert!(max_rel(&runs[k].gathered, &runs[0].gathered) <= sum_tolerance(1));
+    }
+}
+
+/// A spot light is never part of an accepted cluster (no order-2 SH holds its falloff): with
+/// only spot lights in the tree, thresholds that would accept any node still give the exact
+/// sum, to float tolerance.
+#[test]
+fn spot_lights_are_never_clustered() {
+    let spots: Vec<Light> = (0..12)
+        .map(|k| {
+            let x = -1.5 + 0.25 * k as f32;
+            Light::Spot { pos: Vec3::new(x, 1.8, 1.0 + 0.1 * k as f32), dir: Vec3::new(0.2, -1.0, 0.3 - 0.05 * k as f32).normalize(), intensity: Rgb::new(2.0, 1.6, 1.0), cos_total_width: 30f32.to_radians().cos(), cos_falloff_start: 10f32.to_radians().cos() }
+        })
+        .collect();
+    let f = room_with(spots).resized(24, 24);
+    let mut sv = settings(0, Direct::Vpl);
+    sv.direct_vpls = Some(0);
+    let coarse = cut(1e30, 1e30, Visibility::Stochastic);
+    let (pb, bd) = (LightCuts(coarse), bidir_cut(coarse, 1e30));
+    let (_, runs) = f.run(&sv, &|_| {}, &[&ExactSum as &dyn Gather, &pb, &bd]);
+    let tol = sum_tolerance(12);
+    for (k, name) in [(1, "pbgi"), (2, "bidir")] {
+        let e = max_rel(&runs[k].gathered, &runs[0].gathered);
+        eprintln!("12 spot lights, {name} at the coarsest thresholds against the exact sum: max rel. difference {e:.2e} (tolerance {tol:.2e})");
+        assert!(e <= tol, "{name}: a spot light was clustered ({e})");
+    }
+}
+
+#[test]
+fn many_point_lights_are_clustered_and_match_the_exact_sum() {
+    let f = room_with(grid_lights());
+    // 4096 samples (one light of 200 each): a standard error of about 0.2% of the image mean.
+    let (runs, sampled) = lights_only("200 point lights", &f, 200, 4096);
+    equal_to_noise("200 point lights, vpl direct=vpl", &runs[0].image, &sampled.image, 0.0);
+    let lum = |r: &gather_common::Run| r.gathered.iter().map(|&l| bicluster::lights::luminance(l) as f64).collect::<Vec<f64>>();
+    let exact = lum(&runs[0]);
+    for (k, name, clusters) in [(1, "pbgi", &bicluster::integrators::pbgi::CLUSTER_EVALS), (2, "bidir", &bicluster::integrators::bidir::PAIRS)] {
+        let e = pipeline::relative_errors(&lum(&runs[k]), &exact, "direct");
+        let (rays, exact_rays) = (runs[k].gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow);
+        eprintln!("200 point lights, {name} defaults against the exact sum: {e:?}; shadow rays {rays} (exact sum {exact_rays}); clusters {}", runs[k].gather_stats.counter(clusters));
+        // The cut's usual error at the defaults (ARCHITECTURE.md: rel_rmse 0.02–0.03 for the
+        // indirect term): rel_rmse ≤ 5%, the mean within 2%.
+        assert!(e.rel_rmse <= 0.05 && e.mean_rel.abs() <= 0.02, "{name}: {e:?}");
+        assert!(runs[k].gather_stats.counter(clusters) > 0.0, "{name}: point lights clustered");
+        assert!(rays * 2 < exact_rays, "{name}: clustering saves shadow rays ({rays} of {exact_rays})");
+        equal_to_noise(&format!("200 point lights, {name} direct=vpl"), &runs[k].image, &sampled.image, 0.02);
+    }
+}
+
+/// Point and spot lights in leaves shared with emitter and indirect VPLs: at ε = 0 `pbgi` and
+/// `bidir` are the exact sum of all of them; and the same bytes at any thread count.
+#[test]
+fn point_and_spot_lights_with_vpls_at_eps_zero_and_across_threads() {
+    let mut f = room_with([grid_lights(), vec![spot(), Light::Point { pos: Vec3::new(1.0, 1.5, 0.5), intensity: Rgb::splat(4.0) }]].concat()).resized(24, 24);
+    let dark = add_material(&mut f.scene, Rgb::ZERO);
+    add_square(&mut f.scene, Vec3::new(0.5, 1.99, 1.5), 0.4, -Vec3::Y, dark, Some((Rgb::new(6.0, 5.0, 4.0), false)));
+    f.accel = Box::new(BruteAccel::new(&f.scene));
+    let mut sv = settings(1000, Direct::Vpl);
+    sv.direct_vpls = Some(500);
+    let zero = cut(0.0, 0.0, Visibility::Stochastic);
+    let (p, runs) = f.run(&sv, &|_| {}, &[&ExactSum as &dyn Gather, &LightCuts(zero), &bidir_cut(zero, 0.0)]);
+    let tol = sum_tolerance(p.vpls.len() + 202);
+    for (k, name) in [(1, "pbgi"), (2, "bidir")] {
+        let e = max_rel(&runs[k].gathered, &runs[0].gathered);
+        eprintln!("{} VPLs + 202 point and spot lights, {name} at ε = 0: max rel. difference {e:.2e} (tolerance {tol:.2e})", p.vpls.len());
+        assert!(e <= tol, "{name}: {e}");
+        assert_eq!(runs[k].gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow);
+    }
+    use bicluster::integrators::bidir::BidirIntegrator;
+    use bicluster::integrators::pbgi::PbgiIntegrator;
+    let pb = PbgiIntegrator { settings: sv.clone(), cut: defaults() };
+    let bd = BidirIntegrator { settings: sv.clone(), bidir: BidirSettings { cut: defaults(), epsetilde: 1e-4, alpha: 0.1, shading_leafsize: 8, hybrid: true } };
+    for (name, it) in [("pbgi", &pb as &dyn bicluster::integrators::Integrator), ("bidir", &bd)] {
+        let (a, _) = f.render(it, 1);
+        let (b, _) = f.render(it, 3);
+        assert!(same_bits(&a, &b), "{name}: 1 and 3 threads differ");
+    }
 }
 
 // ---- defaults against pbrt-v3 ------------------------------------------------------------------

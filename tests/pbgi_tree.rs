@@ -177,7 +177,7 @@ fn ten_thousand_vpls_at_one_point() {
         let cuts = [huge(), CutSettings { epsl: 0.01, epsltilde: 0.1, ..huge() }];
         for (i, cut) in (0..pts.len()).flat_map(|i| cuts.iter().map(move |c| (i, *c))) {
             let (sum, c) = cut_at_point(&t, &cut, eval, &accel, &pts, i, 1, &mut stack);
-            let (exact, _) = bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, eval);
+            let (exact, _) = bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, &[], eval);
             let got = vsl::radiance(pts.albedo[i], sum, 1.0);
             assert!(got.is_finite());
             // Hybrid lobes (exact vector form): sums of 10 k terms in two groupings, plus the
@@ -257,7 +257,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
             // Behind the receiver's tangent plane or facing away: nothing, and the exact sum
             // agrees (culling is conservative).
             assert_eq!(sum, Rgb::ZERO);
-            assert_eq!(bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, VplEval::Point).0, Rgb::ZERO);
+            assert_eq!(bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, &[], VplEval::Point).0, Rgb::ZERO);
             continue;
         }
         assert_eq!((c.clusters, c.leaves, c.culled), (1, 0, 0), "point {i}: the cut is the root alone");
@@ -293,7 +293,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
         if one_side && direct[1] > 0.2 * total[1] {
             // Seen from 50 with the VPLs within 0.18 of the centroid, every G differs from
             // the centroid's by O(r/d): 4 r/d bounds the cluster's error against the exact sum.
-            let (exact, _) = bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, VplEval::Point);
+            let (exact, _) = bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, &[], VplEval::Point);
             let rel = ((got - exact).abs() / exact).max_element() as f64;
             let bound = 4.0 * sphere.radius as f64 / 50.0;
             assert!(rel <= bound, "point {i}: cluster {got:?} vs exact {exact:?} ({rel} > {bound})");

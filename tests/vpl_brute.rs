@@ -94,7 +94,7 @@ fn unoccluded_vpls_match_the_point_light_closed_form() {
     let accel = scene(&vpls, &[]);
     // Two receivers on the patch: its centre and a point off-centre.
     let pts: ShadingPoints = [Vec3::ZERO, Vec3::new(0.03, -0.02, 0.0)].into_iter().map(receiver).collect();
-    let (l, rays) = shade(&accel, &pts, &set(&vpls), VplEval::Point);
+    let (l, rays) = shade(&accel, &pts, &set(&vpls), &[], VplEval::Point);
     assert_eq!(rays, 6, "one shadow ray per pair with G > 0");
     for (i, &x) in pts.position.iter().enumerate() {
         let mut want = [0.0; 3];
@@ -110,7 +110,7 @@ fn unoccluded_vpls_match_the_point_light_closed_form() {
     }
     // Each VPL alone, too (a sum can hide compensating errors).
     for v in &vpls {
-        let (l, _) = shade(&accel, &pts, &set(&[*v]), VplEval::Point);
+        let (l, _) = shade(&accel, &pts, &set(&[*v]), &[], VplEval::Point);
         let e = rel(l[0], closed_form(Vec3::ZERO, Vec3::Z, v));
         assert!(e <= 1e-5, "{v:?}: relative error {e}");
     }
@@ -125,17 +125,17 @@ fn an_occluder_between_removes_exactly_the_blocked_vpls() {
     let occ = [(Vec3::new(0.0, 0.0, 1.0), 0.2, -Vec3::Z)];
     let accel = scene(&[above, side], &occ);
     let pts: ShadingPoints = [receiver(Vec3::ZERO)].into_iter().collect();
-    let (l, rays) = shade(&accel, &pts, &set(&[above]), VplEval::Point);
+    let (l, rays) = shade(&accel, &pts, &set(&[above]), &[], VplEval::Point);
     assert_eq!(l[0], Rgb::ZERO, "a blocked VPL adds exactly nothing");
     assert_eq!(rays, 1, "the blocked pair still casts its shadow ray");
-    let (l, rays) = shade(&accel, &pts, &set(&[above, side]), VplEval::Point);
+    let (l, rays) = shade(&accel, &pts, &set(&[above, side]), &[], VplEval::Point);
     assert_eq!(rays, 2);
     let e = rel(l[0], closed_form(Vec3::ZERO, Vec3::Z, &side));
     assert!(e <= 1e-5, "only the unblocked VPL remains: relative error {e}");
     // The occluder seen from its back (facing the receiver) blocks as well: occlusion is
     // two-sided.
     let accel = scene(&[above], &[(Vec3::new(0.0, 0.0, 1.0), 0.2, Vec3::Z)]);
-    assert_eq!(shade(&accel, &pts, &set(&[above]), VplEval::Point).0[0], Rgb::ZERO);
+    assert_eq!(shade(&accel, &pts, &set(&[above]), &[], VplEval::Point).0[0], Rgb::ZERO);
 }
 
 #[test]
@@ -151,7 +151,7 @@ fn vpls_behind_either_surface_add_nothing_and_cast_no_ray() {
     ];
     for (what, v) in cases {
         let accel = scene(&[v], &[]);
-        let (l, rays) = shade(&accel, &pts, &set(&[v]), VplEval::Point);
+        let (l, rays) = shade(&accel, &pts, &set(&[v]), &[], VplEval::Point);
         assert_eq!(l[0], Rgb::ZERO, "{what}");
         assert_eq!(rays, 0, "{what}: no shadow ray where G = 0");
     }

@@ -8,6 +8,14 @@
 //!   A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺ per colour.
 //!
 //! VPLs are copied into tree order so that a node's VPLs are one contiguous range.
+//!
+//! Point and spot lights (`direct=vpl`, [`crate::vpl::delta`]) are rows of the tree too
+//! (position, flux; normal, radius and area 0), listed in `delta_rows`. They stay out of the
+//! Lambertian sums (A, the SH and lobe vectors, the normal cone): a point light's isotropic
+//! intensity is summed per node into `iso`, added to I(ω) wherever it is evaluated (exact:
+//! an isotropic lobe is SH order 0, and A(ω) = 0); a node holding a spot light is never a
+//! cluster ([`LightTree::has_spot`]), so each spot is evaluated exactly at its leaf. Nodes
+//! holding either are never culled by their normal cone, which bounds only the VPLs.
 //! The cluster's irradiance at a receiver x is `I(ω)/d² · ⟨n_x, −ω⟩⁺` (see
 //! `../shared/paper/NOTES.md`); leaves are evaluated VPL by VPL as the exact sum does.
 
@@ -16,10 +24,11 @@ use super::octree::{Octree, Sphere};
 use crate::geometry::{Rgb, Vec3};
 use crate::lights::luminance;
 use crate::sh;
+use crate::vpl::delta::DeltaLight;
 use crate::vpl::rng::Rng;
-use crate::vpl::VplSet;
+use crate::vpl::{Vpl, VplSet};
 use rayon::prelude::*;
-use std::f32::consts::FRAC_1_PI;
+use std::f32::consts::{FRAC_1_PI, PI};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LightTreeParams {
@@ -59,6 +68,14 @@ pub struct LightTree {
     /// Per node, what [`LightTree::sample_vpl_toward`] reads of a child, packed (a node's
     /// children are contiguous, so one level's weights are a few cache lines).
     sampling: Vec<SamplingNode>,
+    /// Tree-order rows that are point or spot lights (ascending), and those lights.
+    delta_rows: Vec<u32>,
+    pub deltas: Vec<DeltaLight>,
+    /// Per node (empty without point and spot lights): Σ I of its point lights (W/sr, every
+    /// direction), its point and spot lights, its spot lights.
+    iso: Vec<Rgb>,
+    delta_count: Vec<u32>,
+    spot_count: Vec<u32>,
 }
 
 /// What the descent of [`LightTree::sample_vpl_toward`] reads of a node, in one record (a
@@ -89,7 +106,8 @@ impl LightTree {
             return c.power;
         }
         let w = d / d2.sqrt();
-        let y = if self.params.exact_lobes && c.cone.all_above(w) {
+        let iso = if self.iso.is_empty() { 0.0 } else { luminance(self.iso[n]) };
+        let y = iso + if self.params.exact_lobes && c.cone.all_above(w) {
             c.v.dot(w)
         } else if self.params.exact_lobes && c.cone.all_below(w) {
             0.0
@@ -105,9 +123,36 @@ impl LightTree {
 impl LightTree {
     /// Builds the tree over `vpls` (non-finite positions are left out, see `Octree`).
     pub fn build(vpls: &VplSet, params: LightTreeParams) -> LightTree {
+        Self::build_with_deltas(vpls, &[], params)
+    }
+
+    /// Builds the tree over `vpls` and the point and spot lights `deltas` (see the module
+    /// notes). With lights, the set is copied once to append their rows.
+    pub fn build_with_deltas(vpls: &VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree {
         assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
-        let octree = Octree::build(&vpls.position, params.leafsize);
-        let vpls = vpls.gather(octree.order());
+        let nv = vpls.len();
+        let with_rows;
+        let all = if deltas.is_empty() {
+            vpls
+        } else {
+            let mut v = vpls.clone();
+            for d in deltas {
+                v.push(Vpl { position: d.position, normal: Vec3::ZERO, power: d.flux, radius: 0.0, area: 0.0 });
+            }
+            with_rows = v;
+            &with_rows
+        };
+        let octree = Octree::build(&all.position, params.leafsize);
+        let (mut delta_rows, mut tree_deltas) = (Vec::new(), Vec::new());
+        if !deltas.is_empty() {
+            for (k, &o) in octree.order().iter().enumerate() {
+                if o as usize >= nv {
+                    delta_rows.push(k as u32);
+                    tree_deltas.push(deltas[o as usize - nv]);
+                }
+            }
+        }
+        let vpls = all.gather(octree.order());
         let nc = sh::num_coeffs(params.sh_order);
         let stride = 4 * nc;
         let n_nodes = octree.num_nodes();
@@ -121,6 +166,11 @@ impl LightTree {
             vsl_radius: vec![0.0; n_nodes],
             lobe_vectors: vec![[Vec3::ZERO; 4]; n_nodes],
             sampling: Vec::new(),
+            iso: Vec::new(),
+            delta_count: Vec::new(),
+            spot_count: Vec::new(),
+            delta_rows,
+            deltas: tree_deltas,
             octree,
             vpls,
         };
@@ -153,6 +203,18 @@ impl LightTree {
             cone: Cone,
             vsl: f32,
             lv: [Vec3; 4],
+            /// VPLs (not point or spot lights), for the cones' union.
+            vpls: u32,
+            iso: Rgb,
+            deltas: u32,
+            spots: u32,
+        }
+        let with_deltas = !self.delta_rows.is_empty();
+        if with_deltas {
+            let n = self.octree.num_nodes();
+            self.iso = vec![Rgb::ZERO; n];
+            self.delta_count = vec![0; n];
+            self.spot_count = vec![0; n];
         }
         for lv in levels.iter().rev() {
             let ids = lv.start as usize..lv.end as usize;
@@ -170,7 +232,21 @@ impl LightTree {
                         let mut lobe = [0.0f32; sh::MAX_COEFFS];
                         let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
                         let mut lv = [Vec3::ZERO; 4];
+                        let (mut iso, mut deltas, mut spots) = (Rgb::ZERO, 0u32, 0u32);
                         for s in r.clone() {
+                            let y = luminance(v.power[s]).max(0.0) as f64;
+                            if let Some(d) = this.delta_at(s) {
+                                // Flux and position only: no area, no Lambertian lobe.
+                                power += v.power[s];
+                                wsum += y;
+                                psum += v.position[s].as_dvec3() * y;
+                                deltas += 1;
+                                match d.spot {
+                                    None => iso += d.intensity,
+                                    Some(_) => spots += 1,
+                                }
+                                continue;
+                            }
                             sh::clamped_cosine(order, v.normal[s], &mut lobe);
                             let w = [v.area[s], v.power[s].x * FRAC_1_PI, v.power[s].y * FRAC_1_PI, v.power[s].z * FRAC_1_PI];
                             for (k, wk) in w.iter().enumerate() {
@@ -180,7 +256,6 @@ impl LightTree {
                                 lv[k] += v.normal[s] * *wk;
                             }
                             power += v.power[s];
-                            let y = luminance(v.power[s]).max(0.0) as f64;
                             wsum += y;
                             psum += v.position[s].as_dvec3() * y;
                         }
@@ -189,17 +264,32 @@ impl LightTree {
                         }
                         let sphere = this.octree.spheres()[id];
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
-                        let cone = Cone::of(v.normal[r.clone()].iter().copied());
-                        let vsl = v.radius[r].iter().copied().fold(0.0, f32::max);
-                        Data { power, centroid, cone, vsl, lv }
+                        let vpl_rows = r.clone().filter(|&s| this.delta_at(s).is_none());
+                        let cone = Cone::of(vpl_rows.clone().map(|s| v.normal[s]));
+                        let vsl = v.radius[r.clone()].iter().copied().fold(0.0, f32::max);
+                        Data { power, centroid, cone, vsl, lv, vpls: r.len() as u32 - deltas, iso, deltas, spots }
                     } else {
                         let ch = node.children();
                         let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
                         let mut cones = [(Cone::ALL, 0.0f32); 8];
+                        let mut n_cones = 0;
                         let mut vsl = 0.0f32;
                         let mut lv = [Vec3::ZERO; 4];
-                        for (j, c) in ch.clone().enumerate() {
+                        let (mut iso, mut deltas, mut spots) = (Rgb::ZERO, 0u32, 0u32);
+                        for c in ch.clone() {
                             let c = c as usize;
+                            let c_deltas = if with_deltas { this.delta_count[c] } else { 0 };
+                            if with_deltas {
+                                iso += this.iso[c];
+                                deltas += c_deltas;
+                                spots += this.spot_count[c];
+                            }
+                            let c_vpls = this.octree.node(c as u32).len() as u32 - c_deltas;
+                            if c_vpls > 0 {
+                                // A child of lights only has no normals to bound.
+                                cones[n_cones] = (this.cone[c], c_vpls as f32);
+                                n_cones += 1;
+                            }
                             for k in 0..4 {
                                 lv[k] += this.lobe_vectors[c][k];
                             }
@@ -210,13 +300,12 @@ impl LightTree {
                             let y = luminance(this.power[c]).max(0.0) as f64;
                             wsum += y;
                             psum += this.centroid[c].as_dvec3() * y;
-                            cones[j] = (this.cone[c], this.octree.node(c as u32).len() as f32);
                             vsl = vsl.max(this.vsl_radius[c]);
                         }
                         let sphere = this.octree.spheres()[id];
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
-                        let cone = Cone::union(&cones[..ch.len()]);
-                        Data { power, centroid, cone, vsl, lv }
+                        let cone = if n_cones > 0 { Cone::union(&cones[..n_cones]) } else { Cone::ALL };
+                        Data { power, centroid, cone, vsl, lv, vpls: node.len() as u32 - deltas, iso, deltas, spots }
                     }
                 })
                 .collect();
@@ -227,8 +316,39 @@ impl LightTree {
                 self.cone[id] = d.cone;
                 self.vsl_radius[id] = d.vsl;
                 self.lobe_vectors[id] = d.lv;
+                debug_assert!(d.vpls + d.deltas == self.octree.node(id as u32).len() as u32);
+                if with_deltas {
+                    self.iso[id] = d.iso;
+                    self.delta_count[id] = d.deltas;
+                    self.spot_count[id] = d.spots;
+                }
             }
         }
+    }
+
+    /// The point or spot light at tree-order row `s`, if it is one.
+    #[inline]
+    pub fn delta_at(&self, s: usize) -> Option<&DeltaLight> {
+        if self.delta_rows.is_empty() {
+            return None;
+        }
+        self.delta_rows.binary_search(&(s as u32)).ok().map(|k| &self.deltas[k])
+    }
+    /// True if node `n` holds a point or spot light (its normal cone bounds only its VPLs).
+    #[inline]
+    pub fn has_delta(&self, n: u32) -> bool {
+        !self.delta_count.is_empty() && self.delta_count[n as usize] > 0
+    }
+    /// True if node `n` holds a spot light: it must not be accepted as a cluster (no SH
+    /// lobe represents a spot's falloff).
+    #[inline]
+    pub fn has_spot(&self, n: u32) -> bool {
+        !self.spot_count.is_empty() && self.spot_count[n as usize] > 0
+    }
+    /// Σ I of node `n`'s point lights (isotropic, W/sr).
+    #[inline]
+    pub fn iso(&self, n: u32) -> Rgb {
+        if self.iso.is_empty() { Rgb::ZERO } else { self.iso[n as usize] }
     }
 
     pub fn root(&self) -> Option<u32> {
@@ -243,9 +363,17 @@ impl LightTree {
     }
 
     /// A(ω) and I(ω) (RGB) of node `n` toward the unit direction `w` (leaving the cluster),
-    /// clamped at 0 (SH ringing can go negative).
+    /// clamped at 0 (SH ringing can go negative); I(ω) includes the point lights' `iso`
+    /// (not a spot's falloff: see [`LightTree::has_spot`]).
     #[inline]
     pub fn area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
+        let (a, i) = self.vpl_area_and_intensity(n, w);
+        (a, i + self.iso(n))
+    }
+
+    /// A(ω) and I(ω) of node `n`'s VPLs alone.
+    #[inline]
+    fn vpl_area_and_intensity(&self, n: u32, w: Vec3) -> (f32, Rgb) {
         if self.params.exact_lobes {
             let c = self.cone[n as usize];
             if c.all_above(w) {
@@ -295,10 +423,17 @@ impl LightTree {
             let node = self.octree.node(n);
             if node.is_leaf() {
                 let range = node.range();
+                // π Y(I(ω))/d²: Y(Φ_s) ⟨n_s, ω⟩⁺/d² for a VPL.
                 let weight = |s: usize| {
                     let d = x - v.position[s];
                     let d2 = d.length_squared();
-                    if d2 > 0.0 { luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2 } else { 0.0 }
+                    if !(d2 > 0.0) {
+                        return 0.0;
+                    }
+                    match self.delta_at(s) {
+                        Some(l) => PI * luminance(l.intensity_toward(d / d2.sqrt())) / d2,
+                        None => luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2,
+                    }
                 };
                 // On the stack for the usual leaf sizes: the descent runs once per shadow ray.
                 let mut buf = [0.0f32; 16];
@@ -338,7 +473,8 @@ impl LightTree {
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
         let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() * 2 + std::mem::size_of::<Cone>() + 4 + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<SamplingNode>()) as u64;
-        self.octree.stats().bytes as u64 + n * per_node + self.vpls.len() as u64 * crate::vpl::VPL_BYTES as u64
+        let deltas = (self.iso.len() * std::mem::size_of::<Rgb>() + (self.delta_count.len() + self.spot_count.len() + self.delta_rows.len()) * 4 + self.deltas.len() * std::mem::size_of::<DeltaLight>()) as u64;
+        self.octree.stats().bytes as u64 + n * per_node + self.vpls.len() as u64 * crate::vpl::VPL_BYTES as u64 + deltas
     }
 }
 
@@ -426,6 +562,44 @@ mod tests {
         // Behind the VPL the exact lobe is 0 and the clamp keeps ringing from going negative.
         let (a, i) = t.area_and_intensity(0, -Vec3::Z);
         assert!(a >= 0.0 && a < 0.05 && i.min_element() >= 0.0);
+    }
+
+    #[test]
+    fn point_lights_add_their_isotropic_intensity_exactly_and_spots_mark_their_nodes() {
+        use crate::vpl::delta::{DeltaLight, SpotCone};
+        let v = random_vpls(300, 6);
+        let point = |p: Vec3, i: f32| DeltaLight { position: p, intensity: Rgb::splat(i), flux: Rgb::splat(4.0 * PI * i), spot: None };
+        let deltas = vec![
+            point(Vec3::new(1.0, 2.0, 3.0), 0.5),
+            point(Vec3::new(9.0, 1.0, 4.0), 2.0),
+            DeltaLight { position: Vec3::splat(5.0), intensity: Rgb::ONE, flux: Rgb::ONE, spot: Some(SpotCone { axis: -Vec3::Y, cos_total: 0.8, cos_start: 0.9 }) },
+        ];
+        for exact_lobes in [true, false] {
+            let p = LightTreeParams { exact_lobes, ..Default::default() };
+            let (plain, t) = (LightTree::build(&v, p), LightTree::build_with_deltas(&v, &deltas, p));
+            let root = t.root().unwrap();
+            assert_eq!(t.vpls.len(), 303);
+            assert!(t.has_spot(root) && t.has_delta(root) && t.iso(root) == Rgb::splat(2.5));
+            // The VPLs' lobes are the same sums (the lights add no area and no lobe), and
+            // I(ω) gains exactly Σ I of the point lights in every direction: an isotropic
+            // intensity is SH order 0, kept as its own term so the hybrid path is exact too.
+            let pr = plain.root().unwrap();
+            for k in 0..50 {
+                let mut r = Rng::new(11, k);
+                let w = Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5).normalize();
+                let ((a0, i0), (a1, i1)) = (plain.area_and_intensity(pr, w), t.area_and_intensity(root, w));
+                // f32 sums of 300 lobes in two tree orders: 1e-4 relative.
+                assert!((a0 - a1).abs() <= 1e-4 * a0.max(1.0), "{a0} vs {a1}");
+                let want = i0 + Rgb::splat(2.5);
+                assert!((i1 - want).abs().max_element() <= 1e-4 * want.max_element(), "{i1:?} vs {want:?}");
+            }
+            // Every node's counts: the spot's ancestors only are marked, the rows are found.
+            let spot_row = (0..t.vpls.len()).find(|&s| t.delta_at(s).is_some_and(|d| d.spot.is_some())).unwrap();
+            for id in 0..t.octree.num_nodes() as u32 {
+                assert_eq!(t.has_spot(id), t.octree.node(id).range().contains(&spot_row));
+            }
+            assert_eq!((0..t.vpls.len()).filter(|&s| t.delta_at(s).is_some()).count(), 3);
+        }
     }
 
     #[test]

@@ -987,14 +987,14 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             let idx = pipeline::error_point_indices(n, sc.errorpoints);
             let ex: Vec<f64> = idx
                 .par_iter()
-                .map(|&i| luminance(crate::vpl::brute::shade_point(ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, s0.eval).0) as f64)
+                .map(|&i| luminance(crate::vpl::brute::shade_point(ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, &inputs.deltas, s0.eval).0) as f64)
                 .collect();
             cx.bar.inc(cost_exact(sc.errorpoints as u64, vpls) / 2);
             Some((idx, ex))
         } else {
             None
         };
-        let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
+        let term = inputs.term();
 
         // The [reference] render on the same inputs.
         let vpl_ref = match &cx.suite.reference {

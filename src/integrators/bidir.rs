@@ -38,6 +38,9 @@
 //! | shadingleafsize | integer | leafsize | most points in a shading-tree leaf |
 //! | shading | string | hybrid | shading clusters' incoming light: hybrid or sh (see above) |
 //!
+//! Point and spot lights (`direct=vpl`) are light-tree members as in `pbgi`: point lights
+//! cluster, a node holding a spot light is never a terminated pair's light side.
+//!
 //! plus `pbgi`'s light-cut parameters (epsl, epsltilde, leafsize, shorder, shwindow, lobes,
 //! visibility) and the VPL pipeline's.
 
@@ -243,7 +246,8 @@ impl Traversal<'_> {
         if self.st.cone[e as usize].all_face_away(u, reach / d) {
             return true;
         }
-        self.lt.cone[l as usize].all_face_away(-u, (sl.radius + se.radius) / d)
+        // Point and spot lights face every way the cone knows of.
+        !self.lt.has_delta(l) && self.lt.cone[l as usize].all_face_away(-u, (sl.radius + se.radius) / d)
     }
 
     fn pair(&self, l: u32, e: u32) -> Pair {
@@ -257,7 +261,9 @@ impl Traversal<'_> {
         let theta_ok = self.st.cone[e as usize].theta <= self.s.alpha;
         let (omega_tl, omega_te) = (PI * rl2 / d2, PI * re2 / d2);
         let (mut omega_l, mut term) = (f32::INFINITY, None);
-        if !overlap && dc2 > 0.0 {
+        // A node holding a spot light is never a cluster (Ω stays ∞: refine it, or at a
+        // leaf the shading side, down to the points' exact evaluation).
+        if !overlap && dc2 > 0.0 && !self.lt.has_spot(l) {
             let w = to / dc2.sqrt();
             let (area, intensity) = self.lt.area_and_intensity(l, w);
             omega_l = area / dc2;
@@ -391,7 +397,7 @@ impl Traversal<'_> {
 
 impl Gather for Bidirectional {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let lt = pbgi::build_light_tree(g.vpls, self.0.cut.tree, stats);
+        let lt = pbgi::build_light_tree(g.vpls, g.deltas, self.0.cut.tree, stats);
         let n = g.points.len();
         let tree_bytes = crate::cluster::shading_tree::estimate_bytes(n, self.0.shading_leafsize);
         // The tree, then the per-point results, cut sizes and the tree-order output.

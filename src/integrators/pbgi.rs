@@ -11,6 +11,11 @@
 //! power-weighted centroid, and V one shadow ray (see [`Visibility`]). The comparisons are
 //! strict, so ε = 0 evaluates every VPL exactly.
 //!
+//! Under `direct=vpl` point and spot lights are members of the light tree
+//! ([`crate::vpl::delta`]): a point light is clustered like a VPL (its isotropic intensity is
+//! exact in a cluster's I(ω)), a node holding a spot light is always refined, so a spot is
+//! evaluated exactly at its leaf.
+//!
 //! | parameter | type | default | meaning |
 //! |---|---|---|---|
 //! | epsl | float | 0.01 | εL: largest solid angle A(ω)/d² of an accepted cluster |
@@ -128,10 +133,11 @@ impl super::Integrator for PbgiIntegrator {
     }
 }
 
-/// The light-tree build with its statistics, shared by `pbgi` and `bidir`.
-pub fn build_light_tree(vpls: &crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree {
+/// The light-tree build (the VPLs and the point and spot lights `deltas`) with its
+/// statistics, shared by `pbgi` and `bidir`.
+pub fn build_light_tree(vpls: &crate::vpl::VplSet, deltas: &[crate::vpl::delta::DeltaLight], p: LightTreeParams, stats: &mut RenderStats) -> LightTree {
     let t = std::time::Instant::now();
-    let tree = LightTree::build(vpls, p);
+    let tree = LightTree::build_with_deltas(vpls, deltas, p);
     let s = tree.octree.stats();
     stats.counters.set(&TREE_SECONDS, t.elapsed().as_secs_f64());
     stats.counters.set(&TREE_NODES, s.nodes as f64);
@@ -154,7 +160,7 @@ pub struct CutCounts {
 
 impl Gather for LightCuts {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let tree = build_light_tree(g.vpls, self.0.tree, stats);
+        let tree = build_light_tree(g.vpls, g.deltas, self.0.tree, stats);
         let n = g.points.len();
         let res: Vec<(Rgb, CutCounts)> = (0..n)
             .into_par_iter()
@@ -184,7 +190,8 @@ impl Gather for LightCuts {
 }
 
 /// True if every VPL of node `n` (with its VSL sphere) lies behind the tangent plane of a
-/// receiver at x with normal `nx`, or faces away from x: the node adds nothing.
+/// receiver at x with normal `nx`, or faces away from x: the node adds nothing. (A point
+/// or spot light faces every way the cone knows of: only the plane test applies to it.)
 #[inline]
 pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     let s = tree.sphere(n);
@@ -198,7 +205,7 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     }
     let d = d2.sqrt();
     // The directions from the node's VPLs to x lie within asin(r/d) of the centre's.
-    tree.cone[n as usize].all_face_away(-dc / d, s.radius / d)
+    !tree.has_delta(n) && tree.cone[n as usize].all_face_away(-dc / d, s.radius / d)
 }
 
 /// A cluster's contribution at x in the exact sum's units (Σ Φ·G, before ρ/π²), if node `n`
@@ -206,6 +213,9 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
 /// included.
 #[inline]
 pub fn cluster_term(tree: &LightTree, cut: &CutSettings, n: u32, x: Vec3, nx: Vec3) -> Option<Rgb> {
+    if tree.has_spot(n) {
+        return None;
+    }
     let s = tree.sphere(n);
     let d2 = (s.center - x).length_squared();
     // Inside the bounding sphere no approximation holds; π r²/d² < ε̃L is the cheap test.
@@ -245,14 +255,27 @@ pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, 
     }
 }
 
-/// The VPLs of leaf node `n`, each evaluated as the exact sum does (Σ Φ·G·V).
+/// The VPLs (and point and spot lights) of leaf node `n`, each evaluated as the exact sum
+/// does (Σ Φ·G·V).
 #[inline]
 pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn Accel, n: u32, x: Vec3, nx: Vec3, ngx: Vec3, c: &mut CutCounts) -> Rgb {
     let v = &tree.vpls;
     let mut sum = Rgb::ZERO;
     let range = tree.octree.node(n).range();
     c.leaves += range.len() as u32;
+    let deltas = tree.has_delta(n);
     for s in range {
+        if let Some(d) = if deltas { tree.delta_at(s) } else { None } {
+            let Some(t) = d.term(x, nx, ngx) else { continue };
+            if vis != Visibility::None {
+                c.rays += 1;
+                if accel.occluded(&d.shadow_ray(x, ngx)) {
+                    continue;
+                }
+            }
+            sum += t;
+            continue;
+        }
         let g = vsl::geometry(eval, x, nx, v.position[s], v.normal[s], v.radius[s]);
         if !(g > 0.0) {
             continue;

@@ -18,7 +18,7 @@
 //! | vslk | integer | 8 | k of the k-nearest-VPL distance that sets each VSL radius |
 //! | vslradius | float | 1 | VSL radius scale (× k-NN distance); 0 = point lights |
 //! | clamp | float | 0 | pbrt-v2 igi's `glimit` on G = cos cos / d² (point lights); 0 = off (use VSLs) |
-//! | direct | string | pbgi, bidir: auto; vpl: sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become emitter VPLs, in the light tree with the indirect ones; point, spot and distant lights evaluated exactly at each point; infinite lights sampled), `none` (indirect only), `auto` (`vpl` if the scene has an area, point, spot or distant light, else `sampled`) |
+//! | direct | string | pbgi, bidir: auto; vpl: sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become emitter VPLs, and point and spot lights join them as members of the light tree ([`crate::vpl::delta`]), with the indirect VPLs; `vpl` sums them all exactly; distant lights evaluated exactly at each point (at most [`DELTA_EXACT_MAX`], else sampled); infinite lights sampled), `none` (indirect only), `auto` (`vpl` if the scene has an area, point, spot or distant light, else `sampled`) |
 //! | directsamples | integer | 1 | light samples per shading point for the sampled lights |
 //! | directvpls | integer | auto | emitter VPLs for `direct=vpl`; not given: [`default_direct_vpls`] |
 //! | seed | integer | 0 | VPL seed, mixed with the sampler seed (`--seed`) |
@@ -39,6 +39,7 @@ use crate::scene::ParamSet;
 use crate::shading_points::{CameraHits, ShadingPoints};
 use crate::stats::{ErrorVsExact, Progress, RenderStats, StageTimer};
 use crate::vpl::rng::Rng;
+use crate::vpl::delta::DeltaLight;
 use crate::vpl::vsl::VplEval;
 use crate::vpl::{VplMode, VplParams, VplSet};
 use rayon::prelude::*;
@@ -51,7 +52,7 @@ pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
     ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
     ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
-    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, clustered with the indirect ones by pbgi and bidir, summed exactly by vpl: 1 shadow ray per emitter VPL and point; point, spot and distant lights exact, 1 shadow ray each per point; infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: ARCHITECTURE.md, Emitter VPLs" },
+    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: ARCHITECTURE.md, Emitter VPLs" },
     ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" },
     ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" },
     ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
@@ -63,6 +64,7 @@ crate::stat!(pub VPLS = "vpl/vpls", Count, "VPLs in the set (indirect and emitte
 crate::stat!(pub VPLS_INDIRECT = "vpl/indirect", Count, "indirect VPLs");
 crate::stat!(pub VPL_SAMPLES = "vpl/samples", Count, "surface mode: surface samples of the final draw; lighttrace: light paths");
 crate::stat!(pub VPLS_EMITTER = "vpl/emitter", Count, "emitter VPLs (direct=vpl)");
+crate::stat!(pub DELTA_LIGHTS = "vpl/point and spot lights", Count, "point and spot lights in the light tree and the exact sum (direct=vpl)");
 crate::stat!(pub VPL_POWER = "vpl/total power", Watts, "luminance of the VPLs' total flux");
 crate::stat!(pub VPL_GENERATE_SECONDS = "vpl/generate seconds", Seconds, "VPL generation");
 crate::stat!(pub VPL_RADIUS_SECONDS = "vpl/radius seconds", Seconds, "VSL radii (k nearest neighbours)");
@@ -156,8 +158,9 @@ impl VplSettings {
     pub fn for_lights(&self, lights: &SceneLights) -> VplSettings {
         let mut s = self.clone();
         if s.direct == Direct::Auto {
-            // Area lights become emitter VPLs, point, spot and distant lights are evaluated
-            // exactly (`direct_sampled`): only infinite lights are left to sampling.
+            // Area lights become emitter VPLs, point and spot lights light-tree members,
+            // distant lights are evaluated exactly (`direct_sampled`): only infinite lights
+            // are left to sampling.
             let any = (0..lights.len() as u32).any(|i| lights.is_area(i) || lights.is_delta(i));
             s.direct = if any { Direct::Vpl } else { Direct::Sampled };
         }
@@ -254,12 +257,25 @@ pub struct VplInputs<'a> {
     pub emitter_vpls: usize,
     /// The direct-light mode decided for this scene ([`VplSettings::for_lights`]).
     pub direct: Direct,
+    /// The scene's point and spot lights under `direct=vpl` (every gather evaluates them
+    /// with the VPLs), else none.
+    pub deltas: Vec<DeltaLight>,
+}
+
+impl VplInputs<'_> {
+    /// Which term a gather returns (and `errorpoints` measures): "indirect+direct" where
+    /// emitter VPLs or point and spot lights are gathered with the VPLs.
+    pub fn term(&self) -> &'static str {
+        if self.emitter_vpls > 0 || !self.deltas.is_empty() { "indirect+direct" } else { "indirect" }
+    }
 }
 
 /// What a gather step may use.
 pub struct GatherContext<'a> {
     pub accel: &'a dyn Accel,
     pub vpls: &'a VplSet,
+    /// Point and spot lights gathered with the VPLs (`direct=vpl`).
+    pub deltas: &'a [DeltaLight],
     pub points: &'a ShadingPoints,
     pub eval: VplEval,
     pub seed: u64,
@@ -351,7 +367,10 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
     stats.memory.push(("shading points".into(), hits.points.len() as u64 * crate::shading_points::BYTES_PER_POINT));
     stats.memory.push(("other camera samples".into(), hits.others.len() as u64 * crate::shading_points::BYTES_PER_OTHER));
     stats.stages.push(t.finish());
-    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct })
+    // Point and spot lights join the VPLs under direct=vpl; `finish` leaves them out.
+    let deltas = if s.direct == Direct::Vpl { crate::vpl::delta::delta_lights(&lights) } else { Vec::new() };
+    stats.counters.set(&DELTA_LIGHTS, deltas.len() as f64);
+    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct, deltas })
 }
 
 /// Runs `gather` on prepared inputs (stage "shade").
@@ -360,6 +379,7 @@ pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn 
     let gc = GatherContext {
         accel: ctx.accel,
         vpls: &inputs.vpls,
+        deltas: &inputs.deltas,
         points: &inputs.hits.points,
         eval: s.eval,
         seed: inputs.seed,
@@ -383,8 +403,8 @@ pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mu
     if s.error_points > 0 {
         let t = std::time::Instant::now();
         let cpu = crate::stats::process_cpu_seconds();
-        let term = if inputs.emitter_vpls > 0 { "indirect+direct" } else { "indirect" };
-        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, s.eval, &l, s.error_points, term);
+        let term = inputs.term();
+        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, &inputs.deltas, s.eval, &l, s.error_points, term);
         stats.error_vs_exact = Some(e);
         stats.counters.set(&ERROR_SECONDS, t.elapsed().as_secs_f64());
         stats.counters.set(&ERROR_CPU_SECONDS, (crate::stats::process_cpu_seconds() - cpu).max(0.0));
@@ -440,10 +460,12 @@ pub fn error_point_indices(n: usize, k: usize) -> Vec<u32> {
 /// `k` points. Per-point relative error of the luminance; a point darker than 1% of the
 /// mean exact luminance is measured against that 1% (its error is invisible otherwise and
 /// would dominate the statistics). Returns the figures and the shadow rays traced.
+#[allow(clippy::too_many_arguments)]
 pub fn error_vs_exact(
     accel: &dyn Accel,
     pts: &ShadingPoints,
     vpls: &VplSet,
+    deltas: &[DeltaLight],
     eval: VplEval,
     approx: &[Rgb],
     k: usize,
@@ -453,7 +475,7 @@ pub fn error_vs_exact(
     let exact: Vec<(f64, u64)> = idx
         .par_iter()
         .map(|&i| {
-            let (l, rays) = crate::vpl::brute::shade_point(accel, pts, i as usize, vpls, eval);
+            let (l, rays) = crate::vpl::brute::shade_point(accel, pts, i as usize, vpls, deltas, eval);
             (luminance(l) as f64, rays)
         })
         .collect();
@@ -482,17 +504,18 @@ pub fn relative_errors(approx: &[f64], exact: &[f64], term: &'static str) -> Err
     ErrorVsExact { points: n as u64, rel_rmse: (sq / n as f64).sqrt(), mean_rel, max_rel: max, term }
 }
 
-/// Most point, spot and distant lights that `direct=vpl` evaluates exactly at every shading
-/// point (one shadow ray each); with more, they are sampled like the infinite lights.
+/// Most distant lights that `direct=vpl` evaluates exactly at every shading point (one
+/// shadow ray each); with more, they are sampled like the infinite lights.
 pub const DELTA_EXACT_MAX: usize = 64;
 
-/// The direct light of the lights no VPL stands for, at every shading point, and the shadow
-/// rays traced. With `vpl_mode` false (`direct=sampled`): `n` samples, each a light chosen by
-/// the light strategy and one shadow ray (unbiased for Lambertian receivers). With
-/// `vpl_mode` (`direct=vpl`) area lights are left out (they are emitter VPLs); point, spot
-/// and distant lights, if at most [`DELTA_EXACT_MAX`], are evaluated exactly (a delta light
-/// has one direction: no noise), the remaining lights (infinite, or deltas beyond the
-/// limit) are sampled `n` times, chosen among themselves by the strategy's weights.
+/// The direct light of the lights the gather does not hold, at every shading point, and the
+/// shadow rays traced. With `vpl_mode` false (`direct=sampled`): `n` samples, each a light
+/// chosen by the light strategy and one shadow ray (unbiased for Lambertian receivers). With
+/// `vpl_mode` (`direct=vpl`) area lights (emitter VPLs) and point and spot lights (light-tree
+/// members, [`crate::vpl::delta`]) are left out; distant lights, if at most
+/// [`DELTA_EXACT_MAX`], are evaluated exactly (one direction: no noise), the remaining
+/// lights (infinite, or distant ones beyond the limit) are sampled `n` times, chosen among
+/// themselves by the strategy's weights.
 pub fn direct_sampled(
     ctx: &RenderContext,
     lights: &SceneLights,
@@ -502,7 +525,7 @@ pub fn direct_sampled(
     vpl_mode: bool,
 ) -> (Vec<Rgb>, u64) {
     let (exact, sampled): (Vec<u32>, Vec<u32>) = if vpl_mode {
-        let rest: Vec<u32> = (0..lights.len() as u32).filter(|&i| !lights.is_area(i)).collect();
+        let rest: Vec<u32> = (0..lights.len() as u32).filter(|&i| !lights.is_area(i) && lights.point_or_spot(i).is_none()).collect();
         let deltas = rest.iter().filter(|&&i| lights.is_delta(i)).count();
         if deltas <= DELTA_EXACT_MAX { rest.iter().partition(|&&i| lights.is_delta(i)) } else { (Vec::new(), rest) }
     } else {

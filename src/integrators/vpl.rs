@@ -35,7 +35,7 @@ pub struct ExactSum;
 
 impl Gather for ExactSum {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let (l, rays) = crate::vpl::brute::shade(g.accel, g.points, g.vpls, g.eval);
+        let (l, rays) = crate::vpl::brute::shade(g.accel, g.points, g.vpls, g.deltas, g.eval);
         stats.rays.shadow += rays;
         stats.counters.set(&VPL_EVALUATIONS, rays as f64);
         Ok(l)

@@ -27,6 +27,7 @@ use std::path::Path;
 use std::time::Instant;
 
 pub mod brute;
+pub mod delta;
 pub mod file;
 pub mod knn;
 mod lighttrace;
