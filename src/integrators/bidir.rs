@@ -38,6 +38,9 @@
 //! | shadingleafsize | integer | leafsize | most points in a shading-tree leaf |
 //! | shading | string | hybrid | shading clusters' incoming light: hybrid or sh (see above) |
 //!
+//! Point and spot lights (`direct=vpl`) are light-tree members as in `pbgi`: point lights
+//! cluster, a node holding a spot light is never a terminated pair's light side.
+//!
 //! plus `pbgi`'s light-cut parameters (epsl, epsltilde, leafsize, shorder, shwindow, lobes,
 //! visibility) and the VPL pipeline's.
 
@@ -243,7 +246,8 @@ impl Traversal<'_> {
         if self.st.cone[e as usize].all_face_away(u, reach / d) {
             return true;
         }
-        self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d)
+        // Point and spot lights face every way the cone knows of.
+        !self.lt.has_delta(l) && self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d)
     }
 
     fn pair(&self, l: u32, e: u32) -> Pair {
@@ -257,7 +261,9 @@ impl Traversal<'_> {
         let theta_ok = self.st.cone[e as usize].theta <= self.s.alpha;
         let (omega_tl, omega_te) = (PI * rl2 / d2, PI * re2 / d2);
         let (mut omega_l, mut term) = (f32::INFINITY, None);
-        if !overlap && dc2 > 0.0 {
+        // A node holding a spot light is never a cluster (Ω stays ∞: refine it, or at a
+        // leaf the shading side, down to the points' exact evaluation).
+        if !overlap && dc2 > 0.0 && !self.lt.has_spot(l) {
             let w = to / dc2.sqrt();
             omega_l = self.lt.area(l, w) / dc2;
             if omega_l < c.epsl && omega_tl < c.epsltilde && omega_te < self.s.epsetilde && theta_ok {

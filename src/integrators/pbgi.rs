@@ -11,6 +11,11 @@
 //! power-weighted centroid, and V one shadow ray (see [`Visibility`]). The comparisons are
 //! strict, so ε = 0 evaluates every VPL exactly.
 //!
+//! Under `direct=vpl` point and spot lights are members of the light tree
+//! ([`crate::vpl::delta`]): a point light is clustered like a VPL (its isotropic intensity is
+//! exact in a cluster's I(ω)), a node holding a spot light is always refined, so a spot is
+//! evaluated exactly at its leaf.
+//!
 //! | parameter | type | default | meaning |
 //! |---|---|---|---|
 //! | epsl | float | 0.01 | εL: largest solid angle A(ω)/d² of an accepted cluster |
@@ -128,16 +133,17 @@ impl super::Integrator for PbgiIntegrator {
     }
 }
 
-/// The light-tree build (a tree-order copy of `vpls`) with its statistics, shared by `pbgi`
-/// and `bidir`.
-pub fn build_light_tree(vpls: &crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree<'static> {
+/// The light-tree build (a tree-order copy of `vpls`, with the point and spot lights
+/// `deltas`) with its statistics, shared by `pbgi` and `bidir`.
+pub fn build_light_tree(vpls: &crate::vpl::VplSet, deltas: &[crate::vpl::delta::DeltaLight], p: LightTreeParams, stats: &mut RenderStats) -> LightTree<'static> {
     let t = std::time::Instant::now();
-    let tree = LightTree::build(vpls, p);
+    let tree = LightTree::build_with_deltas(vpls, deltas, p);
     tree_stats(&tree, t, stats);
     tree
 }
 
-/// [`build_light_tree`] in the set's own memory ([`LightTree::build_in_place`]).
+/// [`build_light_tree`] in the set's own memory ([`LightTree::build_in_place`]; no point
+/// or spot lights).
 pub fn build_light_tree_in_place<'v>(vpls: &'v mut crate::vpl::VplSet, p: LightTreeParams, stats: &mut RenderStats) -> LightTree<'v> {
     let t = std::time::Instant::now();
     let tree = LightTree::build_in_place(vpls, p);
@@ -153,7 +159,7 @@ pub fn light_tree_for<'g>(g: &'g GatherContext, p: LightTreeParams, stats: &mut 
             assert_eq!(t.params, p, "the pipeline's light tree was built with this gather's parameters");
             t
         }
-        None => slot.insert(build_light_tree(g.vpls, p, stats)),
+        None => slot.insert(build_light_tree(g.vpls, g.deltas, p, stats)),
     }
 }
 
@@ -215,7 +221,8 @@ impl Gather for LightCuts {
 }
 
 /// True if every VPL of node `n` (with its VSL sphere) lies behind the tangent plane of a
-/// receiver at x with normal `nx`, or faces away from x: the node adds nothing.
+/// receiver at x with normal `nx`, or faces away from x: the node adds nothing. (A point
+/// or spot light faces every way the cone knows of: only the plane test applies to it.)
 #[inline]
 pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     let s = tree.sphere(n);
@@ -229,7 +236,7 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     }
     let d = d2.sqrt();
     // The directions from the node's VPLs to x lie within asin(r/d) of the centre's.
-    tree.cone(n).all_face_away(-dc / d, s.radius / d)
+    !tree.has_delta(n) && tree.cone(n).all_face_away(-dc / d, s.radius / d)
 }
 
 /// A cluster's contribution at x in the exact sum's units (Σ Φ·G, before ρ/π²), if node `n`
@@ -237,6 +244,9 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
 /// included.
 #[inline]
 pub fn cluster_term(tree: &LightTree, cut: &CutSettings, n: u32, x: Vec3, nx: Vec3) -> Option<Rgb> {
+    if tree.has_spot(n) {
+        return None;
+    }
     let s = tree.sphere(n);
     let d2 = (s.center - x).length_squared();
     // Inside the bounding sphere no approximation holds; π r²/d² < ε̃L is the cheap test.
@@ -277,14 +287,27 @@ pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, 
     }
 }
 
-/// The VPLs of leaf node `n`, each evaluated as the exact sum does (Σ Φ·G·V).
+/// The VPLs (and point and spot lights) of leaf node `n`, each evaluated as the exact sum
+/// does (Σ Φ·G·V).
 #[inline]
 pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn Accel, n: u32, x: Vec3, nx: Vec3, ngx: Vec3, c: &mut CutCounts) -> Rgb {
     let v = &tree.vpls;
     let mut sum = Rgb::ZERO;
     let range = tree.octree.node(n).range();
     c.leaves += range.len() as u32;
+    let deltas = tree.has_delta(n);
     for s in range {
+        if let Some(d) = if deltas { tree.delta_at(s) } else { None } {
+            let Some(t) = d.term(x, nx, ngx) else { continue };
+            if vis != Visibility::None {
+                c.rays += 1;
+                if accel.occluded(&d.shadow_ray(x, ngx)) {
+                    continue;
+                }
+            }
+            sum += t;
+            continue;
+        }
         let g = vsl::geometry(eval, x, nx, v.position[s], v.normal[s], v.radius[s]);
         if !(g > 0.0) {
             continue;
