@@ -442,13 +442,12 @@ fn pbgi_defaults_match_pbrt_v3_direct_on_the_cornell_box() {
 
 #[test]
 fn bidir_defaults_match_pbrt_v3_direct_on_sibenik() {
-    // 2%, not 1%: the light cut's own bias on Sibenik. Measured at 32 spp: −0.79%, −1.38%,
-    // −0.60% (R, G, B; se 0.38%, 0.42%, 0.59%); against `vpl`'s exact sum of the same emitter VPLs (a 32×19
-    // crop, 4 spp) pbgi and bidir alike are −1.0%, −1.5%, −1.3% at εL = 0.01 (−0.5 to −0.75%
-    // at εL = 0.003), while the exact sum is within 0.3% of light sampling: the emitter VPLs
-    // are right, the clusters of the spheres' VPLs read 1-1.5% low (the indirect term's
-    // mean_rel on Sibenik is −1.4% too, ARCHITECTURE.md).
-    check_d1("sibenik", "bidir", 32, 0.02);
+    // Measured at 128 spp: −0.34%, −0.30%, −0.29% (R, G, B; se 0.14–0.25%), since the
+    // visibility descent weighs the receiver's cosine (before, at 32 spp: −0.79%, −1.38%,
+    // −0.60%: shadow rays drawn to VPLs below the receiver's horizon, blocked by its own
+    // surface). 128 spp keeps the se under a third of the 1% bound. Against the exact sum of
+    // the same emitter VPLs the light cut itself reads about −0.5% at εL = 0.01.
+    check_d1("sibenik", "bidir", 128, 0.01);
 }
 
 // ---- environment map only ----------------------------------------------------------------------

@@ -113,10 +113,12 @@ struct BuildData {
 }
 
 impl LightTree<'_> {
-    /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
-    /// at 0 (Y(Φ) where x is the centroid).
+    /// The descent's weight of node `n` at a receiver at `x` with normal `nx`: Y(I(ω))/d²
+    /// from its centroid, clamped at 0, times the largest ⟨n_x, ·⟩⁺ over the node's bounding
+    /// sphere (a bound, so a child straddling x's horizon keeps its chance; the leaf's
+    /// exact weights then choose among its VPLs above it). Y(Φ) where x is the centroid.
     #[inline]
-    fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
+    fn sampling_weight(&self, n: usize, x: Vec3, nx: Vec3) -> f32 {
         let c = &self.nodes[n];
         let d = x - c.centroid;
         let d2 = d.length_squared();
@@ -134,8 +136,27 @@ impl LightTree<'_> {
         } else {
             luminance(self.vpl_intensity(n as u32, w))
         };
-        y.max(0.0) / d2
+        y.max(0.0) / d2 * max_cosine(nx, c.sphere.center - x, c.sphere.radius)
     }
+}
+
+/// The largest ⟨n, y − x⟩⁺/|y − x| over the points y of the sphere (`to_center` = its centre
+/// − x, radius `r`): 1 where the sphere holds x or a direction along `n`.
+#[inline]
+fn max_cosine(n: Vec3, to_center: Vec3, r: f32) -> f32 {
+    let d2 = to_center.length_squared();
+    if !(d2 > r * r) {
+        return 1.0;
+    }
+    let d = d2.sqrt();
+    let cos_t = (n.dot(to_center) / d).clamp(-1.0, 1.0);
+    let (sin_s, cos_s) = (r / d, (1.0 - r * r / d2).max(0.0).sqrt());
+    if cos_t >= cos_s {
+        return 1.0;
+    }
+    // cos(θ − δ) for the angle θ to the centre and the sphere's half-angle δ.
+    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+    (cos_t * cos_s + sin_t * sin_s).max(0.0)
 }
 
 impl LightTree<'static> {
@@ -523,61 +544,77 @@ impl<'v> LightTree<'v> {
         }
     }
 
-    /// A VPL of node `n` drawn in proportion to its estimated irradiance at a receiver at
-    /// `x` (its normal aside): each level chooses a child by Y(I_c(ω))/d² from the child's
-    /// centroid (one packed record a child, luminance only), the leaf a VPL by
-    /// Y(Φ_s) ⟨n_s, ω⟩⁺/d². The end point of a cluster's stochastic shadow ray: weighting by
-    /// contribution, not power, keeps VPLs that face away from x (often behind something)
-    /// from deciding the cluster's visibility. Falls back to power where every estimate is 0.
-    pub fn sample_vpl_toward(&self, mut n: u32, x: Vec3, r: &mut Rng) -> usize {
-        let v = &self.vpls;
-        loop {
-            let ch = self.children(n);
-            if ch.is_empty() {
-                let range = self.octree.node(n).range();
-                // π Y(I(ω))/d²: Y(Φ_s) ⟨n_s, ω⟩⁺/d² for a VPL.
-                let weight = |s: usize| {
-                    let d = x - v.position[s];
-                    let d2 = d.length_squared();
-                    if !(d2 > 0.0) {
-                        return 0.0;
-                    }
-                    match self.delta_at(s) {
-                        Some(l) => PI * luminance(l.intensity_toward(d / d2.sqrt())) / d2,
-                        None => luminance(v.power[s]) * (v.normal[s].dot(d) / d2.sqrt()).max(0.0) / d2,
-                    }
-                };
-                // On the stack for the usual leaf sizes: the descent runs once per shadow ray.
-                let mut buf = [0.0f32; 16];
-                let mut heap = Vec::new();
-                let w: &mut [f32] = if range.len() <= buf.len() {
-                    &mut buf[..range.len()]
-                } else {
-                    heap.resize(range.len(), 0.0);
-                    &mut heap
-                };
-                for (wi, s) in w.iter_mut().zip(range.clone()) {
-                    *wi = weight(s);
+    /// A VPL of node `n` drawn in proportion to its estimated contribution at a receiver at
+    /// `x` with normal `nx`: each level chooses a child by Y(I_c(ω))/d² from the child's
+    /// centroid times the bound of ⟨n_x, ·⟩⁺ over its sphere (one packed record a child,
+    /// luminance only), the leaf a VPL by Y(Φ_s) ⟨n_s, ω⟩⁺ ⟨n_x, −ω⟩⁺/d². The end point of a
+    /// cluster's stochastic shadow ray: weighting by contribution, not power, keeps VPLs that
+    /// face away from x, or lie below x's horizon (behind x's own surface), from deciding the
+    /// cluster's visibility. A leaf whose VPLs all weigh 0 (reached through a child's bound or
+    /// SH estimate) sends the descent back to draw among its parent's other children; after
+    /// [`DESCENT_DEAD_ENDS`] such leaves, or if no VPL of `n` weighs more than 0, power decides.
+    pub fn sample_vpl_toward(&self, n: u32, x: Vec3, nx: Vec3, r: &mut Rng) -> usize {
+        let mut dead_ends = 0;
+        self.descend(n, x, nx, r, &mut dead_ends).unwrap_or_else(|| self.sample_vpl(n, r))
+    }
+
+    /// One (backtracking) descent of [`LightTree::sample_vpl_toward`] below `n`: `None` if
+    /// every leaf tried weighs 0 or the dead-end budget is spent.
+    fn descend(&self, n: u32, x: Vec3, nx: Vec3, r: &mut Rng, dead_ends: &mut u32) -> Option<usize> {
+        let ch = self.children(n);
+        if ch.is_empty() {
+            let v = &self.vpls;
+            let range = self.octree.node(n).range();
+            // π Y(I(ω))/d² ⟨n_x, −ω⟩⁺: Y(Φ_s) ⟨n_s, ω⟩⁺ ⟨n_x, −ω⟩⁺/d² for a VPL.
+            let weight = |s: usize| {
+                let d = x - v.position[s];
+                let d2 = d.length_squared();
+                if !(d2 > 0.0) {
+                    return 0.0;
                 }
-                if !w.iter().any(|&x| x > 0.0) {
-                    for (wi, s) in w.iter_mut().zip(range.clone()) {
-                        *wi = luminance(v.power[s]);
-                    }
+                let w = d / d2.sqrt();
+                let cos_x = (-nx.dot(w)).max(0.0);
+                match self.delta_at(s) {
+                    Some(l) => PI * luminance(l.intensity_toward(w)) * cos_x / d2,
+                    None => luminance(v.power[s]) * v.normal[s].dot(w).max(0.0) * cos_x / d2,
                 }
-                return range.start + pick(w.iter().copied(), r.f32()).unwrap_or(0);
-            }
-            let mut w = [0.0f32; 8];
-            let w = &mut w[..ch.len()];
-            for (wi, c) in w.iter_mut().zip(ch.clone()) {
-                *wi = self.sampling_weight(c as usize, x);
+            };
+            // On the stack for the usual leaf sizes: the descent runs once per shadow ray.
+            let mut buf = [0.0f32; 16];
+            let mut heap = Vec::new();
+            let w: &mut [f32] = if range.len() <= buf.len() {
+                &mut buf[..range.len()]
+            } else {
+                heap.resize(range.len(), 0.0);
+                &mut heap
+            };
+            for (wi, s) in w.iter_mut().zip(range.clone()) {
+                *wi = weight(s);
             }
             if !w.iter().any(|&x| x > 0.0) {
-                for (wi, c) in w.iter_mut().zip(ch.clone()) {
-                    *wi = luminance(self.power[c as usize]);
-                }
+                *dead_ends += 1;
+                return None;
             }
-            n = ch.start + pick(w.iter().copied(), r.f32()).unwrap_or(0) as u32;
+            return Some(range.start + pick(w.iter().copied(), r.f32()).unwrap_or(0));
         }
+        let mut w = [0.0f32; 8];
+        let w = &mut w[..ch.len()];
+        for (wi, c) in w.iter_mut().zip(ch.clone()) {
+            *wi = self.sampling_weight(c as usize, x, nx);
+        }
+        if !w.iter().any(|&x| x > 0.0) {
+            for (wi, c) in w.iter_mut().zip(ch.clone()) {
+                *wi = luminance(self.power[c as usize]);
+            }
+        }
+        while *dead_ends < DESCENT_DEAD_ENDS && w.iter().any(|&x| x > 0.0) {
+            let k = pick(w.iter().copied(), r.f32()).unwrap_or(0);
+            if let Some(s) = self.descend(ch.start + k as u32, x, nx, r, dead_ends) {
+                return Some(s);
+            }
+            w[k] = 0.0;
+        }
+        None
     }
 
     /// Bytes of the tree: octree, per-node data and, when it holds a copy
@@ -594,6 +631,11 @@ impl<'v> LightTree<'v> {
         self.octree.stats().bytes as u64 + n * per_node + copy + deltas
     }
 }
+
+/// Leaves whose VPLs all weigh 0 that one descent of [`LightTree::sample_vpl_toward`] may
+/// meet before power decides: bounds its cost where a cluster's estimate is above 0 but
+/// none of its VPLs reach the receiver.
+pub const DESCENT_DEAD_ENDS: u32 = 64;
 
 /// The index drawn from non-negative weights by `u` in [0, 1) (uniform if all are 0); `None`
 /// for no weights.
@@ -665,6 +707,56 @@ mod tests {
         }
         // The VPLs in tree order are a permutation of the input.
         assert_eq!(t.vpls.len(), v.len());
+    }
+
+    #[test]
+    fn max_cosine_bounds_every_point_of_the_sphere() {
+        // Random spheres, normals and points in them: the bound holds each point's cosine
+        // (1e-5: f32 trigonometry), and is reached within 2e-3 by the sphere's best point
+        // (sampled densely on the boundary).
+        for k in 0..300u64 {
+            let mut r = Rng::new(21, k);
+            let mut u = || Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5);
+            let n = u().normalize_or(Vec3::Z);
+            let (c, rad) = (u() * 6.0, 0.05 + 1.5 * (u().x + 0.5));
+            let b = max_cosine(n, c, rad);
+            assert!((0.0..=1.0).contains(&b), "{b}");
+            let mut best = 0.0f32;
+            for j in 0..4000u64 {
+                let mut q = Rng::new(22 + k, j);
+                let y = c + Vec3::new(q.f32() - 0.5, q.f32() - 0.5, q.f32() - 0.5).normalize_or(Vec3::X) * rad * q.f32().sqrt().sqrt();
+                let cos = if y.length_squared() > 0.0 { n.dot(y.normalize()).max(0.0) } else { 1.0 };
+                assert!(cos <= b + 1e-5, "point cos {cos} above the bound {b}");
+                best = best.max(cos);
+            }
+            if c.length() > rad * 1.01 && b < 1.0 {
+                assert!(best >= b - 0.05, "bound {b} far above the best sampled {best}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_descent_never_ends_below_the_receivers_horizon_when_light_is_above_it() {
+        // VPLs facing +y on the plane y = 0, spread over x in [-1, 1]; a receiver at the
+        // origin's side, x = 0, y = 0.1, with its normal +x: half the VPLs (x < 0) are behind
+        // it. Every drawn VPL must be one it can see (x > 0), whatever the tree's clusters.
+        let v: VplSet = (0..400)
+            .map(|i| {
+                let mut r = Rng::new(31, i);
+                let p = Vec3::new(2.0 * r.f32() - 1.0, -0.05 * r.f32(), 2.0 * r.f32() - 1.0);
+                Vpl { position: p, normal: Vec3::Y, power: Rgb::ONE, radius: 0.0, area: 0.01 }
+            })
+            .collect();
+        let t = LightTree::build(&v, LightTreeParams::default());
+        let root = t.root().unwrap();
+        let (x, nx) = (Vec3::new(0.0, 0.1, 0.0), Vec3::X);
+        for k in 0..2000 {
+            let s = t.sample_vpl_toward(root, x, nx, &mut Rng::new(32, k));
+            assert!(t.vpls.position[s].x > 0.0, "drew a VPL behind the receiver: {:?}", t.vpls.position[s]);
+        }
+        // Facing away from every VPL (normal +y, all of them below): power decides, no panic.
+        let s = t.sample_vpl_toward(root, Vec3::new(0.0, 0.1, 0.0) + Vec3::Y, Vec3::Y, &mut Rng::new(33, 0));
+        assert!(s < t.vpls.len());
     }
 
     #[test]

@@ -299,12 +299,12 @@ impl Traversal<'_> {
         let range = self.st.octree.node(e).range();
         let mut r = Rng::new(hash_words(&[self.g.seed, 0xb1d1_2ec7, e as u64]), l as u64);
         let k = if vis == Visibility::Centre { range.start } else { (range.start + (r.f32() * range.len() as f32) as usize).min(range.end - 1) };
-        let (x, ng) = (self.st.position[k], self.st.ng[k]);
+        let (x, nx, ng) = (self.st.position[k], self.st.normal[k], self.st.ng[k]);
         *rays += 1;
         let ray = if vis == Visibility::Centre {
             shadow_ray(x, ng, self.lt.centroid(l), Vec3::ZERO)
         } else {
-            let v = self.lt.sample_vpl_toward(l, x, &mut r);
+            let v = self.lt.sample_vpl_toward(l, x, nx, &mut r);
             shadow_ray(x, ng, self.lt.vpls.position[v], self.lt.vpls.normal[v])
         };
         !self.g.accel.occluded(&ray)

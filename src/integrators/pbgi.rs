@@ -272,7 +272,7 @@ pub fn cluster_term(tree: &LightTree, cut: &CutSettings, n: u32, x: Vec3, nx: Ve
 
 /// The cluster's visibility seen from x (shading point `i`): one shadow ray, or 1.
 #[inline]
-pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, x: Vec3, ngx: Vec3, key: u64, rays: &mut u32) -> bool {
+pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, x: Vec3, nx: Vec3, ngx: Vec3, key: u64, rays: &mut u32) -> bool {
     match vis {
         Visibility::None => true,
         Visibility::Centre => {
@@ -280,7 +280,7 @@ pub fn cluster_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, 
             !accel.occluded(&shadow_ray(x, ngx, tree.centroid(n), Vec3::ZERO))
         }
         Visibility::Stochastic => {
-            let s = tree.sample_vpl_toward(n, x, &mut Rng::new(key, n as u64));
+            let s = tree.sample_vpl_toward(n, x, nx, &mut Rng::new(key, n as u64));
             *rays += 1;
             !accel.occluded(&shadow_ray(x, ngx, tree.vpls.position[s], tree.vpls.normal[s]))
         }
@@ -377,7 +377,7 @@ pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn 
         if tree.len(n) > 1 {
             if let Some(l) = cluster_term(tree, cut, n, x, nx) {
                 c.clusters += 1;
-                if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, ngx, p.key, &mut c.rays) {
+                if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, nx, ngx, p.key, &mut c.rays) {
                     sum += l;
                 }
                 continue;
