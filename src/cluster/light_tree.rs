@@ -113,12 +113,11 @@ struct BuildData {
 }
 
 impl LightTree<'_> {
-    /// The descent's weight of node `n` at a receiver at `x` with normal `nx`: Y(I(ω))/d²
-    /// from its centroid, clamped at 0, times the largest ⟨n_x, ·⟩⁺ over the node's bounding
-    /// sphere (a bound, so a child straddling x's horizon keeps its chance; the leaf's
-    /// exact weights then choose among its VPLs above it). Y(Φ) where x is the centroid.
+    /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
+    /// at 0 (Y(Φ) where x is the centroid). The receiver's cosine is left to the leaves: a
+    /// bound of it per child cost more than it gained (ARCHITECTURE.md, Emitter VPLs).
     #[inline]
-    fn sampling_weight(&self, n: usize, x: Vec3, nx: Vec3) -> f32 {
+    fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
         let c = &self.nodes[n];
         let d = x - c.centroid;
         let d2 = d.length_squared();
@@ -136,27 +135,8 @@ impl LightTree<'_> {
         } else {
             luminance(self.vpl_intensity(n as u32, w))
         };
-        y.max(0.0) / d2 * max_cosine(nx, c.sphere.center - x, c.sphere.radius)
+        y.max(0.0) / d2
     }
-}
-
-/// The largest ⟨n, y − x⟩⁺/|y − x| over the points y of the sphere (`to_center` = its centre
-/// − x, radius `r`): 1 where the sphere holds x or a direction along `n`.
-#[inline]
-fn max_cosine(n: Vec3, to_center: Vec3, r: f32) -> f32 {
-    let d2 = to_center.length_squared();
-    if !(d2 > r * r) {
-        return 1.0;
-    }
-    let d = d2.sqrt();
-    let cos_t = (n.dot(to_center) / d).clamp(-1.0, 1.0);
-    let (sin_s, cos_s) = (r / d, (1.0 - r * r / d2).max(0.0).sqrt());
-    if cos_t >= cos_s {
-        return 1.0;
-    }
-    // cos(θ − δ) for the angle θ to the centre and the sphere's half-angle δ.
-    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-    (cos_t * cos_s + sin_t * sin_s).max(0.0)
 }
 
 impl LightTree<'static> {
@@ -546,12 +526,13 @@ impl<'v> LightTree<'v> {
 
     /// A VPL of node `n` drawn in proportion to its estimated contribution at a receiver at
     /// `x` with normal `nx`: each level chooses a child by Y(I_c(ω))/d² from the child's
-    /// centroid times the bound of ⟨n_x, ·⟩⁺ over its sphere (one packed record a child,
-    /// luminance only), the leaf a VPL by Y(Φ_s) ⟨n_s, ω⟩⁺ ⟨n_x, −ω⟩⁺/d². The end point of a
-    /// cluster's stochastic shadow ray: weighting by contribution, not power, keeps VPLs that
-    /// face away from x, or lie below x's horizon (behind x's own surface), from deciding the
-    /// cluster's visibility. A leaf whose VPLs all weigh 0 (reached through a child's bound or
-    /// SH estimate) sends the descent back to draw among its parent's other children; after
+    /// centroid (one packed record a child, luminance only), the leaf a VPL by
+    /// Y(Φ_s) ⟨n_s, ω⟩⁺ ⟨n_x, −ω⟩⁺/d². The end point of a cluster's stochastic shadow ray:
+    /// weighting by contribution, not power, keeps VPLs that face away from x, or lie below
+    /// x's horizon (behind x's own surface, so their rays are blocked there), from deciding
+    /// the cluster's visibility. A leaf whose VPLs all weigh 0 (reached through its estimate,
+    /// which knows nothing of x's normal) sends the descent back to draw among its parent's
+    /// other children; after
     /// [`DESCENT_DEAD_ENDS`] such leaves, or if no VPL of `n` weighs more than 0, power decides.
     pub fn sample_vpl_toward(&self, n: u32, x: Vec3, nx: Vec3, r: &mut Rng) -> usize {
         let mut dead_ends = 0;
@@ -600,7 +581,7 @@ impl<'v> LightTree<'v> {
         let mut w = [0.0f32; 8];
         let w = &mut w[..ch.len()];
         for (wi, c) in w.iter_mut().zip(ch.clone()) {
-            *wi = self.sampling_weight(c as usize, x, nx);
+            *wi = self.sampling_weight(c as usize, x);
         }
         if !w.iter().any(|&x| x > 0.0) {
             for (wi, c) in w.iter_mut().zip(ch.clone()) {
@@ -707,32 +688,6 @@ mod tests {
         }
         // The VPLs in tree order are a permutation of the input.
         assert_eq!(t.vpls.len(), v.len());
-    }
-
-    #[test]
-    fn max_cosine_bounds_every_point_of_the_sphere() {
-        // Random spheres, normals and points in them: the bound holds each point's cosine
-        // (1e-5: f32 trigonometry), and is reached within 2e-3 by the sphere's best point
-        // (sampled densely on the boundary).
-        for k in 0..300u64 {
-            let mut r = Rng::new(21, k);
-            let mut u = || Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5);
-            let n = u().normalize_or(Vec3::Z);
-            let (c, rad) = (u() * 6.0, 0.05 + 1.5 * (u().x + 0.5));
-            let b = max_cosine(n, c, rad);
-            assert!((0.0..=1.0).contains(&b), "{b}");
-            let mut best = 0.0f32;
-            for j in 0..4000u64 {
-                let mut q = Rng::new(22 + k, j);
-                let y = c + Vec3::new(q.f32() - 0.5, q.f32() - 0.5, q.f32() - 0.5).normalize_or(Vec3::X) * rad * q.f32().sqrt().sqrt();
-                let cos = if y.length_squared() > 0.0 { n.dot(y.normalize()).max(0.0) } else { 1.0 };
-                assert!(cos <= b + 1e-5, "point cos {cos} above the bound {b}");
-                best = best.max(cos);
-            }
-            if c.length() > rad * 1.01 && b < 1.0 {
-                assert!(best >= b - 0.05, "bound {b} far above the best sampled {best}");
-            }
-        }
     }
 
     #[test]
