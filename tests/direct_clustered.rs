@@ -442,7 +442,7 @@ fn pbgi_defaults_match_pbrt_v3_direct_on_the_cornell_box() {
 
 #[test]
 fn bidir_defaults_match_pbrt_v3_direct_on_sibenik() {
-    // Measured at 128 spp: −0.39%, −0.35%, −0.34% (R, G, B; se 0.14–0.25%), since the
+    // Measured at 128 spp: −0.48%, −0.45%, −0.44% (R, G, B; se 0.14–0.25%), since the
     // visibility descent weighs the receiver's cosine (before, at 32 spp: −0.79%, −1.38%,
     // −0.60%: shadow rays drawn to VPLs below the receiver's horizon, blocked by its own
     // surface). 128 spp keeps the se under a third of the 1% bound. Against the exact sum of

@@ -616,7 +616,7 @@ impl<'v> LightTree<'v> {
 /// Leaves whose VPLs all weigh 0 that one descent of [`LightTree::sample_vpl_toward`] may
 /// meet before power decides: bounds its cost where a cluster's estimate is above 0 but
 /// none of its VPLs reach the receiver.
-pub const DESCENT_DEAD_ENDS: u32 = 64;
+pub const DESCENT_DEAD_ENDS: u32 = 8;
 
 /// The index drawn from non-negative weights by `u` in [0, 1) (uniform if all are 0); `None`
 /// for no weights.
@@ -691,10 +691,14 @@ mod tests {
     }
 
     #[test]
-    fn the_descent_never_ends_below_the_receivers_horizon_when_light_is_above_it() {
+    fn the_descent_rarely_ends_below_the_receivers_horizon_when_light_is_above_it() {
         // VPLs facing +y on the plane y = 0, spread over x in [-1, 1]; a receiver at the
         // origin's side, x = 0, y = 0.1, with its normal +x: half the VPLs (x < 0) are behind
-        // it. Every drawn VPL must be one it can see (x > 0), whatever the tree's clusters.
+        // it, and clusters beside it straddle its horizon: the adversarial case, where the
+        // dead-end budget is often spent and power decides. Drawn by power, half the draws
+        // end behind it; the receiver-aware descent must stay below 60% of that (measured:
+        // 516 of 2,000 against 997 by power; a budget of 64 made it 0, at +51% shade CPU
+        // on the Cornell box with 1 M VPLs).
         let v: VplSet = (0..400)
             .map(|i| {
                 let mut r = Rng::new(31, i);
@@ -705,10 +709,9 @@ mod tests {
         let t = LightTree::build(&v, LightTreeParams::default());
         let root = t.root().unwrap();
         let (x, nx) = (Vec3::new(0.0, 0.1, 0.0), Vec3::X);
-        for k in 0..2000 {
-            let s = t.sample_vpl_toward(root, x, nx, &mut Rng::new(32, k));
-            assert!(t.vpls.position[s].x > 0.0, "drew a VPL behind the receiver: {:?}", t.vpls.position[s]);
-        }
+        let behind = (0..2000).filter(|&k| t.vpls.position[t.sample_vpl_toward(root, x, nx, &mut Rng::new(32, k))].x <= 0.0).count();
+        let by_power = (0..2000).filter(|&k| t.vpls.position[t.sample_vpl(root, &mut Rng::new(32, k))].x <= 0.0).count();
+        assert!(behind * 10 <= by_power * 6, "{behind} of 2,000 draws behind the receiver (by power: {by_power})");
         // Facing away from every VPL (normal +y, all of them below): power decides, no panic.
         let s = t.sample_vpl_toward(root, Vec3::new(0.0, 0.1, 0.0) + Vec3::Y, Vec3::Y, &mut Rng::new(33, 0));
         assert!(s < t.vpls.len());
