@@ -532,8 +532,8 @@ impl<'v> LightTree<'v> {
     /// x's horizon (behind x's own surface, so their rays are blocked there), from deciding
     /// the cluster's visibility. A leaf whose VPLs all weigh 0 (reached through its estimate,
     /// which knows nothing of x's normal) sends the descent back to draw among its parent's
-    /// other children; after
-    /// [`DESCENT_DEAD_ENDS`] such leaves, or if no VPL of `n` weighs more than 0, power decides.
+    /// other children; after [`DESCENT_DEAD_ENDS`] such leaves, or if no VPL of `n` weighs
+    /// more than 0, power decides.
     pub fn sample_vpl_toward(&self, n: u32, x: Vec3, nx: Vec3, r: &mut Rng) -> usize {
         let mut dead_ends = 0;
         self.descend(n, x, nx, r, &mut dead_ends).unwrap_or_else(|| self.sample_vpl(n, r))
