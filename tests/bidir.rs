@@ -31,8 +31,8 @@ fn integrator(nvpls: usize, direct: Direct, b: BidirSettings) -> BidirIntegrator
 
 /// εL = ε̃L = 0 (with ε̃E = 0, or ε̃E huge and α = π): no pair can terminate at a light
 /// cluster, so every VPL reaches every point as a leaf-leaf pair, evaluated as `vpl` does;
-/// culling drops only pairs with G = 0 for every point of c_E, so the shadow rays are the
-/// same in number as well.
+/// culling drops only pairs with G = 0, or an emitter cosine of rounding (a receiver on the
+/// VPLs' own plane, `LightTree::grazes`), so the shadow rays are at most `vpl`'s.
 fn check_exact(f: &Frame, nvpls: usize, label: &str) {
     let s = settings(nvpls, Direct::Sampled);
     let zero = cut(0.0, 0.0, Visibility::Stochastic);
@@ -54,7 +54,7 @@ fn check_exact(f: &Frame, nvpls: usize, label: &str) {
         assert!(max_rel(&r.image.pixels, &exact.image.pixels) <= tol, "{label}: the image too");
         assert_eq!(r.gather_stats.counter(&bidir::PAIRS), 0.0, "no shading cluster terminates a pair at εL = 0");
         assert_eq!(r.gather_stats.counter(&bidir::POINT_CUT_CLUSTERS), 0.0, "no light cluster at a point either");
-        assert_eq!(r.gather_stats.rays.shadow, exact.gather_stats.rays.shadow, "{label}: the same VPL-point pairs with G > 0");
+        assert!(r.gather_stats.rays.shadow <= exact.gather_stats.rays.shadow, "{label}: no VPL-point pair beyond vpl's");
     }
 }
 

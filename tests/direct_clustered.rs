@@ -173,7 +173,7 @@ fn check_eps_zero(f: &Frame, label: &str, emitters: usize) {
         let ei = max_rel(&r.image.pixels, &runs[0].image.pixels);
         eprintln!("{label}: {name} at ε = 0 against vpl direct=vpl: {emitters} emitter VPLs, {} points, max rel. difference {e:.2e} (image {ei:.2e}; tolerance {tol:.2e})", p.points.len());
         assert!(e <= tol && ei <= tol, "{label}: {name} differs from the exact sum by {e} (image {ei}) > {tol}");
-        assert_eq!(r.gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow, "{label}: {name}: the same VPL-point pairs");
+        assert!(r.gather_stats.rays.shadow <= runs[0].gather_stats.rays.shadow, "{label}: {name}: no VPL-point pair beyond the exact sum's (it also traces pairs of rounding-level G)");
     }
 }
 
@@ -271,7 +271,7 @@ fn lights_only(label: &str, f: &Frame, n_lights: usize, samples: u32) -> (Vec<ga
             let e = max_rel(&r.gathered, &runs[0].gathered);
             eprintln!("{label}: {} at ε = 0 against vpl direct=vpl: max rel. difference {e:.2e} (tolerance {tol:.2e})", ["", "", "", "pbgi", "bidir"][k]);
             assert!(e <= tol, "{label}: ε = 0 differs from the exact sum by {e}");
-            assert_eq!(r.gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow, "{label}: the same light-point pairs");
+            assert!(r.gather_stats.rays.shadow <= runs[0].gather_stats.rays.shadow, "{label}: no light-point pair beyond the exact sum's");
         }
     }
     // The exact sum casts one shadow ray per light and point that the light reaches.
@@ -369,7 +369,7 @@ fn point_and_spot_lights_with_vpls_at_eps_zero_and_across_threads() {
         let e = max_rel(&runs[k].gathered, &runs[0].gathered);
         eprintln!("{} VPLs + 202 point and spot lights, {name} at ε = 0: max rel. difference {e:.2e} (tolerance {tol:.2e})", p.vpls.len());
         assert!(e <= tol, "{name}: {e}");
-        assert_eq!(runs[k].gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow);
+        assert!(runs[k].gather_stats.rays.shadow <= runs[0].gather_stats.rays.shadow);
     }
     use bicluster::integrators::bidir::BidirIntegrator;
     use bicluster::integrators::pbgi::PbgiIntegrator;

@@ -21,7 +21,7 @@ use vpl_common::*;
 
 /// εL = ε̃L = 0, and either of them 0 with the other huge: every comparison is strict, so no
 /// cluster is accepted (A(ω) ≥ 0 and π r² ≥ 0), every VPL is evaluated as `vpl` evaluates it,
-/// and culling only drops pairs with G = 0, so the shadow rays are the same in number too.
+/// and culling only drops pairs with G = 0 or of rounding, so the shadow rays are at most as many.
 fn check_exact_against_vpl(f: &Frame, nvpls: usize, label: &str) {
     let s = settings(nvpls, Direct::Sampled);
     let gathers: Vec<LightCuts> = [(0.0, 0.0), (0.0, 1e30), (1e30, 0.0)].iter().map(|&(a, b)| LightCuts(cut(a, b, Visibility::Stochastic))).collect();
@@ -41,7 +41,9 @@ fn check_exact_against_vpl(f: &Frame, nvpls: usize, label: &str) {
         // The image adds the same direct light to both (same seed, same points).
         assert!(ei <= tol, "{label} {:?}: image differs by {ei}", g.0);
         assert_eq!(r.gather_stats.counter(&pbgi::CLUSTER_EVALS), 0.0, "no cluster at ε = 0");
-        assert_eq!(r.gather_stats.rays.shadow, exact.gather_stats.rays.shadow, "{label}: the same VPL-point pairs with G > 0");
+        // Culling drops pairs of G = 0 and of an emitter cosine of rounding (`LightTree::grazes`):
+        // the exact sum traces those too.
+        assert!(r.gather_stats.rays.shadow <= exact.gather_stats.rays.shadow, "{label}: no VPL-point pair beyond vpl's");
     }
 }
 

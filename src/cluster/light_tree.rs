@@ -92,24 +92,33 @@ struct ClusterNode {
     /// The largest VSL radius of the node's VPLs.
     vsl_radius: f32,
     first_child: u32,
-    child_count: u32,
+    child_count: u8,
+    /// The node holds one VPL (evaluated exactly, never as a cluster).
+    single: bool,
     /// Σ Y(Φ_s)/π n_s: the exact intensity where the cone is wholly on one side of ω.
     v: Vec3,
     /// Y of the order-2 SH of I(ω) (zero for other orders, which take the general path).
     sh: [f32; 9],
     /// Σ a_s n_s: the exact A(ω) where the cone is wholly above ω's horizon.
     area_lobe: Vec3,
-    /// VPLs in the node.
-    len: u32,
+    /// max over the node's VPLs y of axis · (centroid − y) (axis: the cone's; ∞ for a cone of
+    /// 90° or more): how far below the centroid's plane the VPLs reach, for [`LightTree::grazes`].
+    plane_depth: f32,
 }
 
 const _: () = assert!(std::mem::size_of::<ClusterNode>() == 128);
+
+/// The emitter cosine below which [`LightTree::grazes`] drops a node, and its allowance for
+/// rounding in ulps of the coordinates.
+const GRAZING: f32 = 1e-6;
+const PLANE_ROUNDING: f32 = 0.0 * f32::EPSILON;
 
 /// Per-node data that only the build reads as arrays (the tree keeps them in [`ClusterNode`]).
 struct BuildData {
     centroid: Vec<Vec3>,
     cone: Vec<Cone>,
     vsl_radius: Vec<f32>,
+    plane_depth: Vec<f32>,
 }
 
 impl LightTree<'_> {
@@ -229,22 +238,57 @@ impl<'v> LightTree<'v> {
                     centroid: b.centroid[i],
                     vsl_radius: b.vsl_radius[i],
                     first_child: node.first_child,
-                    child_count: node.child_count as u32,
+                    child_count: node.child_count as u8,
+                    single: node.len() == 1,
                     v: Vec3::new(lum(0), lum(1), lum(2)),
                     sh: y,
                     area_lobe: lv[0],
-                    len: node.len() as u32,
+                    plane_depth: b.plane_depth[i],
                 }
             })
             .collect();
         t
     }
 
+    /// max over the VPL rows `r` of axis · (centroid − y): how far below the centroid's plane
+    /// (normal: the cone's axis) the node's VPLs reach.
+    fn plane_depth(&self, r: std::ops::Range<usize>, centroid: Vec3, cone: Cone) -> f32 {
+        if cone.theta >= 0.5 * PI {
+            return f32::INFINITY;
+        }
+        let v = &self.vpls;
+        r.filter(|&s| self.delta_at(s).is_none()).map(|s| cone.axis.dot(centroid - v.position[s])).fold(f32::NEG_INFINITY, f32::max)
+    }
+
+    /// True if every VPL of node `n` sees every receiver in the box `bc ± half` at most [`GRAZING`]
+    /// above its own tangent plane (or from behind it): what the node adds there is at most
+    /// that cosine of a head-on VPL's, where the exact sum's own terms are rounding. Catches
+    /// what the cone-and-sphere test cannot: receivers in the plane of a flat cluster (their
+    /// own wall), whose emitter cosines are all 0. A point is the box `x ± 0`.
+    #[inline]
+    pub fn grazes(&self, n: u32, bc: Vec3, half: Vec3) -> bool {
+        let c = &self.nodes[n as usize];
+        let s = c.sphere;
+        let gap = (bc - s.center).length() - s.radius - half.length();
+        if !(gap > 0.0) || !c.plane_depth.is_finite() {
+            return false;
+        }
+        // For each VPL y (normal m within θ of the axis a) and receiver x in the box:
+        // m·(x − y) ≤ a·(x − y) + |m − a| |x − y|, with a·(x − y) ≤ a·(bc − centroid) + |a|·half
+        // + plane_depth and |x − y| ≤ gap + 2 (r + |half|); and |x − y| ≥ gap.
+        let a = c.cone.axis;
+        let spread = 2.0 * (0.5 * c.cone.theta).sin() * (gap + 2.0 * (s.radius + half.length()));
+        // The slack absorbs the positions' rounding (a receiver on the cluster's own plane is
+        // off it by a few ulps of its coordinates).
+        let slack = PLANE_ROUNDING * bc.abs().max(c.centroid.abs()).max_element();
+        a.dot(bc - c.centroid) + a.abs().dot(half) + c.plane_depth + spread <= slack + GRAZING * gap
+    }
+
     /// Node data bottom-up, one level at a time (deepest first), each level in parallel:
     /// power, lobe vectors and SH into the tree, what [`ClusterNode`] packs returned.
     fn compute_node_data(&mut self) -> BuildData {
         let n_nodes = self.octree.num_nodes();
-        let mut b = BuildData { centroid: vec![Vec3::ZERO; n_nodes], cone: vec![Cone::ALL; n_nodes], vsl_radius: vec![0.0; n_nodes] };
+        let mut b = BuildData { centroid: vec![Vec3::ZERO; n_nodes], cone: vec![Cone::ALL; n_nodes], vsl_radius: vec![0.0; n_nodes], plane_depth: vec![f32::INFINITY; n_nodes] };
         let levels: Vec<std::ops::Range<u32>> = self.octree.levels().to_vec();
         let (order, stride, window) = (self.params.sh_order, self.stride, self.params.window);
         let nc = stride / 4;
@@ -253,6 +297,7 @@ impl<'v> LightTree<'v> {
             centroid: Vec3,
             cone: Cone,
             vsl: f32,
+            plane_depth: f32,
             lv: [Vec3; 4],
             /// VPLs (not point or spot lights), for the cones' union.
             vpls: u32,
@@ -319,7 +364,8 @@ impl<'v> LightTree<'v> {
                         let vpl_rows = r.clone().filter(|&s| this.delta_at(s).is_none());
                         let cone = Cone::of(vpl_rows.clone().map(|s| v.normal[s]));
                         let vsl = v.radius[r.clone()].iter().copied().fold(0.0, f32::max);
-                        Data { power, centroid, cone, vsl, lv, vpls: r.len() as u32 - deltas, iso, deltas, spots }
+                        let plane_depth = this.plane_depth(r.clone(), centroid, cone);
+                        Data { power, centroid, cone, vsl, plane_depth, lv, vpls: r.len() as u32 - deltas, iso, deltas, spots }
                     } else {
                         let ch = node.children();
                         let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
@@ -357,7 +403,8 @@ impl<'v> LightTree<'v> {
                         let sphere = this.octree.spheres()[id];
                         let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
                         let cone = if n_cones > 0 { Cone::union(&cones[..n_cones]) } else { Cone::ALL };
-                        Data { power, centroid, cone, vsl, lv, vpls: node.len() as u32 - deltas, iso, deltas, spots }
+                        let plane_depth = this.plane_depth(node.range(), centroid, cone);
+                        Data { power, centroid, cone, vsl, plane_depth, lv, vpls: node.len() as u32 - deltas, iso, deltas, spots }
                     }
                 })
                 .collect();
@@ -367,6 +414,7 @@ impl<'v> LightTree<'v> {
                 b.centroid[id] = d.centroid;
                 b.cone[id] = d.cone;
                 b.vsl_radius[id] = d.vsl;
+                b.plane_depth[id] = d.plane_depth;
                 self.lobe_vectors[id] = d.lv;
                 debug_assert!(d.vpls + d.deltas == self.octree.node(id as u32).len() as u32);
                 if with_deltas {
@@ -426,16 +474,16 @@ impl<'v> LightTree<'v> {
     pub fn vsl_radius(&self, n: u32) -> f32 {
         self.nodes[n as usize].vsl_radius
     }
-    /// VPLs in node `n`.
+    /// True if node `n` holds a single VPL.
     #[inline]
-    pub fn len(&self, n: u32) -> usize {
-        self.nodes[n as usize].len as usize
+    pub fn is_single(&self, n: u32) -> bool {
+        self.nodes[n as usize].single
     }
     /// The children of node `n` (empty for a leaf), from the packed record.
     #[inline]
     pub fn children(&self, n: u32) -> std::ops::Range<u32> {
         let c = &self.nodes[n as usize];
-        c.first_child..c.first_child + c.child_count
+        c.first_child..c.first_child + c.child_count as u32
     }
     /// The SH of node `n`: A, then I_R, I_G, I_B, each `num_coeffs(order)` long.
     pub fn sh(&self, n: u32) -> &[f32] {
@@ -715,6 +763,63 @@ mod tests {
         // Facing away from every VPL (normal +y, all of them below): power decides, no panic.
         let s = t.sample_vpl_toward(root, Vec3::new(0.0, 0.1, 0.0) + Vec3::Y, Vec3::Y, &mut Rng::new(33, 0));
         assert!(s < t.vpls.len());
+    }
+
+    /// VPLs on a plane (tilted, 500 units from the origin, so coordinates round as a real
+    /// scene's do), some bent by up to 0.3 rad: `grazes` never drops a node holding a VPL
+    /// that sees a receiver in the box more than GRAZING plus rounding above its plane
+    /// (brute force over random nodes, boxes and receivers), and on the VPLs' own plane it
+    /// drops nearly every flat node not overlapping the receiver.
+    #[test]
+    fn grazing_culls_a_receiver_on_the_vpls_own_plane_and_nothing_that_sees_it() {
+        let n = Vec3::new(0.3, 1.0, -0.2).normalize();
+        let (u, w) = (n.any_orthonormal_pair().0, n.any_orthonormal_pair().1);
+        let origin = Vec3::new(500.0, 20.0, -300.0);
+        let v: VplSet = (0..4000)
+            .map(|i| {
+                let mut r = Rng::new(41, i);
+                let p = origin + u * (200.0 * r.f32() - 100.0) + w * (200.0 * r.f32() - 100.0);
+                // A quarter of the VPLs (x > 550) bent: their nodes' cones are not flat.
+                let m = if p.x > 550.0 { (n + 0.3 * r.f32() * u).normalize() } else { n };
+                Vpl { position: p, normal: m, power: Rgb::ONE, radius: 0.0, area: 1.0 }
+            })
+            .collect();
+        let t = LightTree::build(&v, LightTreeParams::default());
+        let nodes = t.octree.num_nodes() as u32;
+        let mut r = Rng::new(42, 0);
+        let mut culled = 0;
+        for k in 0..20_000 {
+            let id = (r.f32() * nodes as f32) as u32 % nodes;
+            // A receiver box near the plane (at heights from -1 to 3), sometimes a point.
+            let c = origin + u * (300.0 * r.f32() - 150.0) + w * (300.0 * r.f32() - 150.0) + n * (4.0 * r.f32() - 1.0);
+            let half = if k % 2 == 0 { Vec3::ZERO } else { Vec3::new(r.f32(), r.f32(), r.f32()) * 2.0 };
+            if !t.grazes(id, c, half) {
+                continue;
+            }
+            culled += 1;
+            for _ in 0..8 {
+                let x = c + half * Vec3::new(2.0 * r.f32() - 1.0, 2.0 * r.f32() - 1.0, 2.0 * r.f32() - 1.0);
+                for s in t.octree.node(id).range() {
+                    let d = x - t.vpls.position[s];
+                    let slack = PLANE_ROUNDING * x.abs().max(t.vpls.position[s].abs()).max_element();
+                    // 4 × the slack: the node's centroid and depth round too.
+                    assert!(t.vpls.normal[s].dot(d) <= GRAZING * d.length() + 4.0 * slack, "node {id}: VPL {s} sees {x} at cos {}", t.vpls.normal[s].dot(d) / d.length());
+                }
+            }
+        }
+        assert!(culled > 1000, "{culled} culled: the test exercises the bound");
+        // A receiver on the plane, outside the bent quarter: every flat node whose sphere
+        // keeps clear of it grazes (they add exactly nothing to the exact sum, up to rounding).
+        let x = origin - u * 60.0 - w * 60.0;
+        let (mut flat, mut dropped) = (0, 0);
+        for id in 0..nodes {
+            let s = t.sphere(id);
+            if t.cone(id).theta == 0.0 && (x - s.center).length() > 1.01 * s.radius {
+                flat += 1;
+                dropped += t.grazes(id, x, Vec3::ZERO) as u32;
+            }
+        }
+        assert!(flat > 100 && dropped * 100 >= flat * 95, "{dropped} of {flat} flat nodes dropped");
     }
 
     #[test]

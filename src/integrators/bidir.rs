@@ -247,7 +247,14 @@ impl Traversal<'_> {
             return true;
         }
         // Point and spot lights face every way the cone knows of.
-        !self.lt.has_delta(l) && self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d)
+        if self.lt.has_delta(l) {
+            return false;
+        }
+        if self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d) {
+            return true;
+        }
+        let b = self.st.octree.aabbs()[e as usize];
+        self.lt.grazes(l, b.center(), 0.5 * (b.max - b.min))
     }
 
     fn pair(&self, l: u32, e: u32) -> Pair {

@@ -236,7 +236,7 @@ pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     }
     let d = d2.sqrt();
     // The directions from the node's VPLs to x lie within asin(r/d) of the centre's.
-    !tree.has_delta(n) && tree.cone(n).all_face_away(-dc / d, s.radius / d)
+    !tree.has_delta(n) && (tree.cone(n).all_face_away(-dc / d, s.radius / d) || tree.grazes(n, x, Vec3::ZERO))
 }
 
 /// A cluster's contribution at x in the exact sum's units (Σ Φ·G, before ρ/π²), if node `n`
@@ -374,7 +374,7 @@ pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn 
             c.culled += 1;
             continue;
         }
-        if tree.len(n) > 1 {
+        if !tree.is_single(n) {
             if let Some(l) = cluster_term(tree, cut, n, x, nx) {
                 c.clusters += 1;
                 if l.max_element() > 0.0 && cluster_visibility(tree, cut.visibility, accel, n, x, nx, ngx, p.key, &mut c.rays) {
