@@ -3,7 +3,10 @@
 //! - its bounding sphere (the octree's) and a power-weighted centroid, the point from which
 //!   the cluster is seen (ω and d of its evaluation);
 //! - total power, the largest VSL radius (for conservative culling) and a bounding cone of
-//!   its VPL normals;
+//!   its VPL normals, with how far its VPLs reach below the centroid's plane across the
+//!   cone's axis (`plane_depth`): a receiver on a flat cluster's own plane sees every VPL of
+//!   it at an emitter cosine of 0 and culls it ([`LightTree::grazes`]), which the
+//!   cone-and-sphere bound cannot tell (without it, most of a point's cut was its own wall);
 //! - as spherical harmonics of a direction ω leaving the cluster: the projected area
 //!   A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺ per colour.
 //!

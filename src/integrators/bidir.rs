@@ -232,7 +232,8 @@ struct Traversal<'a> {
 
 impl Traversal<'_> {
     /// True if light node `l` adds nothing to any point of shading node `e`: behind every
-    /// tangent plane of e's cone of normals, or all its VPLs face away from e.
+    /// tangent plane of e's cone of normals, or all its VPLs face away from e, or see e's
+    /// box at a grazing angle (a shading cluster on the VPLs' own wall).
     #[inline]
     fn culled(&self, l: u32, e: u32) -> bool {
         let (sl, se) = (self.lt.sphere(l), self.st.sphere(e));

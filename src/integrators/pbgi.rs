@@ -221,8 +221,9 @@ impl Gather for LightCuts {
 }
 
 /// True if every VPL of node `n` (with its VSL sphere) lies behind the tangent plane of a
-/// receiver at x with normal `nx`, or faces away from x: the node adds nothing. (A point
-/// or spot light faces every way the cone knows of: only the plane test applies to it.)
+/// receiver at x with normal `nx`, or faces away from x, or sees x at a grazing angle
+/// ([`LightTree::grazes`]: x on the VPLs' own plane): the node adds nothing. (A point or
+/// spot light faces every way the cone knows of: only the plane test applies to it.)
 #[inline]
 pub fn culled(tree: &LightTree, n: u32, x: Vec3, nx: Vec3) -> bool {
     let s = tree.sphere(n);
