@@ -114,7 +114,7 @@ const _: () = assert!(std::mem::size_of::<ClusterNode>() == 128);
 /// The emitter cosine below which [`LightTree::grazes`] drops a node, and its allowance for
 /// rounding in ulps of the coordinates.
 const GRAZING: f32 = 1e-6;
-const PLANE_ROUNDING: f32 = 0.0 * f32::EPSILON;
+const PLANE_ROUNDING: f32 = 4.0 * f32::EPSILON;
 
 /// Per-node data that only the build reads as arrays (the tree keeps them in [`ClusterNode`]).
 struct BuildData {
