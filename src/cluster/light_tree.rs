@@ -271,8 +271,8 @@ impl<'v> LightTree<'v> {
     #[inline]
     pub fn grazes(&self, n: u32, bc: Vec3, half: Vec3) -> bool {
         let c = &self.nodes[n as usize];
-        let s = c.sphere;
-        let gap = (bc - s.center).length() - s.radius - half.length();
+        let (s, h) = (c.sphere, half.length());
+        let gap = (bc - s.center).length() - s.radius - h;
         if !(gap > 0.0) || !c.plane_depth.is_finite() {
             return false;
         }
@@ -280,7 +280,7 @@ impl<'v> LightTree<'v> {
         // m·(x − y) ≤ a·(x − y) + |m − a| |x − y|, with a·(x − y) ≤ a·(bc − centroid) + |a|·half
         // + plane_depth and |x − y| ≤ gap + 2 (r + |half|); and |x − y| ≥ gap.
         let a = c.cone.axis;
-        let spread = 2.0 * (0.5 * c.cone.theta).sin() * (gap + 2.0 * (s.radius + half.length()));
+        let spread = 2.0 * (0.5 * c.cone.theta).sin() * (gap + 2.0 * (s.radius + h));
         // The slack absorbs the positions' rounding (a receiver on the cluster's own plane is
         // off it by a few ulps of its coordinates).
         let slack = PLANE_ROUNDING * bc.abs().max(c.centroid.abs()).max_element();
@@ -776,7 +776,7 @@ mod tests {
     #[test]
     fn grazing_culls_a_receiver_on_the_vpls_own_plane_and_nothing_that_sees_it() {
         let n = Vec3::new(0.3, 1.0, -0.2).normalize();
-        let (u, w) = (n.any_orthonormal_pair().0, n.any_orthonormal_pair().1);
+        let (u, w) = n.any_orthonormal_pair();
         let origin = Vec3::new(500.0, 20.0, -300.0);
         let v: VplSet = (0..4000)
             .map(|i| {
