@@ -9,7 +9,8 @@
 //! (θ ≤ α rather than <, so that α = 0 still clusters coplanar points). Otherwise one side is
 //! refined by Eq. 7–8: h_L = max(Ω/εL, Ω̃_L/ε̃L), h_E = ∞ if θ(c_E) > α else Ω̃_E/ε̃E; the
 //! light node if h_L > h_E, the shading node otherwise (a threshold of 0 makes its ratio ∞).
-//! A light leaf is never refined: the shading side is. Refining a shading leaf hands the
+//! Where the two spheres overlap, Ω has no meaning and Ω̃_L stands in for it in h_L. A light
+//! leaf is never refined: the shading side is. Refining a shading leaf hands the
 //! light node to each of its points, where the cut continues exactly as `pbgi`'s (exact
 //! cosine, same criteria, same visibility keys), so with ε̃E = 0 and a shading leaf size of 1
 //! `bidir` is `pbgi`, and with every ε = 0 it is the exact sum.
@@ -292,6 +293,11 @@ impl Traversal<'_> {
         if let Some(t) = term {
             return t;
         }
+        // Overlapping spheres leave Ω undefined; to choose the side to refine, the bound
+        // π r_L²/d² stands in for it (a spot light's node keeps ∞: it is always refined). An
+        // infinite Ω here refined the light node down to its leaves against a shading cluster
+        // much larger than it, and every point below was handed those leaves.
+        let omega_l = if omega_l.is_finite() || self.lt.has_spot(l) || omega_tl.is_nan() { omega_l } else { omega_tl };
         let h_l = ratio(omega_l, c.epsl).max(ratio(omega_tl, c.epsltilde));
         let h_e = if theta_ok { ratio(omega_te, self.s.epsetilde) } else { f32::INFINITY };
         if h_l > h_e && !self.lt.children(l).is_empty() { Pair::RefineLight } else { Pair::RefineShading }
