@@ -286,20 +286,13 @@ fn tiny_and_huge_scenes() {
 /// leaves against shading clusters far larger than it, and every point below was handed those
 /// leaves: on the San Miguel foliage (central crop of 128², 100 k VPLs) bidir's equivalent cut
 /// was 1.12× pbgi's a point on average and 1.42× at the largest (2,177 against 1,538).
-/// A point's own cut from the handed-down nodes is never finer than its cut from the root, so
-/// bidir's equivalent cut should not exceed pbgi's there (the foliage's normal cones are wider
+/// A point's cut from the handed-down nodes should not be finer than its own cut from the
+/// root, so bidir's equivalent cut should not exceed pbgi's there (the foliage's normal cones are wider
 /// than α, so few pairs terminate at shading clusters); measured after: 1.00× on both.
 /// Bounds: 5% on the mean, 10% on the largest.
 #[test]
 fn overlapping_light_nodes_are_not_refined_past_what_the_points_need() {
-    let Some(path) = bicluster::testdata::scene("sanmiguel/sanmiguel-staged.pbrt") else { return };
-    let scene = bicluster::scene::load_scene(&path, &Default::default()).expect("san miguel loads");
-    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
-    let mut desc = scene.film.clone();
-    (desc.xres, desc.yres) = (128, 128);
-    desc.crop_window = [0.375, 0.625, 0.375, 0.625];
-    let camera = bicluster::camera::Camera::new(&scene.camera, &desc).unwrap();
-    let f = Frame { scene, accel, desc, camera };
+    let Some(f) = pack_frame("sanmiguel/sanmiguel-staged.pbrt", 128, 128, [0.375, 0.625, 0.375, 0.625]) else { return };
     let (b, p) = (Bidirectional(figure7(defaults())), LightCuts(defaults()));
     let (prep, runs) = f.run(&settings(100_000, Direct::Sampled), &|_| {}, &[&b, &p]);
     let summary = |r: &Run, s| match r.gather_stats.counters.get(s) {

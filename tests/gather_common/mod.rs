@@ -59,13 +59,19 @@ pub fn room(scale: f32) -> Frame {
 /// The Cornell box, pixels [x0, x0+16) × [y0, y0+16) of a 128 × 128 frame; `None` (skip)
 /// without the pack.
 pub fn cornell(x0: usize, y0: usize) -> Option<Frame> {
-    let path = bicluster::testdata::scene("cornell-box/cornell-box.pbrt")?;
-    let scene = bicluster::scene::load_scene(&path, &Default::default()).expect("cornell box loads");
+    let crop = [x0 as f32 / 128.0, (x0 + 16) as f32 / 128.0, y0 as f32 / 128.0, (y0 + 16) as f32 / 128.0];
+    pack_frame("cornell-box/cornell-box.pbrt", 128, 128, crop)
+}
+
+/// Scene `rel` of the pack over an `xres` × `yres` film with crop window `crop` (NDC x0 x1 y0
+/// y1); `None` (skip) without the pack.
+pub fn pack_frame(rel: &str, xres: u32, yres: u32, crop: [f32; 4]) -> Option<Frame> {
+    let path = bicluster::testdata::scene(rel)?;
+    let scene = bicluster::scene::load_scene(&path, &Default::default()).unwrap_or_else(|e| panic!("{rel} loads: {e:?}"));
     let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
     let mut desc = scene.film.clone();
-    desc.xres = 128;
-    desc.yres = 128;
-    desc.crop_window = [x0 as f32 / 128.0, (x0 + 16) as f32 / 128.0, y0 as f32 / 128.0, (y0 + 16) as f32 / 128.0];
+    (desc.xres, desc.yres) = (xres, yres);
+    desc.crop_window = crop;
     let camera = Camera::new(&scene.camera, &desc).unwrap();
     Some(Frame { scene, accel, desc, camera })
 }
