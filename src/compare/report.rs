@@ -4,7 +4,8 @@
 //!
 //! Both are made from one list of [`Block`]s: the suite's analyses first (`[report]`:
 //! speed-up table, scaling with fitted slopes, Pareto fronts with the fastest settings per
-//! error target, equal-time against a path tracer), then every record, then the renders.
+//! error target and, for two integrators, the speed-up at equal error read off the fronts,
+//! equal-time against a path tracer), then every record, then the renders.
 
 use super::plot::{Plot, Series};
 use super::run::{fit_line, Record, Results};
@@ -333,6 +334,41 @@ pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<usize> {
     front
 }
 
+/// The time a Pareto front (points (time, error) in front order: time ascending, error
+/// descending) needs for `error`: linear in log time against log error between the two
+/// settings that bracket it, None outside the front's errors (no extrapolation).
+pub fn time_at_error(front: &[(f64, f64)], error: f64) -> Option<f64> {
+    if let Some(p) = front.iter().find(|p| p.1 == error) {
+        return Some(p.0);
+    }
+    let w = front.windows(2).find(|w| w[0].1 > error && error > w[1].1)?;
+    let ((t0, e0), (t1, e1)) = (w[0], w[1]);
+    if !(e1 > 0.0 && t0 > 0.0) {
+        return None;
+    }
+    let f = (e0 / error).ln() / (e0 / e1).ln();
+    Some(t0 * (t1 / t0).powf(f))
+}
+
+/// Rows of the equal-error table of one scene: every front point of each integrator that
+/// lies within the other's errors, the other's time interpolated there (marked ≈), and the
+/// speed-up of the second integrator over the first (the first is the baseline).
+fn equal_error_rows(scene: &str, a: (&str, &[(f64, f64)]), b: (&str, &[(f64, f64)]), names: (&[String], &[String])) -> Vec<Vec<String>> {
+    let mut rows: Vec<(f64, Vec<String>)> = Vec::new();
+    for (k, &(t, e)) in a.1.iter().enumerate() {
+        if let Some(tb) = time_at_error(b.1, e) {
+            rows.push((e, vec![scene.into(), err(e), names.0[k].clone(), secs(t), format!("≈ {}", secs(tb)), format!("{:.2}×", t / tb)]));
+        }
+    }
+    for (k, &(t, e)) in b.1.iter().enumerate() {
+        if let Some(ta) = time_at_error(a.1, e) {
+            rows.push((e, vec![scene.into(), err(e), names.1[k].clone(), format!("≈ {}", secs(ta)), secs(t), format!("{:.2}×", ta / t)]));
+        }
+    }
+    rows.sort_by(|x, y| y.0.total_cmp(&x.0));
+    rows.into_iter().map(|r| r.1).collect()
+}
+
 fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
     b.push(Block::Heading(2, "Error against time".into()));
     b.push(Block::Para(
@@ -352,6 +388,7 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
     }
     let mut t = Table::new(&["scene", "target rel_rmse", "integrator", "fastest setting", "CPU s", "gather CPU s", "rel_rmse"]);
     let mut fronts = Table::new(&["scene", "integrator", "setting", "CPU s", "rel_rmse"]);
+    let mut equal: Option<Table> = None;
     for scene in &scenes {
         let rs: Vec<&Record> = res.records.iter().filter(|r| &r.scene == scene && r.error_vs_exact.is_some() && r.matched.is_none()).collect();
         let mut integrators: Vec<String> = Vec::new();
@@ -363,6 +400,7 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
         let mut p = Plot::new(format!("{}: rel_rmse against CPU time", scene), "CPU seconds (setup + gather + finish)", "rel_rmse vs exact VPL sum");
         p.x_log = true;
         p.y_log = true;
+        let mut curves: Vec<(Vec<(f64, f64)>, Vec<String>)> = Vec::new();
         for (ii, ig) in integrators.iter().enumerate() {
             let mine: Vec<&Record> = rs.iter().copied().filter(|r| &r.integrator == ig).collect();
             let pts: Vec<(f64, f64)> = mine.iter().map(|r| (r.cpu_total(), rel_rmse(r).unwrap_or(f64::NAN))).collect();
@@ -378,29 +416,51 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
             for &i in &front {
                 fronts.rows.push(vec![scene.clone(), ig.clone(), mine[i].contender.clone(), secs(mine[i].cpu_total()), err(pts[i].1)]);
             }
+            curves.push((front.iter().map(|&i| pts[i]).collect(), front.iter().map(|&i| mine[i].contender.clone()).collect()));
             let main_vpls = mode(mine.iter().map(|r| r.vpls));
             for &target in targets {
+                let pct = percent(target);
                 let best = mine.iter().filter(|r| Some(r.vpls) == main_vpls && rel_rmse(r).is_some_and(|e| e <= target)).min_by(|a, b| a.cpu_total().total_cmp(&b.cpu_total()));
                 t.rows.push(match best {
                     Some(r) => vec![
                         scene.clone(),
-                        format!("{}%", target * 100.0),
+                        pct.clone(),
                         ig.clone(),
                         r.contender.clone(),
                         secs(r.cpu_total()),
                         secs(r.gather_cpu_median),
                         opt(rel_rmse(r), err),
                     ],
-                    None => vec![scene.clone(), format!("{}%", target * 100.0), ig.clone(), "none reaches it".into(), "–".into(), "–".into(), "–".into()],
+                    None => vec![scene.clone(), pct, ig.clone(), "none reaches it".into(), "–".into(), "–".into(), "–".into()],
                 });
             }
         }
         b.push(Block::Plot(format!("pareto-{}", scene), p));
+        if let [(fa, na), (fb, nb)] = &curves[..] {
+            let (a, bb) = (&integrators[0], &integrators[1]);
+            let tab = equal.get_or_insert_with(|| Table::new(&["scene", "rel_rmse", "measured setting", &format!("{} CPU s", a), &format!("{} CPU s", bb), &format!("speed-up of {}", bb)]));
+            tab.rows.extend(equal_error_rows(scene, (a, fa), (bb, fb), (na, nb)));
+        }
     }
     b.push(Block::Heading(3, "Fastest setting reaching each error".into()));
     b.push(Block::Table(t));
     b.push(Block::Heading(3, "Pareto fronts".into()));
     b.push(Block::Table(fronts));
+    if let Some(tab) = equal {
+        b.push(Block::Heading(3, "At equal error".into()));
+        b.push(Block::Para(
+            "Where a scene has two integrators: at the error of each setting on one front, the other integrator's time read off \
+             its own front (≈: linear in log time against log error between the two settings that bracket that error; none \
+             outside its range), and the second integrator's speed-up over the first at that error."
+                .into(),
+        ));
+        b.push(Block::Table(tab));
+    }
+}
+
+/// A target error as a percentage, rounded to 0.01% (0.07 × 100 is 7.000000000000001).
+fn percent(x: f64) -> String {
+    format!("{}%", (x * 1e4).round() / 100.0)
 }
 
 fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
@@ -812,6 +872,33 @@ mod tests {
         assert_eq!(mode([5u64, 7, 7, 5, 7].into_iter()), Some(7));
         assert_eq!(mode([5u64, 7].into_iter()), Some(5));
         assert_eq!(mode(std::iter::empty()), None);
+        // Targets print as written in the suite, not as their binary products.
+        assert_eq!([0.07, 0.025, 0.01, 0.5].map(percent), ["7%", "2.5%", "1%", "50%"]);
+    }
+
+    #[test]
+    fn time_at_equal_error() {
+        // A front with time ∝ error^-2: the interpolation is exact in log-log.
+        let front: Vec<(f64, f64)> = [0.1, 0.05, 0.02].iter().map(|&e: &f64| (1.0 / (e * e), e)).collect();
+        for e in [0.1, 0.08, 0.05, 0.03, 0.02] {
+            let t = time_at_error(&front, e).unwrap();
+            assert!((t * e * e - 1.0).abs() < 1e-9, "{} {}", e, t);
+        }
+        // No extrapolation past either end, nor on an empty or one-point front.
+        assert_eq!(time_at_error(&front, 0.2), None);
+        assert_eq!(time_at_error(&front, 0.01), None);
+        assert_eq!(time_at_error(&[], 0.05), None);
+        assert_eq!(time_at_error(&[(3.0, 0.05)], 0.05), Some(3.0));
+        // Each integrator's points inside the other's range, the interpolated side marked.
+        let names = |n: &str, k: usize| (0..k).map(|i| format!("{} {}", n, i)).collect::<Vec<_>>();
+        let (na, nb) = (names("a", 2), names("b", 2));
+        let rows = equal_error_rows("s", ("a", &[(10.0, 0.04), (40.0, 0.02)]), ("b", &[(2.0, 0.05), (5.0, 0.03)]), (&na, &nb));
+        assert_eq!(rows.len(), 2, "{:?}", rows);
+        assert_eq!(rows[0][2], "a 0");
+        assert_eq!((rows[0][4].starts_with('≈'), rows[1][3].starts_with('≈')), (true, true));
+        assert_eq!(rows[1][2], "b 1");
+        // b at 0.03 against a's 10 s at 0.04 and 40 s at 0.02: a needs 10 · 4^0.415 = 17.8 s.
+        assert_eq!(rows[1][5], "3.56×");
     }
 
     #[test]
