@@ -218,6 +218,11 @@ fn compare_runs_reports_and_resumes() {
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert!(o.stderr.contains("kept 24 finished records"), "{}", o.stderr);
     assert_eq!(timings(&results(&out)), before);
+    // The kept records' invocation is named in the results and the report, not replaced.
+    assert_eq!(results(&out)["earlier_runs"].as_array().map(|a| a.len()), Some(1));
+    assert_eq!(results(&out)["earlier_runs"][0]["run"], r["run"]);
+    assert_eq!(results(&out)["earlier_runs"][0]["records"], 24);
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("Resumed: this invocation kept"));
 
     // An interrupted run: one record missing is the only one redone.
     let mut r2 = results(&out);
@@ -226,6 +231,7 @@ fn compare_runs_reports_and_resumes() {
     let o = bicluster(&["compare", suite.to_str().unwrap(), "--out", out.to_str().unwrap()], dir);
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert!(o.stderr.contains("kept 23 finished records"), "{}", o.stderr);
+    assert_eq!(results(&out)["earlier_runs"].as_array().map(|a| a.len()), Some(2));
     let after = timings(&results(&out));
     assert_eq!(after.len(), 24);
     for (k, t) in &after {

@@ -142,6 +142,17 @@ pub fn blocks(suite: &Suite, res: &Results) -> Vec<Block> {
         res.records.len(),
         res.wall_seconds
     )));
+    if !res.earlier_runs.is_empty() {
+        let runs: Vec<String> = res
+            .earlier_runs
+            .iter()
+            .map(|e| format!("{} UTC (commit {}, {:.0} s, {} records at its end)", e.run.started_utc, if e.run.git_commit.is_empty() { "unknown" } else { &e.run.git_commit }, e.wall_seconds, e.records))
+            .collect();
+        b.push(Block::Para(format!(
+            "Resumed: this invocation kept the finished records of earlier ones, run {}; only its new records were timed in it, so ratios across the two are between runs, not side by side.",
+            runs.join("; ")
+        )));
+    }
     b.push(Block::Para(
         "Times: *setup* is `prepare` (VPLs and shading points), made once per group and shared by its contenders; *gather* is the \
          integrator's own step (for path/direct: the whole render), the median of the repetitions, run interleaved, with [min–max]; \

@@ -138,7 +138,20 @@ pub struct Results {
     pub run: RunInfo,
     /// Seconds of work in this invocation (resumed records keep theirs).
     pub wall_seconds: f64,
+    /// The earlier invocations of a resumed suite whose records this one kept (oldest first):
+    /// the report must not pass their records off as this run's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub earlier_runs: Vec<EarlierRun>,
     pub records: Vec<Record>,
+}
+
+/// An earlier invocation of a resumed suite.
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+pub struct EarlierRun {
+    pub run: RunInfo,
+    pub wall_seconds: f64,
+    /// Records in its results when it ended.
+    pub records: usize,
 }
 
 pub struct Options {
@@ -760,12 +773,19 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
         load_average_end: String::new(),
         command: opts.command.clone(),
     };
-    let mut records = earlier.map(|r| r.records).unwrap_or_default();
+    let (mut records, earlier_runs) = match earlier {
+        Some(r) => {
+            let mut runs = r.earlier_runs;
+            runs.push(EarlierRun { run: r.run, wall_seconds: r.wall_seconds, records: r.records.len() });
+            (r.records, runs)
+        }
+        None => (Vec::new(), Vec::new()),
+    };
     if records.iter().any(|r| !suite.scenes.iter().any(|s| s.name == r.scene)) {
         // Records of scenes no longer in the suite (a quick run's, say) are dropped.
         records.retain(|r| suite.scenes.iter().any(|s| s.name == r.scene));
     }
-    let results = Results { suite: suite.name.clone(), title: suite.title.clone(), quick: suite.quick, run: run_info, wall_seconds: 0.0, records };
+    let results = Results { suite: suite.name.clone(), title: suite.title.clone(), quick: suite.quick, run: run_info, wall_seconds: 0.0, earlier_runs: Vec::new(), records };
 
     // Estimated work for the bar, before loading anything (match_time items counted once).
     let mut total = 0u64;
@@ -796,6 +816,9 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
         eprintln!("kept {} finished records of an earlier run (--fresh to redo them)", cx.kept);
     }
     cx.results.wall_seconds = start.elapsed().as_secs_f64();
+    if cx.kept > 0 {
+        cx.results.earlier_runs = earlier_runs;
+    }
     cx.results.run.load_average_end = read_loadavg();
     // Keep the suite's record order: scene, resolution, spp, contender.
     let order = |r: &Record| {
