@@ -785,7 +785,7 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
         // Records of scenes no longer in the suite (a quick run's, say) are dropped.
         records.retain(|r| suite.scenes.iter().any(|s| s.name == r.scene));
     }
-    let results = Results { suite: suite.name.clone(), title: suite.title.clone(), quick: suite.quick, run: run_info, wall_seconds: 0.0, earlier_runs: Vec::new(), records };
+    let results = Results { suite: suite.name.clone(), title: suite.title.clone(), quick: suite.quick, run: run_info, wall_seconds: 0.0, earlier_runs, records };
 
     // Estimated work for the bar, before loading anything (match_time items counted once).
     let mut total = 0u64;
@@ -816,8 +816,9 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
         eprintln!("kept {} finished records of an earlier run (--fresh to redo them)", cx.kept);
     }
     cx.results.wall_seconds = start.elapsed().as_secs_f64();
-    if cx.kept > 0 {
-        cx.results.earlier_runs = earlier_runs;
+    if cx.kept == 0 {
+        // Every earlier record was redone or dropped: none of those runs is in these results.
+        cx.results.earlier_runs.clear();
     }
     cx.results.run.load_average_end = read_loadavg();
     // Keep the suite's record order: scene, resolution, spp, contender.
