@@ -8,7 +8,7 @@
 //! equal-time against a path tracer), then every record, then the renders.
 
 use super::plot::{Plot, Series};
-use super::run::{fit_line, Record, Results};
+use super::run::{fit_line, Record, Results, RunInfo};
 use super::suite::Suite;
 use crate::diag::{Error, Result};
 use base64::Engine;
@@ -133,7 +133,7 @@ pub fn blocks(suite: &Suite, res: &Results) -> Vec<Block> {
         run.command,
         run.started_utc,
         run.bicluster_version,
-        if run.git_commit.is_empty() { "unknown" } else { &run.git_commit },
+        commit_of(run),
         if run.cpu.is_empty() { "unknown CPU" } else { &run.cpu },
         run.cores,
         run.threads,
@@ -146,7 +146,7 @@ pub fn blocks(suite: &Suite, res: &Results) -> Vec<Block> {
         let runs: Vec<String> = res
             .earlier_runs
             .iter()
-            .map(|e| format!("{} UTC (commit {}, {:.0} s, {} records at its end)", e.run.started_utc, if e.run.git_commit.is_empty() { "unknown" } else { &e.run.git_commit }, e.wall_seconds, e.records))
+            .map(|e| format!("{} UTC (commit {}, {:.0} s, {} records at its end)", e.run.started_utc, commit_of(&e.run), e.wall_seconds, e.records))
             .collect();
         b.push(Block::Para(format!(
             "Resumed: this invocation kept the finished records of earlier ones, run {}; only its new records were timed in it, so ratios across the two are between runs, not side by side.",
@@ -361,19 +361,20 @@ pub fn time_at_error(front: &[(f64, f64)], error: f64) -> Option<f64> {
     Some(t0 * (t1 / t0).powf(f))
 }
 
+/// One integrator's Pareto front: its (time, error) points and their settings' names.
+type Front<'a> = (&'a [(f64, f64)], &'a [String]);
+
 /// Rows of the equal-error table of one scene: every front point of each integrator that
 /// lies within the other's errors, the other's time interpolated there (marked ≈), and the
 /// speed-up of the second integrator over the first (the first is the baseline).
-fn equal_error_rows(scene: &str, a: (&str, &[(f64, f64)]), b: (&str, &[(f64, f64)]), names: (&[String], &[String])) -> Vec<Vec<String>> {
+fn equal_error_rows(scene: &str, a: Front, b: Front) -> Vec<Vec<String>> {
     let mut rows: Vec<(f64, Vec<String>)> = Vec::new();
-    for (k, &(t, e)) in a.1.iter().enumerate() {
-        if let Some(tb) = time_at_error(b.1, e) {
-            rows.push((e, vec![scene.into(), err(e), names.0[k].clone(), secs(t), format!("≈ {}", secs(tb)), format!("{:.2}×", t / tb)]));
-        }
-    }
-    for (k, &(t, e)) in b.1.iter().enumerate() {
-        if let Some(ta) = time_at_error(a.1, e) {
-            rows.push((e, vec![scene.into(), err(e), names.1[k].clone(), format!("≈ {}", secs(ta)), secs(t), format!("{:.2}×", ta / t)]));
+    for (mine, other, mine_is_a) in [(a, b, true), (b, a, false)] {
+        for (&(t, e), name) in mine.0.iter().zip(mine.1) {
+            let Some(t_other) = time_at_error(other.0, e) else { continue };
+            let (ta, tb) = if mine_is_a { (t, t_other) } else { (t_other, t) };
+            let cell = |x: f64, measured: bool| if measured { secs(x) } else { format!("≈ {}", secs(x)) };
+            rows.push((e, vec![scene.into(), err(e), name.clone(), cell(ta, mine_is_a), cell(tb, !mine_is_a), format!("{:.2}×", ta / tb)]));
         }
     }
     rows.sort_by(|x, y| y.0.total_cmp(&x.0));
@@ -450,7 +451,7 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
         if let [(fa, na), (fb, nb)] = &curves[..] {
             let (a, bb) = (&integrators[0], &integrators[1]);
             let tab = equal.get_or_insert_with(|| Table::new(&["scene", "rel_rmse", "measured setting", &format!("{} CPU s", a), &format!("{} CPU s", bb), &format!("speed-up of {}", bb)]));
-            tab.rows.extend(equal_error_rows(scene, (a, fa), (bb, fb), (na, nb)));
+            tab.rows.extend(equal_error_rows(scene, (fa, na), (fb, nb)));
         }
     }
     b.push(Block::Heading(3, "Fastest setting reaching each error".into()));
@@ -467,6 +468,11 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
         ));
         b.push(Block::Table(tab));
     }
+}
+
+/// The commit a run was built from, "unknown" outside a git checkout.
+fn commit_of(run: &RunInfo) -> &str {
+    if run.git_commit.is_empty() { "unknown" } else { &run.git_commit }
 }
 
 /// A target error as a percentage, rounded to 0.01% (0.07 × 100 is 7.000000000000001).
@@ -903,7 +909,7 @@ mod tests {
         // Each integrator's points inside the other's range, the interpolated side marked.
         let names = |n: &str, k: usize| (0..k).map(|i| format!("{} {}", n, i)).collect::<Vec<_>>();
         let (na, nb) = (names("a", 2), names("b", 2));
-        let rows = equal_error_rows("s", ("a", &[(10.0, 0.04), (40.0, 0.02)]), ("b", &[(2.0, 0.05), (5.0, 0.03)]), (&na, &nb));
+        let rows = equal_error_rows("s", (&[(10.0, 0.04), (40.0, 0.02)], &na), (&[(2.0, 0.05), (5.0, 0.03)], &nb));
         assert_eq!(rows.len(), 2, "{:?}", rows);
         assert_eq!(rows[0][2], "a 0");
         assert_eq!((rows[0][4].starts_with('≈'), rows[1][3].starts_with('≈')), (true, true));
