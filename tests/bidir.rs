@@ -296,7 +296,7 @@ fn overlapping_light_nodes_are_not_refined_past_what_the_points_need() {
     let (b, p) = (Bidirectional(figure7(defaults())), LightCuts(defaults()));
     let (prep, runs) = f.run(&settings(100_000, Direct::Sampled), &|_| {}, &[&b, &p]);
     let summary = |r: &Run, s| match r.gather_stats.counters.get(s) {
-        Some(bicluster::stats::StatValue::Summary(m)) => m.clone(),
+        Some(bicluster::stats::StatValue::Summary(m)) => *m,
         v => panic!("{v:?}"),
     };
     let (cb, cp) = (summary(&runs[0], &bidir::CUT_SIZE), summary(&runs[1], &pbgi::CUT_SIZE));

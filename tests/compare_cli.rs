@@ -157,7 +157,7 @@ fn compare_runs_reports_and_resumes() {
             assert_eq!(x["shading_points"], v["shading_points"]);
             assert_eq!(x["setup_seconds"], v["setup_seconds"]);
             let e = x["error_vs_exact"]["rel_rmse"].as_f64().unwrap();
-            assert!(e.is_finite() && e >= 0.0 && e < 0.5, "{} rel_rmse {}", c, e);
+            assert!(e.is_finite() && (0.0..0.5).contains(&e), "{} rel_rmse {}", c, e);
             assert_eq!(x["error_vs_exact"]["points"].as_u64(), Some(64));
         }
         assert!(v["vpls"].as_u64().unwrap() > 100);
