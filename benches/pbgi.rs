@@ -9,6 +9,7 @@
 //! - `gather_pbgi_64x40_100k`, `gather_bidir_64x40_100k`: the whole gather of `pbgi` and of
 //!   `bidir` (Figure 7 thresholds) on those points and VPLs, light-tree build included (and
 //!   bidir's shading-tree build), side by side; throughput in shading points per second.
+//!
 //! Then, printed and not asserted: the light-tree build rates, the whole gather (tree
 //! build included), the cuts alone in each visibility mode (what visibility costs), and
 //! `pbgi` against `vpl` (the exact sum) side by side on a 16x10 crop of that frame with the

@@ -4,6 +4,7 @@
 //! - `shade_brute`: the exact sum, 64x40 shading points x 2000 VPLs, one shadow ray per pair
 //!   with G > 0; throughput in VPL evaluations (pairs) per second. Compare the shadow-ray
 //!   rate printed at the end with obvhs' 6.0 M occlusion rays/s (references/README.md).
+//!
 //! Run with 2 threads: `RAYON_NUM_THREADS=2 cargo bench --bench vpl`.
 
 use bicluster::accel::cwbvh::CwBvhAccel;

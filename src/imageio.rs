@@ -106,6 +106,27 @@ pub fn parse_pfm(data: &[u8]) -> Result<RgbPixels, String> {
     Ok(RgbPixels { width: w, height: h, pixels })
 }
 
+/// The sRGB transfer function (linear to encoded; NaN to 0).
+pub fn linear_to_srgb(v: f32) -> f32 {
+    if v.is_nan() {
+        return 0.0;
+    }
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Its inverse, pbrt-v3's InverseGammaCorrect.
+pub fn srgb_to_linear(v: f32) -> f32 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,26 +154,5 @@ mod tests {
         assert!(msg(b"PF\n100000 100000\n-1\n\0\0\0\0").starts_with("bad PFM: 4 bytes of pixels, expected"));
         assert_eq!(msg(b"PF\n99999999999999999999 1\n-1\n"), "bad PFM: bad width");
         assert_eq!(msg(b"PF\n4294967296 4294967296\n-1\n"), "bad PFM: size overflows");
-    }
-}
-
-/// The sRGB transfer function (linear to encoded; NaN to 0).
-pub fn linear_to_srgb(v: f32) -> f32 {
-    if v.is_nan() {
-        return 0.0;
-    }
-    if v <= 0.003_130_8 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// Its inverse, pbrt-v3's InverseGammaCorrect.
-pub fn srgb_to_linear(v: f32) -> f32 {
-    if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
     }
 }

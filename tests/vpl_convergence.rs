@@ -4,6 +4,7 @@
 //! - top-left back corner (x 8..24, y 8..24): ceiling (lit only indirectly), back and left
 //!   walls meeting: where VPL error shows most;
 //! - bottom-left back corner (x 8..24, y 104..120): floor, back and left walls.
+//!
 //! Direct light uses 64 light samples per shading point, so that its noise does not hide the
 //! VPL error; the same seed gives the same shading points for every VPL count.
 

@@ -85,7 +85,7 @@ pub(super) fn build_cwbvh(boxes: &[Aabb]) -> CwBvh {
     let mut refs: Vec<Ref> = boxes.par_iter().enumerate().map(|(i, b)| Ref::new(i as u32, b.min, b.max)).collect();
     let (bounds, cent) = refs
         .par_chunks(PAR_BIN / 4)
-        .map(|c| bounds_of(c))
+        .map(bounds_of)
         .reduce(|| (Aabb::empty(), Aabb::empty()), |a, b| (a.0.union(&b.0), a.1.union(&b.1)));
     let root = Task { refs: &mut refs, bounds, cent, depth: 0 };
     let (nodes, primitive_indices) = layout(&Builder(std::marker::PhantomData), root, PAR_LEVELS);

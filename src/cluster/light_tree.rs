@@ -836,7 +836,7 @@ mod tests {
         assert!((i.x - 3.0 * FRAC_1_PI).abs() < 0.04 * 3.0 * FRAC_1_PI);
         // Behind the VPL the exact lobe is 0 and the clamp keeps ringing from going negative.
         let (a, i) = t.area_and_intensity(0, -Vec3::Z);
-        assert!(a >= 0.0 && a < 0.05 && i.min_element() >= 0.0);
+        assert!((0.0..0.05).contains(&a) && i.min_element() >= 0.0);
     }
 
     #[test]

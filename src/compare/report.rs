@@ -771,7 +771,7 @@ document.querySelectorAll('.viewer').forEach(function(v){
 fn html(blocks: &[Block], out: &Path, svgs: &BTreeMap<String, String>) -> Result<String> {
     let mut s = String::from("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">");
     let title = blocks.iter().find_map(|b| if let Block::Heading(1, t) = b { Some(t.clone()) } else { None }).unwrap_or_default();
-    let _ = write!(s, "<title>{}</title><style>{}</style></head><body>\n", html_escape(&title), CSS);
+    let _ = writeln!(s, "<title>{}</title><style>{}</style></head><body>", html_escape(&title), CSS);
     let mut gid = 0;
     let data = |p: &str| -> Result<String> {
         let bytes = std::fs::read(out.join(p)).map_err(|e| Error::new(format!("{}: {}", out.join(p).display(), e)))?;
@@ -837,7 +837,7 @@ fn html(blocks: &[Block], out: &Path, svgs: &BTreeMap<String, String>) -> Result
             }
         }
     }
-    let _ = write!(s, "<script>{}</script></body></html>\n", JS);
+    let _ = writeln!(s, "<script>{}</script></body></html>", JS);
     Ok(s)
 }
 

@@ -977,8 +977,8 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         match item.contender.integrator.vpl_gather {
             Some(make) => {
                 let mut d = Diagnostics::new(false);
-                let mut params = item.params.clone();
-                let (settings, gather) = make(&mut params, &mut d)?;
+                let params = item.params.clone();
+                let (settings, gather) = make(&params, &mut d)?;
                 params.report_unused(&format!("contender \"{}\"", item.contender.name), &mut d)?;
                 for w in d.grouped() {
                     cx.bar.println(&format!("{}", w));

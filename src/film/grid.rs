@@ -36,7 +36,7 @@ impl FrameGrid {
         }
         let mut best: Option<(f64, FrameGrid)> = None;
         for cols in 1..=n {
-            if n % cols != 0 {
+            if !n.is_multiple_of(cols) {
                 continue;
             }
             let rows = n / cols;

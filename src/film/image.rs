@@ -114,8 +114,7 @@ impl Image {
         use exr::prelude::*;
         let (w, h) = (self.width.max(1), self.height.max(1));
         let empty = self.pixels.is_empty();
-        let mut attrs = LayerAttributes::default();
-        attrs.software_name = Some(Text::from("bicluster"));
+        let mut attrs = LayerAttributes { software_name: Some(Text::from("bicluster")), ..Default::default() };
         for (k, v) in metadata {
             attrs.other.insert(Text::from(k.as_str()), AttributeValue::Text(Text::from(v.as_str())));
         }

@@ -101,13 +101,11 @@ fn li_all(
         let fc = f * wi.dot(bsdf.ns()).abs();
         counts.bounce += 1;
         match accel.intersect(&Ray::new(offset_ray_origin(hit.p, hit.ng, wi), wi)) {
-            Some(h2) => {
-                if h2.area_light.is_some() && lights.light_of_area_hit(&h2) == light {
-                    let le = lights.le_area(&h2, -wi);
-                    if le.max_element() > 0.0 {
-                        let w = power_heuristic(1.0, pdf, 1.0, lights.pdf_li_area(hit.p, &h2));
-                        l += fc * le * (w / pdf);
-                    }
+            Some(h2) if h2.area_light.is_some() && lights.light_of_area_hit(&h2) == light => {
+                let le = lights.le_area(&h2, -wi);
+                if le.max_element() > 0.0 {
+                    let w = power_heuristic(1.0, pdf, 1.0, lights.pdf_li_area(hit.p, &h2));
+                    l += fc * le * (w / pdf);
                 }
             }
             None if infinite[light as usize] => {
@@ -121,7 +119,7 @@ fn li_all(
                 let w = power_heuristic(1.0, pdf, 1.0, pdf_l);
                 l += fc * le * (w / pdf);
             }
-            None => {}
+            _ => {}
         }
     }
     l

@@ -193,7 +193,7 @@ impl Gather for LightCuts {
             .into_par_iter()
             .with_min_len(64)
             .map_init(Vec::new, |stack, i| {
-                let (sum, c) = cut_at_point(&tree, &self.0, g.eval, g.accel, g.points, i, g.seed, stack);
+                let (sum, c) = cut_at_point(tree, &self.0, g.eval, g.accel, g.points, i, g.seed, stack);
                 (vsl::radiance(g.points.albedo[i], sum, 1.0), c)
             })
             .collect();

@@ -574,7 +574,7 @@ pub fn direct_sampled(
         .into_par_iter()
         .with_min_len(64)
         .map(|i| {
-            let mut r = Rng::new(seed ^ 0xd12e_c7, pts.key[i]);
+            let mut r = Rng::new(seed ^ 0x00d1_2ec7, pts.key[i]);
             let (x, ns, ng, rho) = (pts.position[i], pts.normal[i], pts.ng[i], pts.albedo[i]);
             let mut rays = 0;
             let lit = |ls: &crate::lights::LiSample, rays: &mut u64| -> Option<f32> {

@@ -73,7 +73,7 @@ mod tests {
         }
         // Mean of 1e5 uniforms: standard error 1/sqrt(12e5) ~ 0.0009; 5 sigma.
         assert!((sum / 1e5 - 0.5).abs() < 0.0046);
-        assert_eq!(u32_to_unit_f32(u32::MAX) < 1.0, true);
+        assert!(u32_to_unit_f32(u32::MAX) < 1.0);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! - disney → color·(1 − metallic).
 //! - mirror, glass, metal, fourier, hair, subsurface (no diffuse reflection) → black, opaque.
 //! - mix → (1 − amount)·Kd₁ + amount·Kd₂ (a `Mix` texture unless both are constant).
+//!
 //! Every reduction is named in one warning per material type.
 
 use super::textures::{float_param_opt, spectrum_param, spectrum_param_opt, NamedTextures, TextureStore};

@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 pub fn xyz_to_rgb(xyz: Vec3) -> Rgb {
     // pbrt-v3's XYZToRGB (sRGB primaries, D65 white).
     Rgb::new(
-        3.240479 * xyz.x - 1.537150 * xyz.y - 0.498535 * xyz.z,
+        3.240479 * xyz.x - 1.53715 * xyz.y - 0.498535 * xyz.z,
         -0.969256 * xyz.x + 1.875991 * xyz.y + 0.041556 * xyz.z,
         0.055648 * xyz.x - 0.204043 * xyz.y + 1.057311 * xyz.z,
     )
@@ -122,7 +122,7 @@ pub fn blackbody_normalized_rgb(t: f64) -> Rgb {
 pub fn blackbody_param_to_rgb(v: &[f64]) -> Result<Rgb, String> {
     let (t, scale) = match v {
         [t] => (*t, 1.0),
-        [t, s, ..] if v.len() % 2 == 0 => (*t, *s),
+        [t, s, ..] if v.len().is_multiple_of(2) => (*t, *s),
         _ => return Err(format!("blackbody needs [temperature scale] pairs, found {} values", v.len())),
     };
     if !(t > 0.0 && t < 1e6) {
@@ -133,7 +133,7 @@ pub fn blackbody_param_to_rgb(v: &[f64]) -> Result<Rgb, String> {
 
 /// Inline `"spectrum" [lambda value lambda value ...]`.
 pub fn sampled_to_rgb(v: &[f64]) -> Result<Rgb, String> {
-    if v.is_empty() || v.len() % 2 != 0 {
+    if v.is_empty() || !v.len().is_multiple_of(2) {
         return Err(format!("sampled spectrum needs (wavelength, value) pairs, found {} values", v.len()));
     }
     let samples: Vec<(f64, f64)> = v.chunks_exact(2).map(|c| (c[0], c[1])).collect();

@@ -109,7 +109,7 @@ impl ObjectMesh {
 
 /// Converts integer parameter values to indices, each checked against `nverts`.
 pub(crate) fn checked_indices(vals: &[f64], nverts: usize, what: &str, loc: &FileLoc) -> Result<Vec<[u32; 3]>> {
-    if vals.len() % 3 != 0 {
+    if !vals.len().is_multiple_of(3) {
         return Err(crate::diag::Error::at(loc, format!("{}: {} indices, not a multiple of 3", what, vals.len())));
     }
     let mut out = Vec::with_capacity(vals.len() / 3);
