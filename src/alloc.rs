@@ -8,7 +8,7 @@
 //! (glibc's `glibc.malloc.hugetlb=1` tunable also advises that heap, but it can only be set
 //! in the environment before the process starts.) The advice is only advice: if the kernel
 //! declines, nothing changes. [`configure_malloc`] also makes malloc keep freed memory for
-//! reuse. The figures behind these choices: ARCHITECTURE.md, "Measured figures".
+//! reuse. The figures behind these choices: MEASUREMENTS.md.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 

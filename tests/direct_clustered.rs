@@ -343,7 +343,7 @@ fn many_point_lights_are_clustered_and_match_the_exact_sum() {
         let e = pipeline::relative_errors(&lum(&runs[k]), &exact, "direct");
         let (rays, exact_rays) = (runs[k].gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow);
         eprintln!("200 point lights, {name} defaults against the exact sum: {e:?}; shadow rays {rays} (exact sum {exact_rays}); clusters {}", runs[k].gather_stats.counter(clusters));
-        // The cut's usual error at the defaults (ARCHITECTURE.md: rel_rmse 0.02–0.03 for the
+        // The cut's usual error at the defaults (MEASUREMENTS.md: rel_rmse 0.02–0.03 for the
         // indirect term): rel_rmse ≤ 5%, the mean within 2%.
         assert!(e.rel_rmse <= 0.05 && e.mean_rel.abs() <= 0.02, "{name}: {e:?}");
         assert!(runs[k].gather_stats.counter(clusters) > 0.0, "{name}: point lights clustered");

@@ -28,7 +28,7 @@ fn mesh_triangles_match_pbrt_v3() {
         assert_eq!(stages, ["parse", "build", "bvh"]);
         assert!(j["timings"][2]["peak_rss_bytes"].as_u64().unwrap() > 0);
         // `--bvh auto` builds binned only where at most 1% of the triangles are large (San
-        // Miguel and the bunny; the shares are in ARCHITECTURE.md, "Measured figures").
+        // Miguel and the bunny; the shares are in MEASUREMENTS.md).
         // Elsewhere PLOC, over pairs from 100 k triangles on (the conference room).
         let want = if file.contains("sanmiguel") || file.contains("bunny") {
             "binned"

@@ -9,8 +9,8 @@
 //! It is the default only where few triangles are large ([`super::policy::choose_builder`]),
 //! because its trees are not always as good: where large and small triangles mix, both the
 //! greedy growth of wide nodes and the top-down centroid splits lose against PLOC's
-//! agglomerative clustering. (Figures, and the growth rules tried: ARCHITECTURE.md,
-//! "Measured figures".)
+//! agglomerative clustering. (Figures, and the growth rules tried: MEASUREMENTS.md,
+//! "BVH builders".)
 //!
 //! Each wide node starts as one child holding all of its triangles; the child with the
 //! largest surface area and more than one triangle is split by the best of 32 bins per axis

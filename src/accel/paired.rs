@@ -12,7 +12,7 @@
 //!
 //! Below [`super::policy::MIN_PAIRED`] triangles the accelerator builds plain PLOC: the
 //! build takes tens of milliseconds there, and pairs cost a few percent more work per ray.
-//! (Figures: ARCHITECTURE.md, "Measured figures".)
+//! (Figures: MEASUREMENTS.md.)
 
 use super::collapse::{collapse, ploc_bvh2};
 use super::policy::large_triangle_limit;

@@ -74,7 +74,7 @@ const AUTO_BINNED_MAX_LARGE: f64 = 0.01;
 /// goes wrong where large triangles straddle the splits; PLOC merges boxes bottom-up and
 /// does not suffer from them. The 1% threshold sits between the shared scenes whose binned
 /// trees trace as well as PLOC's and those whose trees do not (the table of traversal work
-/// by share of large triangles: ARCHITECTURE.md, "Measured figures").
+/// by share of large triangles: MEASUREMENTS.md).
 fn choose_builder(boxes: &[Aabb]) -> BuildQuality {
     if boxes.is_empty() {
         return BuildQuality::Binned;

@@ -127,7 +127,7 @@ struct BuildData {
 impl LightTree<'_> {
     /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
     /// at 0 (Y(Φ) where x is the centroid). The receiver's cosine is left to the leaves: a
-    /// bound of it per child cost more than it gained (ARCHITECTURE.md, Emitter VPLs).
+    /// bound of it per child cost more than it gained (MEASUREMENTS.md, "Emitter VPLs").
     #[inline]
     fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
         let c = &self.nodes[n];

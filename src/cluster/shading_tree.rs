@@ -42,7 +42,7 @@ pub fn estimate_bytes(n: usize, leafsize: usize) -> u64 {
 
 /// The estimate's nodes per point times the leaf size: an upper estimate, not a bound (the
 /// plain octree's leaves hold 1 to leafsize points; the measured ratio is in
-/// ARCHITECTURE.md, "Multi-view and memory").
+/// MEASUREMENTS.md, "Multi-view and memory").
 pub const NODES_PER_LEAF_SLOT: u64 = 4;
 
 impl ShadingTree {

@@ -53,7 +53,7 @@ pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
     ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
     ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
-    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: ARCHITECTURE.md, Emitter VPLs" },
+    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: MEASUREMENTS.md, "Emitter VPLs"" },
     ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" },
     ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" },
     ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
@@ -88,7 +88,7 @@ pub enum Direct {
 /// light tree grows with the log of the count (the cut), its build linearly, so the count is
 /// generous: at least [`DIRECT_VPLS_MIN`], and [`DIRECT_VPLS_PER_SIDE`] per emitting side so
 /// that every triangle of a finely tessellated emitter is stratified too; at most
-/// [`DIRECT_VPLS_MAX`]. Figures behind the constants: ARCHITECTURE.md, "Emitter VPLs".
+/// [`DIRECT_VPLS_MAX`]. Figures behind the constants: MEASUREMENTS.md, "Emitter VPLs".
 pub fn default_direct_vpls(lights: &SceneLights) -> usize {
     let sides: usize = (0..lights.len() as u32).filter(|&i| lights.is_area(i)).map(|i| if lights.is_two_sided(i) { 2 } else { 1 }).sum();
     (sides * DIRECT_VPLS_PER_SIDE).clamp(DIRECT_VPLS_MIN, DIRECT_VPLS_MAX)
