@@ -33,7 +33,8 @@ use bicluster::cluster::light_tree::{LightTree, LightTreeParams};
 use bicluster::film::{Film, Filter};
 use bicluster::geometry::Rgb;
 use bicluster::integrators::bidir::{BidirSettings, Bidirectional};
-use bicluster::integrators::pbgi::{cut_at_point, CutSettings, LightCuts, Visibility};
+use bicluster::cluster::cut::{CutSettings, ShadingCriteria, Visibility};
+use bicluster::integrators::pbgi::{cut_at_point, LightCuts};
 use bicluster::integrators::pipeline::{relative_errors, Gather, GatherContext};
 use bicluster::lights::{luminance, LightStrategy, SceneLights};
 use bicluster::sampling::{SamplerKind, SamplerSettings};
@@ -63,7 +64,7 @@ fn cuts(tree: &LightTree, cut: &CutSettings, accel: &CwBvhAccel, pts: &ShadingPo
     (0..pts.len())
         .into_par_iter()
         .with_min_len(64)
-        .map_init(Vec::new, |stack, i| vsl::radiance(pts.albedo[i], cut_at_point(tree, cut, VplEval::Vsl, accel, pts, i, seed, stack).0, 1.0))
+        .map_init(Vec::new, |stack, i| vsl::reflected(pts.albedo[i], cut_at_point(tree, cut, VplEval::Vsl, accel, pts, i, seed, stack).0))
         .collect()
 }
 
@@ -83,12 +84,12 @@ fn tree_params() -> LightTreeParams {
 }
 
 fn cut_settings() -> CutSettings {
-    CutSettings { epsl: 0.01, epsltilde: 0.1, tree: tree_params(), visibility: Visibility::Stochastic }
+    CutSettings { epsl: 0.01, epsltilde: 0.1, tree: tree_params(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY }
 }
 
 /// Figure 7's shading thresholds over `cut_settings`.
 fn bidir_settings() -> BidirSettings {
-    BidirSettings { cut: cut_settings(), epsetilde: 1e-4, alpha: 0.1, shading_leafsize: 8, hybrid: true }
+    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde: 1e-4, alpha: 0.1, hybrid: true }, ..cut_settings() }, shading_leafsize: 8 }
 }
 
 fn setup() -> &'static Setup {
@@ -108,7 +109,7 @@ fn setup() -> &'static Setup {
         let camera = Camera::new(&scene.camera, &scene.film).unwrap();
         let sampler = SamplerSettings { kind: SamplerKind::Sobol, spp: 1, seed: 0 };
         let pts = CameraHits::generate(&scene, &accel, &lights, &camera, &film, &sampler).0.points;
-        let tree = LightTree::build(&v100k, tree_params());
+        let tree = LightTree::build(&v100k, &[], tree_params());
         Setup { accel, v100k, v1m, pts, tree }
     })
 }
@@ -119,12 +120,12 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
     g.sample_size(10);
     for (name, v) in [("light_tree_build_100k", &s.v100k), ("light_tree_build_1m", &s.v1m)] {
         g.throughput(Throughput::Elements(v.len() as u64));
-        g.bench_function(name, |b| b.iter(|| LightTree::build(v, tree_params())));
+        g.bench_function(name, |b| b.iter(|| LightTree::build(v, &[], tree_params())));
     }
     g.throughput(Throughput::Elements(s.pts.len() as u64));
     g.bench_function("shade_64x40_100k", |b| b.iter(|| cuts(&s.tree, &cut_settings(), &s.accel, &s.pts, SEED)));
     let progress = Progress::hidden();
-    let gc = GatherContext { accel: &s.accel, vpls: &s.v100k, light_tree: None, deltas: &[], points: &s.pts, eval: VplEval::Vsl, seed: SEED, threads: rayon::current_num_threads(), progress: &progress, budget: Default::default() };
+    let gc = GatherContext { accel: &s.accel, vpls: &s.tree.vpls, light_tree: Some(&s.tree), deltas: &[], points: &s.pts, eval: VplEval::Vsl, seed: SEED, threads: rayon::current_num_threads(), progress: &progress, budget: Default::default() };
     g.bench_function("gather_pbgi_64x40_100k", |b| b.iter(|| LightCuts(cut_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
     g.bench_function("gather_bidir_64x40_100k", |b| b.iter(|| Bidirectional(bidir_settings()).gather(&gc, &mut RenderStats::default()).unwrap()));
     g.finish();
@@ -146,7 +147,7 @@ fn report() {
     let threads = rayon::current_num_threads();
     let build = |v: &VplSet| {
         let reps = 3;
-        let (_, w, c) = timed(|| (0..reps).for_each(|_| drop(LightTree::build(v, tp))));
+        let (_, w, c) = timed(|| (0..reps).for_each(|_| drop(LightTree::build(v, &[], tp))));
         (v.len() as f64 * reps as f64 / w / 1e6, v.len() as f64 * reps as f64 / c / 1e6)
     };
     for v in [v100k, v1m] {
@@ -154,16 +155,16 @@ fn report() {
         println!("light tree build, {} VPLs: {w:.2} M VPLs/s wall, {c:.2} M VPLs/s per CPU second ({threads} threads)", v.len());
     }
 
-    // The whole gather as `pbgi` runs it (tree build, cuts, statistics).
+    // The whole gather as `pbgi` runs it (cuts, statistics; the pipeline builds the tree).
     let progress = Progress::hidden();
-    let gc = GatherContext { accel, vpls: v100k, light_tree: None, deltas: &[], points: pts, eval: VplEval::Vsl, seed, threads, progress: &progress, budget: Default::default() };
+    let t_tree = timed(|| LightTree::build(v100k, &[], tp)).1;
+    let gc = GatherContext { accel, vpls: &tree.vpls, light_tree: Some(tree), deltas: &[], points: pts, eval: VplEval::Vsl, seed, threads, progress: &progress, budget: Default::default() };
     let mut st = RenderStats::default();
     let (_, w, cpu) = timed(|| LightCuts(cut).gather(&gc, &mut st).unwrap());
     println!(
-        "pbgi gather, {} points x {} VPLs: {w:.3} s wall, {cpu:.3} s CPU (tree {:.3} s); {:.0} points/s wall; cut size {:?}; {} shadow rays",
+        "pbgi gather, {} points x {} VPLs: {w:.3} s wall, {cpu:.3} s CPU (the tree's build apart: {t_tree:.3} s wall); {:.0} points/s wall; cut size {:?}; {} shadow rays",
         pts.len(),
         v100k.len(),
-        st.counter(&bicluster::integrators::pbgi::TREE_SECONDS),
         pts.len() as f64 / w,
         st.counters.get(&bicluster::integrators::pbgi::CUT_SIZE),
         st.rays.shadow
@@ -194,7 +195,7 @@ fn report() {
     let lum = |l: &[Rgb]| l.iter().map(|c| luminance(*c) as f64).collect::<Vec<f64>>();
     let e = relative_errors(&lum(&approx), &lum(&exact), "indirect");
     println!(
-        "crop of {} points x {} VPLs: vpl {w_vpl:.3} s wall / {c_vpl:.3} s CPU ({rays} shadow rays), pbgi {w_pbgi:.4} s wall / {c_pbgi:.4} s CPU (tree build included): pbgi/vpl = {:.4} wall, {:.4} CPU; the cuts alone {w_cuts:.4} s wall / {c_cuts:.4} s CPU: {:.4} / {:.4}; pbgi error vs exact: rel_rmse {:.4}, mean_rel {:.4}, max_rel {:.4}",
+        "crop of {} points x {} VPLs: vpl {w_vpl:.3} s wall / {c_vpl:.3} s CPU ({rays} shadow rays), pbgi {w_pbgi:.4} s wall / {c_pbgi:.4} s CPU (the gather, tree prebuilt): pbgi/vpl = {:.4} wall, {:.4} CPU; the cuts alone {w_cuts:.4} s wall / {c_cuts:.4} s CPU: {:.4} / {:.4}; pbgi error vs exact: rel_rmse {:.4}, mean_rel {:.4}, max_rel {:.4}",
         small.len(),
         v100k.len(),
         w_pbgi / w_vpl,

@@ -32,13 +32,29 @@ pub struct Bounds3 {
     pub max: Vec3,
 }
 
+impl Default for Bounds3 {
+    fn default() -> Self {
+        Bounds3::EMPTY
+    }
+}
+
 impl Bounds3 {
     pub const EMPTY: Bounds3 = Bounds3 { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+    /// The box of a point (zero size).
+    #[inline]
+    pub fn point(p: Vec3) -> Self {
+        Bounds3 { min: p, max: p }
+    }
+    #[inline]
     pub fn union_point(self, p: Vec3) -> Self {
         Bounds3 { min: self.min.min(p), max: self.max.max(p) }
     }
+    #[inline]
     pub fn union(self, b: Bounds3) -> Self {
         Bounds3 { min: self.min.min(b.min), max: self.max.max(b.max) }
+    }
+    pub fn from_points<'a>(pts: impl IntoIterator<Item = &'a Vec3>) -> Self {
+        pts.into_iter().fold(Bounds3::EMPTY, |b, p| b.union_point(*p))
     }
     pub fn is_empty(&self) -> bool {
         self.min.x > self.max.x
@@ -46,8 +62,20 @@ impl Bounds3 {
     pub fn diagonal(&self) -> Vec3 {
         if self.is_empty() { Vec3::ZERO } else { self.max - self.min }
     }
+    /// Centre, computed in f64 and rounded to f32: exactly `min` when `min == max`, and no
+    /// overflow for boxes near f32::MAX.
+    #[inline]
     pub fn center(&self) -> Vec3 {
-        (self.min + self.max) * 0.5
+        ((self.min.as_dvec3() + self.max.as_dvec3()) * 0.5).as_vec3()
+    }
+    /// Half the extent along each axis (zero for a point).
+    #[inline]
+    pub fn half_extent(&self) -> Vec3 {
+        0.5 * self.diagonal()
+    }
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
     }
 }
 
@@ -90,6 +118,15 @@ pub fn offset_ray_origin(p: Vec3, ng: Vec3, w: Vec3) -> Vec3 {
     let scale = (p.abs().max_element() * 3e-5).max(1e-30);
     let off = ng * scale;
     if w.dot(ng) < 0.0 { p - off } else { p + off }
+}
+
+/// A receiving surface point: position, shading normal (the cosine) and geometric normal
+/// (shadow-ray offsets).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePoint {
+    pub p: Vec3,
+    pub n: Vec3,
+    pub ng: Vec3,
 }
 
 /// The shadow segment between two surface points, offset at both ends along their

@@ -10,6 +10,7 @@ pub mod outfile;
 pub mod parse;
 pub mod scene;
 pub mod geometry;
+pub mod morton;
 pub mod accel;
 pub mod fingerprint;
 pub mod sampling;

@@ -72,6 +72,14 @@ pub fn sample_key_view(view: u32, x: i32, y: i32, i: u32) -> u64 {
     crate::sampling::rng::hash_words(&[(x as u32 as u64) | ((y as u32 as u64) << 32), i as u64 | ((view as u64) << 32)])
 }
 
+impl ShadingPoints {
+    /// Point `i` as a receiving surface point (position and both normals).
+    #[inline]
+    pub fn surface(&self, i: usize) -> crate::geometry::SurfacePoint {
+        crate::geometry::SurfacePoint { p: self.position[i], n: self.normal[i], ng: self.ng[i] }
+    }
+}
+
 /// Bytes one shading point takes in [`ShadingPoints`] (the SoA columns).
 pub const BYTES_PER_POINT: u64 = (4 * 12 + 12 + 4 + 8 + 12 + 8) as u64;
 

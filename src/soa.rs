@@ -8,7 +8,8 @@
 /// Declares `pub struct $set { pub $field: Vec<$ty>, … }`, a row struct
 /// `pub struct $row { pub $field: $ty, … }` and, on the set: `len`, `is_empty`,
 /// `with_capacity`, `push(row)`, `row(i)`, `extend(&other)`, `append(other)`,
-/// `gather(&indices)` (rows in the order given: a permutation or a selection) and
+/// `gather(&indices)` (rows in the order given: a permutation or a selection),
+/// `remove_rows(&ascending indices)` (in place, the rest kept in order) and
 /// `columns_agree()` (all columns have one length).
 #[macro_export]
 macro_rules! soa {
@@ -57,6 +58,10 @@ macro_rules! soa {
             pub fn gather(&self, idx: &[u32]) -> $set {
                 $set { $( $field: idx.iter().map(|&i| self.$field[i as usize]).collect(), )+ }
             }
+            /// Removes the rows `rows` (ascending, distinct) in place; the others keep their order.
+            pub fn remove_rows(&mut self, rows: &[u32]) {
+                $( $crate::soa::remove_sorted(&mut self.$field, rows); )+
+            }
             pub fn columns_agree(&self) -> bool {
                 let n = self.len();
                 true $( && self.$field.len() == n )+
@@ -74,6 +79,24 @@ macro_rules! soa {
             }
         }
     };
+}
+
+/// Removes the elements at `rows` (ascending, distinct) from `v` in place, the others kept in
+/// order: one pass, no second buffer.
+pub fn remove_sorted<T: Copy>(v: &mut Vec<T>, rows: &[u32]) {
+    let Some(&first) = rows.first() else { return };
+    debug_assert!(rows.windows(2).all(|w| w[0] < w[1]));
+    let mut out = first as usize;
+    let mut next = rows.iter().peekable();
+    for i in first as usize..v.len() {
+        if next.peek().is_some_and(|&&r| r as usize == i) {
+            next.next();
+            continue;
+        }
+        v[out] = v[i];
+        out += 1;
+    }
+    v.truncate(out);
 }
 
 #[cfg(test)]
@@ -98,6 +121,9 @@ mod tests {
         assert_eq!(s.row(5), Pair { a: 4, b: 2.0 });
         s.append(g);
         assert_eq!(s.len(), 11);
+        assert!(s.columns_agree());
+        s.remove_rows(&[0, 3, 10]);
+        assert_eq!(s.a, vec![1, 2, 4, 4, 0, 2, 4, 0]);
         assert!(s.columns_agree());
         s.b.pop();
         assert!(!s.columns_agree());

@@ -9,18 +9,19 @@ mod vpl_common;
 
 use bicluster::geometry::{Rgb, Vec3};
 use bicluster::integrators::bidir::{self, BidirIntegrator, BidirSettings, Bidirectional};
-use bicluster::integrators::pbgi::{self, CutSettings, LightCuts, PbgiIntegrator, Visibility};
+use bicluster::cluster::cut::{CutSettings, Visibility};
+use bicluster::integrators::pbgi::{self, LightCuts, PbgiIntegrator};
 use bicluster::integrators::pipeline::{self, Direct, Gather, VplInputs};
 use bicluster::integrators::vpl::{ExactSum, VplIntegrator};
 use gather_common::*;
 
 /// `bidir` with the Figure 7 shading thresholds over light thresholds `cut`.
 fn figure7(cut: CutSettings) -> BidirSettings {
-    BidirSettings { cut, epsetilde: 1e-4, alpha: 0.1, shading_leafsize: 8, hybrid: true }
+    bidir_with(cut, 1e-4, 0.1, 8)
 }
 
 fn with(cut: CutSettings, epsetilde: f32, alpha: f32, shading_leafsize: usize) -> BidirSettings {
-    BidirSettings { cut, epsetilde, alpha, shading_leafsize, hybrid: true }
+    bidir_with(cut, epsetilde, alpha, shading_leafsize)
 }
 
 fn integrator(nvpls: usize, direct: Direct, b: BidirSettings) -> BidirIntegrator {
@@ -49,7 +50,7 @@ fn check_exact(f: &Frame, nvpls: usize, label: &str) {
     for (r, b) in runs[2..].iter().zip(&bs) {
         let e = max_rel(&r.gathered, &exact.gathered);
         let ep = max_rel(&r.gathered, &runs[1].gathered);
-        eprintln!("{label}: epsetilde {} alpha {} shadingleafsize {}: {n} VPLs, {} points: max rel. difference to vpl {e:.2e}, to pbgi at 0 {ep:.2e} (tolerance {tol:.2e})", b.0.epsetilde, b.0.alpha, b.0.shading_leafsize, p.points.len());
+        eprintln!("{label}: epsetilde {} alpha {} shadingleafsize {}: {n} VPLs, {} points: max rel. difference to vpl {e:.2e}, to pbgi at 0 {ep:.2e} (tolerance {tol:.2e})", b.0.cut.shading.epsetilde, b.0.cut.shading.alpha, b.0.shading_leafsize, p.points.len());
         assert!(e <= tol && ep <= tol, "{label} {:?}: differs from vpl by {e}, from pbgi by {ep} (> {tol})", b.0);
         assert!(max_rel(&r.image.pixels, &exact.image.pixels) <= tol, "{label}: the image too");
         assert_eq!(r.gather_stats.counter(&bidir::PAIRS), 0.0, "no shading cluster terminates a pair at εL = 0");

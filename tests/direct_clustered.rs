@@ -10,8 +10,9 @@ mod gather_common;
 mod vpl_common;
 
 use bicluster::geometry::{Rgb, Vec2, Vec3};
-use bicluster::integrators::bidir::{BidirSettings, Bidirectional};
-use bicluster::integrators::pbgi::{LightCuts, Visibility};
+use bicluster::integrators::bidir::Bidirectional;
+use bicluster::cluster::cut::Visibility;
+use bicluster::integrators::pbgi::LightCuts;
 use bicluster::integrators::pipeline::{self, Direct, Gather};
 use bicluster::integrators::vpl::ExactSum;
 use bicluster::lights::{LightStrategy, SceneLights};
@@ -163,7 +164,7 @@ fn check_eps_zero(f: &Frame, label: &str, emitters: usize) {
     s.direct_vpls = Some(emitters);
     let zero = cut(0.0, 0.0, Visibility::Stochastic);
     let pb = LightCuts(zero);
-    let bd = Bidirectional(BidirSettings { cut: zero, epsetilde: 0.0, alpha: 0.1, shading_leafsize: 8, hybrid: true });
+    let bd = Bidirectional(bidir_with(zero, 0.0, 0.1, 8));
     let (p, runs) = f.run(&s, &|_| {}, &[&ExactSum as &dyn Gather, &pb, &bd]);
     assert_eq!(p.vpls.len(), emitters, "{label}: only emitter VPLs");
     let tol = sum_tolerance(emitters);
@@ -219,8 +220,8 @@ fn grid_lights() -> Vec<Light> {
         .collect()
 }
 
-fn bidir_cut(cut: bicluster::integrators::pbgi::CutSettings, epsetilde: f32) -> Bidirectional {
-    Bidirectional(BidirSettings { cut, epsetilde, alpha: 0.1, shading_leafsize: 8, hybrid: true })
+fn bidir_cut(cut: bicluster::cluster::cut::CutSettings, epsetilde: f32) -> Bidirectional {
+    Bidirectional(bidir_with(cut, epsetilde, 0.1, 8))
 }
 
 /// `a` and `b` rendered from the same camera samples, `b` by light sampling: per pixel a − b
@@ -374,7 +375,7 @@ fn point_and_spot_lights_with_vpls_at_eps_zero_and_across_threads() {
     use bicluster::integrators::bidir::BidirIntegrator;
     use bicluster::integrators::pbgi::PbgiIntegrator;
     let pb = PbgiIntegrator { settings: sv.clone(), cut: defaults() };
-    let bd = BidirIntegrator { settings: sv.clone(), bidir: BidirSettings { cut: defaults(), epsetilde: 1e-4, alpha: 0.1, shading_leafsize: 8, hybrid: true } };
+    let bd = BidirIntegrator { settings: sv.clone(), bidir: bidir_with(defaults(), 1e-4, 0.1, 8) };
     for (name, it) in [("pbgi", &pb as &dyn bicluster::integrators::Integrator), ("bidir", &bd)] {
         let (a, _) = f.render(it, 1);
         let (b, _) = f.render(it, 3);

@@ -10,7 +10,8 @@ mod gather_common;
 mod vpl_common;
 
 use bicluster::geometry::{Rgb, Vec3};
-use bicluster::integrators::pbgi::{self, CutSettings, LightCuts, PbgiIntegrator, Visibility};
+use bicluster::cluster::cut::{CutSettings, Visibility};
+use bicluster::integrators::pbgi::{self, LightCuts, PbgiIntegrator};
 use bicluster::integrators::pipeline::{self, Direct, Gather, VplInputs, VplSettings};
 use bicluster::integrators::vpl::{ExactSum, VplIntegrator};
 use bicluster::vpl::vsl::VplEval;

@@ -9,9 +9,10 @@
 
 mod vpl_common;
 
-use bicluster::cluster::light_tree::{LightTree, LightTreeParams};
+use bicluster::cluster::light_tree::{LightTree, LightTreeParams, ShSet};
 use bicluster::geometry::{Rgb, Vec2, Vec3};
-use bicluster::integrators::pbgi::{cut_at_point, CutSettings, Visibility};
+use bicluster::cluster::cut::{CutSettings, ShadingCriteria, Visibility};
+use bicluster::integrators::pbgi::cut_at_point;
 use bicluster::shading_points::{ShadingPoint, ShadingPoints};
 use bicluster::vpl::vsl::{self, VplEval};
 use bicluster::vpl::{Vpl, VplSet};
@@ -54,7 +55,7 @@ fn point(p: Vec3, n: Vec3, albedo: Rgb) -> ShadingPoint {
 }
 
 fn huge() -> CutSettings {
-    CutSettings { epsl: 1e30, epsltilde: 1e30, tree: LightTreeParams::default(), visibility: Visibility::Stochastic }
+    CutSettings { epsl: 1e30, epsltilde: 1e30, tree: LightTreeParams::default(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY }
 }
 
 // ---- the octree through the light tree -------------------------------------------------------
@@ -114,14 +115,14 @@ fn check_tree(t: &LightTree, input: &VplSet) {
             assert!(d <= s.radius as f64, "node {id}: VPL at {d} outside radius {}", s.radius);
             assert!(t.vpls.radius[k] <= t.vsl_radius(id));
         }
-        assert!(t.power[id as usize].is_finite() && t.centroid(id).is_finite());
-        assert!(t.sh(id).iter().all(|x| x.is_finite()));
+        assert!(t.power(id).is_finite() && t.centroid(id).is_finite());
+        assert!(t.sh_row(id).iter().all(|x| x.is_finite()));
     }
     // Sums at the root: power, and the area from A's band-0 coefficient (c_00 = √π/2 · Σ a).
     let tp = input.total_power();
-    let p = t.power[root as usize];
+    let p = t.power(root);
     let ta = input.total_area();
-    let area = t.sh(root)[0] as f64 * 2.0 / PI.sqrt();
+    let area = t.sh_set(root, ShSet::Area)[0] as f64 * 2.0 / PI.sqrt();
     // Power: two f32 summations of n terms (2(n−1)u); area: the same plus the SH basis
     // constant (a few u).
     let tol = 2.0 * n as f64 * U + 8.0 * U;
@@ -142,8 +143,8 @@ fn check_tree(t: &LightTree, input: &VplSet) {
 fn octree_invariants_on_generated_vpls() {
     let v = room_vpls(20_000);
     assert!(v.len() > 10_000);
-    check_tree(&LightTree::build(&v, LightTreeParams::default()), &v);
-    check_tree(&LightTree::build(&v, LightTreeParams { leafsize: 1, ..Default::default() }), &v);
+    check_tree(&LightTree::build(&v, &[], LightTreeParams::default()), &v);
+    check_tree(&LightTree::build(&v, &[], LightTreeParams { leafsize: 1, ..Default::default() }), &v);
 }
 
 #[test]
@@ -154,7 +155,7 @@ fn ten_thousand_vpls_at_one_point() {
     let v: VplSet = (0..10_000)
         .map(|_| Vpl { position: p0, normal: within(axis, 0.6, &mut r), power: Rgb::new(r.f(), r.f(), r.f()) * 1e-3, radius: 0.0, area: 1e-4 * (0.5 + r.f()) })
         .collect();
-    let t = LightTree::build(&v, LightTreeParams::default());
+    let t = LightTree::build(&v, &[], LightTreeParams::default());
     check_tree(&t, &v);
     // Count splits: 1250 leaves of 8, depth ceil(log8(1250)) = 4 (+1 at most, octree docs).
     let st = t.octree.stats();
@@ -178,7 +179,7 @@ fn ten_thousand_vpls_at_one_point() {
         for (i, cut) in (0..pts.len()).flat_map(|i| cuts.iter().map(move |c| (i, *c))) {
             let (sum, c) = cut_at_point(&t, &cut, eval, &accel, &pts, i, 1, &mut stack);
             let (exact, _) = bicluster::vpl::brute::shade_point(&accel, &pts, i, &v, &[], eval);
-            let got = vsl::radiance(pts.albedo[i], sum, 1.0);
+            let got = vsl::reflected(pts.albedo[i], sum);
             assert!(got.is_finite());
             // Hybrid lobes (exact vector form): sums of 10 k terms in two groupings, plus the
             // dot products of the lobe vectors; 1e-3 is 2(n−1)u = 1.2e-3 rounded down, as
@@ -195,17 +196,18 @@ fn ten_thousand_vpls_at_one_point() {
 #[test]
 fn thread_count_does_not_change_the_tree() {
     let v = room_vpls(30_000);
-    let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, LightTreeParams::default()));
+    let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, &[], LightTreeParams::default()));
     let a = build(1);
     for n in [2, 3] {
         let b = build(n);
         assert!(a.octree == b.octree, "octree differs at {n} threads");
         assert_eq!(a.vpls, b.vpls);
-        assert_eq!(a.power, b.power);
-        assert_eq!(a.lobe_vectors, b.lobe_vectors);
         for id in 0..a.octree.num_nodes() as u32 {
-            assert_eq!((a.centroid(id), a.cone(id), a.vsl_radius(id)), (b.centroid(id), b.cone(id), b.vsl_radius(id)), "node {id} differs at {n} threads");
-            assert!(a.sh(id).iter().zip(b.sh(id)).all(|(x, y)| x.to_bits() == y.to_bits()), "SH of node {id} differs at {n} threads");
+            assert_eq!((a.centroid(id), a.cone(id), a.vsl_radius(id), a.power(id)), (b.centroid(id), b.cone(id), b.vsl_radius(id), b.power(id)), "node {id} differs at {n} threads");
+            for w in [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z] {
+                assert_eq!(a.area_and_intensity(id, w), b.area_and_intensity(id, w), "lobes of node {id} differ at {n} threads");
+            }
+            assert!(a.sh_row(id).iter().zip(b.sh_row(id)).all(|(x, y)| x.to_bits() == y.to_bits()), "SH of node {id} differs at {n} threads");
         }
     }
 }
@@ -228,7 +230,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
             area: 1e-4 * (0.5 + r.f()),
         })
         .collect();
-    let t = LightTree::build(&v, LightTreeParams::default());
+    let t = LightTree::build(&v, &[], LightTreeParams::default());
     let root = t.root().unwrap();
     let sphere = t.sphere(root);
     assert!(sphere.radius < 0.2);
@@ -249,7 +251,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
         let x = pts.position[i];
         assert!((x - sphere.center).length() > sphere.radius);
         let (sum, c) = cut_at_point(&t, &huge(), VplEval::Point, &accel, &pts, i, 3, &mut stack);
-        let got = vsl::radiance(albedo, sum, 1.0);
+        let got = vsl::reflected(albedo, sum);
         assert!(got.is_finite());
         if c.culled == 1 {
             // Behind the receiver's tangent plane or facing away: nothing, and the exact sum
@@ -355,7 +357,7 @@ fn disc_of_vpls_projected_area() {
     dirs.extend((0..300).map(|_| unit(&mut rr)));
     let sum_tol = 2.0 * n as f64 * U + 1e-6;
     for exact_lobes in [true, false] {
-        let t = LightTree::build(&v, LightTreeParams { exact_lobes, ..Default::default() });
+        let t = LightTree::build(&v, &[], LightTreeParams { exact_lobes, ..Default::default() });
         let root = t.root().unwrap();
         let cone = t.cone(root);
         assert!(cone.theta < 1e-3, "one normal: cone {cone:?}");
@@ -390,7 +392,7 @@ fn disc_of_vpls_projected_area() {
 
     // Normals jittered within 0.3 rad: the cone has a band around the horizon where hybrid
     // lobes fall back to the SH; outside it they are exact against Σ a_s ⟨n_s, ω⟩⁺.
-    let t = LightTree::build(&bumpy_set, LightTreeParams::default());
+    let t = LightTree::build(&bumpy_set, &[], LightTreeParams::default());
     let root = t.root().unwrap();
     let cone = t.cone(root);
     let (mut n_band, mut n_out) = (0, 0);

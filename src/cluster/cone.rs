@@ -20,9 +20,21 @@ pub struct Cone {
 /// rounding of the cones stays on the conservative side.
 const MARGIN: f32 = 1e-4;
 
+impl Default for Cone {
+    fn default() -> Self {
+        Cone::ALL
+    }
+}
+
 impl Cone {
     /// The cone that bounds everything.
     pub const ALL: Cone = Cone { axis: Vec3::Z, theta: PI, sin: 0.0, cos: -1.0 };
+
+    /// The cone of one direction (θ = 0): a receiving point's normal.
+    #[inline]
+    pub fn single(axis: Vec3) -> Cone {
+        Cone { axis, theta: 0.0, sin: 0.0, cos: 1.0 }
+    }
 
     pub fn new(axis: Vec3, theta: f32) -> Cone {
         // Identical directions give an angle of float rounding (~1e-7) to their normalised

@@ -7,8 +7,15 @@
 //!   cone's axis (`plane_depth`): a receiver on a flat cluster's own plane sees every VPL of
 //!   it at an emitter cosine of 0 and culls it ([`LightTree::grazes`]), which the
 //!   cone-and-sphere bound cannot tell (without it, most of a point's cut was its own wall);
-//! - as spherical harmonics of a direction ω leaving the cluster: the projected area
-//!   A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺ per colour.
+//! - the projected area A(ω) = Σ a_s ⟨n_s, ω⟩⁺ and the intensity I(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺
+//!   per colour toward a direction ω leaving the cluster, exactly (the lobe vectors Σ a_s n_s,
+//!   Σ Φ_s/π n_s) where every normal of the cone is on one side of ω's horizon, and as
+//!   spherical harmonics elsewhere ([`LightTree::lobe`] decides, once for all three uses).
+//!
+//! A node's data is built as one [`LightBounds`] (bounds, cone, power, lobes, with union, in
+//! the spirit of pbrt-v4's `LightBounds`) bottom-up by [`Octree::fold_up`], then kept as
+//! the record a cut reads (`LightNode`, two cache lines), its sums (`NodeSums`) and its SH
+//! coefficients (`ShSet` names the four sets of each node's row).
 //!
 //! The VPLs are in tree order so that a node's VPLs are one contiguous range: a copy
 //! ([`LightTree::build`]), or the caller's own set reordered ([`LightTree::build_in_place`],
@@ -32,9 +39,11 @@ use crate::sh;
 use crate::vpl::delta::DeltaLight;
 use crate::vpl::rng::Rng;
 use crate::vpl::{Vpl, VplSet};
+use glam::DVec3;
 use rayon::prelude::*;
 use std::borrow::Cow;
 use std::f32::consts::{FRAC_1_PI, PI};
+use std::ops::Range;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LightTreeParams {
@@ -58,36 +67,28 @@ impl Default for LightTreeParams {
 pub struct LightTree<'v> {
     pub params: LightTreeParams,
     pub octree: Octree,
-    /// The VPLs in tree order: node `n` owns `vpls[n.start..n.end]`. Borrowed when built in
-    /// place, a copy otherwise.
+    /// The VPLs in tree order: node `n` owns rows [`LightTree::rows`]`(n)`. Borrowed when
+    /// built in place, a copy otherwise.
     pub vpls: Cow<'v, VplSet>,
-    /// Per node, `4 × num_coeffs(order)` floats: A(ω), then I(ω) for R, G, B.
-    sh: Vec<f32>,
-    stride: usize,
-    pub power: Vec<Rgb>,
-    /// Σ a_s n_s, Σ Φ_s/π n_s (R, G, B): where every normal of the cone faces ω (or every one
-    /// faces away) the lobes' sum is exactly this vector's projection on ω (or 0).
-    pub lobe_vectors: Vec<[Vec3; 4]>,
     /// Per node, what the cut traversals and [`LightTree::sample_vpl_toward`] read of it.
-    nodes: Vec<ClusterNode>,
+    nodes: Vec<LightNode>,
+    /// Per node, its sums.
+    sums: Vec<NodeSums>,
+    /// Per node, the four SH sets of [`ShSet`], `num_coeffs(order)` coefficients each.
+    sh: Vec<f32>,
     /// Tree-order rows that are point or spot lights (ascending), and those lights.
     delta_rows: Vec<u32>,
-    pub deltas: Vec<DeltaLight>,
-    /// Per node (empty without point and spot lights): Σ I of its point lights (W/sr, every
-    /// direction), its point and spot lights, its spot lights.
-    iso: Vec<Rgb>,
-    delta_count: Vec<u32>,
-    spot_count: Vec<u32>,
+    deltas: Vec<DeltaLight>,
 }
 
 /// What a cut traversal reads of a node, packed in two cache lines (a node's children are
 /// contiguous, so a refined node's children are one run of memory): the first line decides
 /// culling, the bounding-sphere test and refinement; the second holds the exact-lobe area
 /// and the luminous intensity Y(I(ω)) that the visibility descent weighs children by,
-/// evaluated as [`LightTree::area_and_intensity`] evaluates I(ω).
+/// evaluated as [`LightTree::intensity`] evaluates I(ω).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
-struct ClusterNode {
+struct LightNode {
     sphere: Sphere,
     cone: Cone,
     /// The power-weighted centroid: where the cluster is seen from.
@@ -96,12 +97,12 @@ struct ClusterNode {
     vsl_radius: f32,
     first_child: u32,
     child_count: u8,
-    /// The node holds one VPL (evaluated exactly, never as a cluster).
-    single: bool,
+    /// [`SINGLE`], [`DELTA`], [`SPOT`].
+    flags: u8,
     /// Σ Y(Φ_s)/π n_s: the exact intensity where the cone is wholly on one side of ω.
-    v: Vec3,
+    y_lobe: Vec3,
     /// Y of the order-2 SH of I(ω) (zero for other orders, which take the general path).
-    sh: [f32; 9],
+    y_sh: [f32; 9],
     /// Σ a_s n_s: the exact A(ω) where the cone is wholly above ω's horizon.
     area_lobe: Vec3,
     /// max over the node's VPLs y of axis · (centroid − y) (axis: the cone's; ∞ for a cone of
@@ -109,153 +110,266 @@ struct ClusterNode {
     plane_depth: f32,
 }
 
-const _: () = assert!(std::mem::size_of::<ClusterNode>() == 128);
+const _: () = assert!(std::mem::size_of::<LightNode>() == 128);
+
+/// The node holds one row (evaluated exactly, never as a cluster).
+const SINGLE: u8 = 1;
+/// The node holds a point or spot light: its cone bounds only its VPLs.
+const DELTA: u8 = 2;
+/// The node holds a spot light: never a cluster.
+const SPOT: u8 = 4;
+
+/// A node's sums that an accepted cluster and the power draws read.
+#[derive(Clone, Copy, Debug, Default)]
+struct NodeSums {
+    power: Rgb,
+    /// Σ I of the node's point lights (W/sr, every direction).
+    iso: Rgb,
+    /// Σ Φ_s/π n_s per colour: the exact I(ω) where the cone is on one side of ω's horizon.
+    lobes: [Vec3; 3],
+}
+
+/// The four SH sets of a node's row: A(ω), then I(ω) per colour.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(usize)]
+pub enum ShSet {
+    Area = 0,
+    Red = 1,
+    Green = 2,
+    Blue = 3,
+}
+const SH_SETS: usize = 4;
+
+/// How a node's lobes toward ω are evaluated: [`LightTree::lobe`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lobe {
+    /// Every normal of the cone faces ω: the lobe vectors' projection is exact.
+    Exact,
+    /// Every normal faces away from ω: exactly 0.
+    Zero,
+    /// The cone crosses ω's horizon (or `exact_lobes` is off): the SH.
+    Sh,
+}
 
 /// The emitter cosine below which [`LightTree::grazes`] drops a node, and its allowance for
 /// rounding in ulps of the coordinates.
 const GRAZING: f32 = 1e-6;
 const PLANE_ROUNDING: f32 = 4.0 * f32::EPSILON;
 
-/// Per-node data that only the build reads as arrays (the tree keeps them in [`ClusterNode`]).
-struct BuildData {
-    centroid: Vec<Vec3>,
-    cone: Vec<Cone>,
-    vsl_radius: Vec<f32>,
-    plane_depth: Vec<f32>,
+/// What a node bounds and sums, with union: computed for every node bottom-up and then
+/// split into [`LightNode`] and [`NodeSums`].
+#[derive(Clone, Copy, Debug, Default)]
+struct LightBounds {
+    power: Rgb,
+    /// Σ Y(Φ) and Σ Y(Φ) y over the members (f64): the power-weighted centroid.
+    weight: f64,
+    weighted: DVec3,
+    cone: Cone,
+    /// VPL members (not point or spot lights): the cone's weight in a union.
+    vpls: u32,
+    vsl_radius: f32,
+    area_lobe: Vec3,
+    lobes: [Vec3; 3],
+    iso: Rgb,
+    deltas: u32,
+    spots: u32,
 }
 
-impl LightTree<'_> {
-    /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
-    /// at 0 (Y(Φ) where x is the centroid). The receiver's cosine is left to the leaves: a
-    /// bound of it per child cost more than it gained (MEASUREMENTS.md, "Emitter VPLs").
-    #[inline]
-    fn sampling_weight(&self, n: usize, x: Vec3) -> f32 {
-        let c = &self.nodes[n];
-        let d = x - c.centroid;
-        let d2 = d.length_squared();
-        if !(d2 > 0.0) {
-            return luminance(self.power[n]);
+impl LightBounds {
+    /// The bounds of the tree-order rows `r` (point and spot lights among them by `delta_at`).
+    fn of_rows<'a>(v: &VplSet, r: Range<usize>, delta_at: impl Fn(usize) -> Option<&'a DeltaLight>) -> LightBounds {
+        let mut b = LightBounds::default();
+        for s in r.clone() {
+            let y = luminance(v.power[s]).max(0.0) as f64;
+            b.power += v.power[s];
+            b.weight += y;
+            b.weighted += v.position[s].as_dvec3() * y;
+            b.vsl_radius = b.vsl_radius.max(v.radius[s]);
+            if let Some(d) = delta_at(s) {
+                // Flux and position only: no area, no Lambertian lobe.
+                b.deltas += 1;
+                match d.spot {
+                    None => b.iso += d.intensity,
+                    Some(_) => b.spots += 1,
+                }
+                continue;
+            }
+            b.vpls += 1;
+            b.area_lobe += v.normal[s] * v.area[s];
+            for c in 0..3 {
+                b.lobes[c] += v.normal[s] * (v.power[s][c] * FRAC_1_PI);
+            }
         }
-        let w = d / d2.sqrt();
-        let iso = if self.iso.is_empty() { 0.0 } else { luminance(self.iso[n]) };
-        let y = iso + if self.params.exact_lobes && c.cone.all_above(w) {
-            c.v.dot(w)
-        } else if self.params.exact_lobes && c.cone.all_below(w) {
-            0.0
-        } else if self.params.sh_order == 2 {
-            sh::dot9(&sh::eval_basis_order2(w), &c.sh)
-        } else {
-            luminance(self.vpl_intensity(n as u32, w))
-        };
-        y.max(0.0) / d2
+        b.cone = Cone::of(r.filter(|&s| delta_at(s).is_none()).map(|s| v.normal[s]));
+        b
+    }
+
+    /// The bounds of the union of `parts` (a node's children).
+    fn union(parts: &[LightBounds]) -> LightBounds {
+        let mut b = LightBounds::default();
+        let mut cones = [(Cone::ALL, 0.0f32); 8];
+        let mut n_cones = 0;
+        for p in parts {
+            b.power += p.power;
+            b.weight += p.weight;
+            b.weighted += p.weighted;
+            b.vsl_radius = b.vsl_radius.max(p.vsl_radius);
+            b.area_lobe += p.area_lobe;
+            for c in 0..3 {
+                b.lobes[c] += p.lobes[c];
+            }
+            b.iso += p.iso;
+            (b.vpls, b.deltas, b.spots) = (b.vpls + p.vpls, b.deltas + p.deltas, b.spots + p.spots);
+            // A child of lights only has no normals to bound.
+            if p.vpls > 0 {
+                cones[n_cones] = (p.cone, p.vpls as f32);
+                n_cones += 1;
+            }
+        }
+        b.cone = if n_cones > 0 { Cone::union(&cones[..n_cones]) } else { Cone::ALL };
+        b
+    }
+
+    /// The power-weighted centroid (`fallback`, the sphere's centre, where the power is 0).
+    fn centroid(&self, fallback: Vec3) -> Vec3 {
+        if self.weight > 0.0 { (self.weighted / self.weight).as_vec3() } else { fallback }
     }
 }
 
 impl LightTree<'static> {
-    /// Builds the tree over a tree-order copy of `vpls` (non-finite positions are left out,
-    /// see `Octree`).
-    pub fn build(vpls: &VplSet, params: LightTreeParams) -> LightTree<'static> {
-        Self::build_with_deltas(vpls, &[], params)
-    }
-
     /// Builds the tree over a tree-order copy of `vpls` and the point and spot lights
-    /// `deltas` (see the module notes), whose rows are appended to the copy.
-    pub fn build_with_deltas(vpls: &VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree<'static> {
-        assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
-        let nv = vpls.len();
+    /// `deltas` (see the module notes), whose rows are appended to the copy (non-finite
+    /// positions are left out, see `Octree`).
+    pub fn build(vpls: &VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree<'static> {
         let with_rows;
         let all = if deltas.is_empty() {
             vpls
         } else {
             let mut v = vpls.clone();
-            for d in deltas {
-                v.push(Vpl { position: d.position, normal: Vec3::ZERO, power: d.flux, radius: 0.0, area: 0.0 });
-            }
+            append_delta_rows(&mut v, deltas);
             with_rows = v;
             &with_rows
         };
         let octree = Octree::build(&all.position, params.leafsize);
-        let (mut delta_rows, mut tree_deltas) = (Vec::new(), Vec::new());
-        if !deltas.is_empty() {
-            for (k, &o) in octree.order().iter().enumerate() {
-                if o as usize >= nv {
-                    delta_rows.push(k as u32);
-                    tree_deltas.push(deltas[o as usize - nv]);
-                }
-            }
-        }
+        let (delta_rows, deltas) = delta_rows(&octree, vpls.len(), deltas);
         let vpls = all.gather(octree.order());
-        LightTree::from_ordered(params, octree, Cow::Owned(vpls), delta_rows, tree_deltas)
+        LightTree::from_ordered(params, octree, Cow::Owned(vpls), delta_rows, deltas)
     }
 }
 
+/// Appends a row for each point or spot light to `v` (position, flux; normal, radius and area
+/// 0: inert in every Lambertian sum).
+fn append_delta_rows(v: &mut VplSet, deltas: &[DeltaLight]) {
+    for d in deltas {
+        v.push(Vpl { position: d.position, normal: Vec3::ZERO, power: d.flux, radius: 0.0, area: 0.0 });
+    }
+}
+
+/// The tree-order rows of the lights `deltas` appended after `nv` VPLs, and the lights in
+/// that order.
+fn delta_rows(octree: &Octree, nv: usize, deltas: &[DeltaLight]) -> (Vec<u32>, Vec<DeltaLight>) {
+    if deltas.is_empty() {
+        return (Vec::new(), Vec::new());
+    }
+    octree.order().iter().enumerate().filter(|(_, &o)| o as usize >= nv).map(|(k, &o)| (k as u32, deltas[o as usize - nv])).unzip()
+}
+
 impl<'v> LightTree<'v> {
-    /// [`LightTree::build`] without the copy: `vpls` itself is put into tree order (and loses
-    /// any non-finite position) before the node data are allocated, and the tree borrows it,
-    /// so a large set is held once. The same tree, bit for bit, as `build` of the original.
-    /// A sum over the reordered set differs from one over the original only in rounding.
-    pub fn build_in_place(vpls: &'v mut VplSet, params: LightTreeParams) -> LightTree<'v> {
-        assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
+    /// [`LightTree::build`] without the copy: the point and spot lights are appended to `vpls`
+    /// as rows, and `vpls` is put into tree order (losing any non-finite position) before the
+    /// node data are allocated; the tree borrows it, so a large set is held once. The same
+    /// tree, bit for bit, as `build` of the original. [`LightTree::delta_rows`] says which rows
+    /// to remove ([`VplSet::remove_rows`]) once the tree is dropped.
+    pub fn build_in_place(vpls: &'v mut VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree<'v> {
+        let nv = vpls.len();
+        append_delta_rows(vpls, deltas);
         let octree = Octree::build(&vpls.position, params.leafsize);
+        let (delta_rows, deltas) = delta_rows(&octree, nv, deltas);
         *vpls = vpls.gather(octree.order());
-        LightTree::from_ordered(params, octree, Cow::Borrowed(&*vpls), Vec::new(), Vec::new())
+        LightTree::from_ordered(params, octree, Cow::Borrowed(&*vpls), delta_rows, deltas)
     }
 
     /// The node data over `vpls`, already in `octree`'s order (with the point and spot
     /// lights at tree-order rows `delta_rows`).
     fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>, delta_rows: Vec<u32>, deltas: Vec<DeltaLight>) -> LightTree<'v> {
-        let nc = sh::num_coeffs(params.sh_order);
-        let stride = 4 * nc;
-        let n_nodes = octree.num_nodes();
-        let mut t = LightTree {
-            params,
-            sh: vec![0.0; n_nodes * stride],
-            stride,
-            power: vec![Rgb::ZERO; n_nodes],
-            lobe_vectors: vec![[Vec3::ZERO; 4]; n_nodes],
-            nodes: Vec::new(),
-            iso: Vec::new(),
-            delta_count: Vec::new(),
-            spot_count: Vec::new(),
-            delta_rows,
-            deltas,
-            octree,
-            vpls,
-        };
-        let b = t.compute_node_data();
-        t.nodes = (0..n_nodes)
-            .map(|i| {
-                let lv = &t.lobe_vectors[i];
-                let lum = |k: usize| luminance(Rgb::new(lv[1][k], lv[2][k], lv[3][k]));
-                let mut y = [0.0f32; 9];
-                if t.params.sh_order == 2 {
-                    let c = t.sh(i as u32);
-                    for (k, yk) in y.iter_mut().enumerate() {
-                        *yk = luminance(Rgb::new(c[9 + k], c[18 + k], c[27 + k]));
+        assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
+        let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas };
+        let bounds = t.octree.fold_up_values(|id| LightBounds::of_rows(&t.vpls, t.octree.node(id).range(), |s| t.delta_at(s)), |_, ch| LightBounds::union(ch));
+        t.sh = t.sh_sums();
+        let nodes: Vec<LightNode> = (0..t.octree.num_nodes()).into_par_iter().with_min_len(256).map(|i| t.node_record(i, &bounds[i])).collect();
+        t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes }).collect();
+        t.nodes = nodes;
+        t
+    }
+
+    /// Every node's SH sets bottom-up: a leaf's are the sums of its VPLs' clamped-cosine
+    /// lobes (windowed), a parent's the sums of its children's.
+    fn sh_sums(&self) -> Vec<f32> {
+        let (order, window) = (self.params.sh_order, self.params.window);
+        let nc = sh::num_coeffs(order);
+        let mut out = vec![0.0f32; self.octree.num_nodes() * SH_SETS * nc];
+        let v = &self.vpls;
+        self.octree.fold_up(
+            &mut out,
+            SH_SETS * nc,
+            |id, slot| {
+                let mut lobe = [0.0f32; sh::MAX_COEFFS];
+                for s in self.octree.node(id).range().filter(|&s| self.delta_at(s).is_none()) {
+                    sh::clamped_cosine(order, v.normal[s], &mut lobe);
+                    let w = [v.area[s], v.power[s].x * FRAC_1_PI, v.power[s].y * FRAC_1_PI, v.power[s].z * FRAC_1_PI];
+                    for (k, wk) in w.iter().enumerate() {
+                        for i in 0..nc {
+                            slot[k * nc + i] += wk * lobe[i];
+                        }
                     }
                 }
-                let node = t.octree.node(i as u32);
-                ClusterNode {
-                    sphere: t.octree.spheres()[i],
-                    cone: b.cone[i],
-                    centroid: b.centroid[i],
-                    vsl_radius: b.vsl_radius[i],
-                    first_child: node.first_child,
-                    child_count: node.child_count as u8,
-                    single: node.len() == 1,
-                    v: Vec3::new(lum(0), lum(1), lum(2)),
-                    sh: y,
-                    area_lobe: lv[0],
-                    plane_depth: b.plane_depth[i],
+                for set in slot.chunks_mut(nc) {
+                    sh::apply_window(order, window, set);
                 }
-            })
-            .collect();
-        t
+            },
+            |_, children, slot| {
+                for c in children.chunks(slot.len()) {
+                    for (o, x) in slot.iter_mut().zip(c) {
+                        *o += x;
+                    }
+                }
+            },
+        );
+        out
+    }
+
+    /// The record a cut reads of node `i`, from its bounds.
+    fn node_record(&self, i: usize, b: &LightBounds) -> LightNode {
+        let node = self.octree.node(i as u32);
+        let sphere = self.octree.spheres()[i];
+        let centroid = b.centroid(sphere.center);
+        let lum = |k: usize| luminance(Rgb::new(b.lobes[0][k], b.lobes[1][k], b.lobes[2][k]));
+        let mut y_sh = [0.0f32; 9];
+        if self.params.sh_order == 2 {
+            let (r, g, bl) = (self.sh_set(i as u32, ShSet::Red), self.sh_set(i as u32, ShSet::Green), self.sh_set(i as u32, ShSet::Blue));
+            for (k, y) in y_sh.iter_mut().enumerate() {
+                *y = luminance(Rgb::new(r[k], g[k], bl[k]));
+            }
+        }
+        let flags = (if node.len() == 1 { SINGLE } else { 0 }) | (if b.deltas > 0 { DELTA } else { 0 }) | (if b.spots > 0 { SPOT } else { 0 });
+        LightNode {
+            sphere,
+            cone: b.cone,
+            centroid,
+            vsl_radius: b.vsl_radius,
+            first_child: node.first_child,
+            child_count: node.child_count,
+            flags,
+            y_lobe: Vec3::new(lum(0), lum(1), lum(2)),
+            y_sh,
+            area_lobe: b.area_lobe,
+            plane_depth: self.plane_depth(node.range(), centroid, b.cone),
+        }
     }
 
     /// max over the VPL rows `r` of axis · (centroid − y): how far below the centroid's plane
     /// (normal: the cone's axis) the node's VPLs reach.
-    fn plane_depth(&self, r: std::ops::Range<usize>, centroid: Vec3, cone: Cone) -> f32 {
+    fn plane_depth(&self, r: Range<usize>, centroid: Vec3, cone: Cone) -> f32 {
         if cone.theta >= 0.5 * PI {
             return f32::INFINITY;
         }
@@ -287,149 +401,6 @@ impl<'v> LightTree<'v> {
         a.dot(bc - c.centroid) + a.abs().dot(half) + c.plane_depth + spread <= slack + GRAZING * gap
     }
 
-    /// Node data bottom-up, one level at a time (deepest first), each level in parallel:
-    /// power, lobe vectors and SH into the tree, what [`ClusterNode`] packs returned.
-    fn compute_node_data(&mut self) -> BuildData {
-        let n_nodes = self.octree.num_nodes();
-        let mut b = BuildData { centroid: vec![Vec3::ZERO; n_nodes], cone: vec![Cone::ALL; n_nodes], vsl_radius: vec![0.0; n_nodes], plane_depth: vec![f32::INFINITY; n_nodes] };
-        let levels: Vec<std::ops::Range<u32>> = self.octree.levels().to_vec();
-        let (order, stride, window) = (self.params.sh_order, self.stride, self.params.window);
-        let nc = stride / 4;
-        struct Data {
-            power: Rgb,
-            centroid: Vec3,
-            cone: Cone,
-            vsl: f32,
-            plane_depth: f32,
-            lv: [Vec3; 4],
-            /// VPLs (not point or spot lights), for the cones' union.
-            vpls: u32,
-            iso: Rgb,
-            deltas: u32,
-            spots: u32,
-        }
-        let with_deltas = !self.delta_rows.is_empty();
-        if with_deltas {
-            let n = self.octree.num_nodes();
-            self.iso = vec![Rgb::ZERO; n];
-            self.delta_count = vec![0; n];
-            self.spot_count = vec![0; n];
-        }
-        for lv in levels.iter().rev() {
-            let ids = lv.start as usize..lv.end as usize;
-            let mut sh_level = vec![0.0f32; ids.len() * stride];
-            let this = &*self;
-            let bd = &b;
-            let data: Vec<Data> = sh_level
-                .par_chunks_mut(stride)
-                .zip(ids.clone().into_par_iter())
-                .with_min_len(64)
-                .map(|(out, id)| {
-                    let node = this.octree.node(id as u32);
-                    if node.is_leaf() {
-                        let r = node.range();
-                        let v = &this.vpls;
-                        let mut lobe = [0.0f32; sh::MAX_COEFFS];
-                        let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
-                        let mut lv = [Vec3::ZERO; 4];
-                        let (mut iso, mut deltas, mut spots) = (Rgb::ZERO, 0u32, 0u32);
-                        for s in r.clone() {
-                            let y = luminance(v.power[s]).max(0.0) as f64;
-                            if let Some(d) = this.delta_at(s) {
-                                // Flux and position only: no area, no Lambertian lobe.
-                                power += v.power[s];
-                                wsum += y;
-                                psum += v.position[s].as_dvec3() * y;
-                                deltas += 1;
-                                match d.spot {
-                                    None => iso += d.intensity,
-                                    Some(_) => spots += 1,
-                                }
-                                continue;
-                            }
-                            sh::clamped_cosine(order, v.normal[s], &mut lobe);
-                            let w = [v.area[s], v.power[s].x * FRAC_1_PI, v.power[s].y * FRAC_1_PI, v.power[s].z * FRAC_1_PI];
-                            for (k, wk) in w.iter().enumerate() {
-                                for i in 0..nc {
-                                    out[k * nc + i] += wk * lobe[i];
-                                }
-                                lv[k] += v.normal[s] * *wk;
-                            }
-                            power += v.power[s];
-                            wsum += y;
-                            psum += v.position[s].as_dvec3() * y;
-                        }
-                        for k in 0..4 {
-                            sh::apply_window(order, window, &mut out[k * nc..(k + 1) * nc]);
-                        }
-                        let sphere = this.octree.spheres()[id];
-                        let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
-                        let vpl_rows = r.clone().filter(|&s| this.delta_at(s).is_none());
-                        let cone = Cone::of(vpl_rows.clone().map(|s| v.normal[s]));
-                        let vsl = v.radius[r.clone()].iter().copied().fold(0.0, f32::max);
-                        let plane_depth = this.plane_depth(r.clone(), centroid, cone);
-                        Data { power, centroid, cone, vsl, plane_depth, lv, vpls: r.len() as u32 - deltas, iso, deltas, spots }
-                    } else {
-                        let ch = node.children();
-                        let (mut wsum, mut psum, mut power) = (0.0f64, glam::DVec3::ZERO, Rgb::ZERO);
-                        let mut cones = [(Cone::ALL, 0.0f32); 8];
-                        let mut n_cones = 0;
-                        let mut vsl = 0.0f32;
-                        let mut lv = [Vec3::ZERO; 4];
-                        let (mut iso, mut deltas, mut spots) = (Rgb::ZERO, 0u32, 0u32);
-                        for c in ch.clone() {
-                            let c = c as usize;
-                            let c_deltas = if with_deltas { this.delta_count[c] } else { 0 };
-                            if with_deltas {
-                                iso += this.iso[c];
-                                deltas += c_deltas;
-                                spots += this.spot_count[c];
-                            }
-                            let c_vpls = this.octree.node(c as u32).len() as u32 - c_deltas;
-                            if c_vpls > 0 {
-                                // A child of lights only has no normals to bound.
-                                cones[n_cones] = (bd.cone[c], c_vpls as f32);
-                                n_cones += 1;
-                            }
-                            for k in 0..4 {
-                                lv[k] += this.lobe_vectors[c][k];
-                            }
-                            for (o, x) in out.iter_mut().zip(&this.sh[c * stride..(c + 1) * stride]) {
-                                *o += x;
-                            }
-                            power += this.power[c];
-                            let y = luminance(this.power[c]).max(0.0) as f64;
-                            wsum += y;
-                            psum += bd.centroid[c].as_dvec3() * y;
-                            vsl = vsl.max(bd.vsl_radius[c]);
-                        }
-                        let sphere = this.octree.spheres()[id];
-                        let centroid = if wsum > 0.0 { (psum / wsum).as_vec3() } else { sphere.center };
-                        let cone = if n_cones > 0 { Cone::union(&cones[..n_cones]) } else { Cone::ALL };
-                        let plane_depth = this.plane_depth(node.range(), centroid, cone);
-                        Data { power, centroid, cone, vsl, plane_depth, lv, vpls: node.len() as u32 - deltas, iso, deltas, spots }
-                    }
-                })
-                .collect();
-            self.sh[ids.start * stride..ids.end * stride].copy_from_slice(&sh_level);
-            for (id, d) in ids.zip(data) {
-                self.power[id] = d.power;
-                b.centroid[id] = d.centroid;
-                b.cone[id] = d.cone;
-                b.vsl_radius[id] = d.vsl;
-                b.plane_depth[id] = d.plane_depth;
-                self.lobe_vectors[id] = d.lv;
-                debug_assert!(d.vpls + d.deltas == self.octree.node(id as u32).len() as u32);
-                if with_deltas {
-                    self.iso[id] = d.iso;
-                    self.delta_count[id] = d.deltas;
-                    self.spot_count[id] = d.spots;
-                }
-            }
-        }
-        b
-    }
-
     /// The point or spot light at tree-order row `s`, if it is one.
     #[inline]
     pub fn delta_at(&self, s: usize) -> Option<&DeltaLight> {
@@ -438,21 +409,35 @@ impl<'v> LightTree<'v> {
         }
         self.delta_rows.binary_search(&(s as u32)).ok().map(|k| &self.deltas[k])
     }
+    /// The tree-order rows that are point or spot lights, ascending.
+    pub fn delta_rows(&self) -> &[u32] {
+        &self.delta_rows
+    }
     /// True if node `n` holds a point or spot light (its normal cone bounds only its VPLs).
     #[inline]
     pub fn has_delta(&self, n: u32) -> bool {
-        !self.delta_count.is_empty() && self.delta_count[n as usize] > 0
+        self.nodes[n as usize].flags & DELTA != 0
     }
     /// True if node `n` holds a spot light: it must not be accepted as a cluster (no SH
     /// lobe represents a spot's falloff).
     #[inline]
     pub fn has_spot(&self, n: u32) -> bool {
-        !self.spot_count.is_empty() && self.spot_count[n as usize] > 0
+        self.nodes[n as usize].flags & SPOT != 0
+    }
+    /// True if node `n` holds a single row.
+    #[inline]
+    pub fn is_single(&self, n: u32) -> bool {
+        self.nodes[n as usize].flags & SINGLE != 0
     }
     /// Σ I of node `n`'s point lights (isotropic, W/sr).
     #[inline]
     pub fn iso(&self, n: u32) -> Rgb {
-        if self.iso.is_empty() { Rgb::ZERO } else { self.iso[n as usize] }
+        self.sums[n as usize].iso
+    }
+    /// The total power of node `n` (VPLs and point and spot lights).
+    #[inline]
+    pub fn power(&self, n: u32) -> Rgb {
+        self.sums[n as usize].power
     }
 
     pub fn root(&self) -> Option<u32> {
@@ -477,20 +462,77 @@ impl<'v> LightTree<'v> {
     pub fn vsl_radius(&self, n: u32) -> f32 {
         self.nodes[n as usize].vsl_radius
     }
-    /// True if node `n` holds a single VPL.
+    /// The children of node `n` (empty for a leaf).
     #[inline]
-    pub fn is_single(&self, n: u32) -> bool {
-        self.nodes[n as usize].single
-    }
-    /// The children of node `n` (empty for a leaf), from the packed record.
-    #[inline]
-    pub fn children(&self, n: u32) -> std::ops::Range<u32> {
+    pub fn children(&self, n: u32) -> Range<u32> {
         let c = &self.nodes[n as usize];
         c.first_child..c.first_child + c.child_count as u32
     }
-    /// The SH of node `n`: A, then I_R, I_G, I_B, each `num_coeffs(order)` long.
-    pub fn sh(&self, n: u32) -> &[f32] {
-        &self.sh[n as usize * self.stride..(n as usize + 1) * self.stride]
+    /// The tree-order rows of `vpls` that node `n` holds.
+    #[inline]
+    pub fn rows(&self, n: u32) -> Range<usize> {
+        self.octree.node(n).range()
+    }
+    /// The depth of node `n` (root 0).
+    #[inline]
+    pub fn depth(&self, n: u32) -> u32 {
+        self.octree.node(n).depth as u32
+    }
+    /// Every SH set of node `n`, in [`ShSet`] order.
+    pub fn sh_row(&self, n: u32) -> &[f32] {
+        let w = SH_SETS * sh::num_coeffs(self.params.sh_order);
+        &self.sh[n as usize * w..(n as usize + 1) * w]
+    }
+    /// SH set `set` of node `n` (`num_coeffs(order)` coefficients).
+    pub fn sh_set(&self, n: u32, set: ShSet) -> &[f32] {
+        let nc = sh::num_coeffs(self.params.sh_order);
+        let at = (n as usize * SH_SETS + set as usize) * nc;
+        &self.sh[at..at + nc]
+    }
+
+    /// How node `n`'s lobes toward the unit direction `w` are evaluated: the one lookup
+    /// order of A(ω), I(ω) and the descent's weights.
+    #[inline]
+    fn lobe(&self, cone: &Cone, w: Vec3) -> Lobe {
+        if self.params.exact_lobes {
+            if cone.all_above(w) {
+                return Lobe::Exact;
+            }
+            if cone.all_below(w) {
+                return Lobe::Zero;
+            }
+        }
+        Lobe::Sh
+    }
+
+    /// SH set `set` of node `n` toward the unit direction `w`.
+    #[inline]
+    fn sh_at(&self, n: u32, set: ShSet, w: Vec3) -> f32 {
+        let c = self.sh_set(n, set);
+        if self.params.sh_order == 2 {
+            sh::dot9(&sh::eval_basis_order2(w), c.try_into().unwrap())
+        } else {
+            let mut b = [0.0f32; sh::MAX_COEFFS];
+            sh::eval_basis(self.params.sh_order, w, &mut b);
+            sh::dot(&b[..c.len()], c)
+        }
+    }
+
+    /// SH sets [`ShSet::Red`], [`ShSet::Green`], [`ShSet::Blue`] of node `n` toward `w`.
+    #[inline]
+    fn sh_rgb(&self, n: u32, w: Vec3) -> Rgb {
+        let set = |s| self.sh_set(n, s);
+        let (r, g, b) = (set(ShSet::Red), set(ShSet::Green), set(ShSet::Blue));
+        if self.params.sh_order == 2 {
+            let y = sh::eval_basis_order2(w);
+            let d = |c: &[f32]| sh::dot9(&y, c.try_into().unwrap());
+            Rgb::new(d(r), d(g), d(b))
+        } else {
+            let mut y = [0.0f32; sh::MAX_COEFFS];
+            sh::eval_basis(self.params.sh_order, w, &mut y);
+            let y = &y[..r.len()];
+            Rgb::new(sh::dot(y, r), sh::dot(y, g), sh::dot(y, b))
+        }
     }
 
     /// A(ω) and I(ω) (RGB) of node `n` toward the unit direction `w` (leaving the cluster),
@@ -501,33 +543,18 @@ impl<'v> LightTree<'v> {
         (self.area(n, w), self.intensity(n, w))
     }
 
-    /// A(ω) of [`LightTree::area_and_intensity`] alone: what the εL test needs, from the
-    /// packed record where the cone is on one side of ω's horizon.
+    /// A(ω) of node `n`: what the εL test needs.
     #[inline]
     pub fn area(&self, n: u32, w: Vec3) -> f32 {
-        if self.params.exact_lobes {
-            let c = &self.nodes[n as usize];
-            if c.cone.all_above(w) {
-                return c.area_lobe.dot(w).max(0.0);
-            }
-            if c.cone.all_below(w) {
-                return 0.0;
-            }
+        let c = &self.nodes[n as usize];
+        match self.lobe(&c.cone, w) {
+            Lobe::Exact => c.area_lobe.dot(w).max(0.0),
+            Lobe::Zero => 0.0,
+            Lobe::Sh => self.sh_at(n, ShSet::Area, w).max(0.0),
         }
-        let nc = sh::num_coeffs(self.params.sh_order);
-        let a = &self.sh(n)[..nc];
-        let v = if self.params.sh_order == 2 {
-            sh::dot9(&sh::eval_basis_order2(w), a.try_into().unwrap())
-        } else {
-            let mut b = [0.0f32; sh::MAX_COEFFS];
-            sh::eval_basis(self.params.sh_order, w, &mut b);
-            sh::eval4_any(self.params.sh_order, &b, self.sh(n))[0]
-        };
-        v.max(0.0)
     }
 
-    /// I(ω) (RGB) of [`LightTree::area_and_intensity`] alone, the point lights' `iso`
-    /// included.
+    /// I(ω) (RGB) of node `n`, the point lights' `iso` included.
     #[inline]
     pub fn intensity(&self, n: u32, w: Vec3) -> Rgb {
         self.vpl_intensity(n, w) + self.iso(n)
@@ -536,41 +563,47 @@ impl<'v> LightTree<'v> {
     /// I(ω) of node `n`'s VPLs alone.
     #[inline]
     fn vpl_intensity(&self, n: u32, w: Vec3) -> Rgb {
-        if self.params.exact_lobes {
-            let c = self.nodes[n as usize].cone;
-            if c.all_above(w) {
-                let v = &self.lobe_vectors[n as usize];
-                return Rgb::new(v[1].dot(w), v[2].dot(w), v[3].dot(w)).max(Rgb::ZERO);
+        match self.lobe(&self.nodes[n as usize].cone, w) {
+            Lobe::Exact => {
+                let l = &self.sums[n as usize].lobes;
+                Rgb::new(l[0].dot(w), l[1].dot(w), l[2].dot(w)).max(Rgb::ZERO)
             }
-            if c.all_below(w) {
-                return Rgb::ZERO;
-            }
+            Lobe::Zero => Rgb::ZERO,
+            Lobe::Sh => self.sh_rgb(n, w).max(Rgb::ZERO),
         }
-        let order = self.params.sh_order;
-        let v = if order == 2 {
-            let b = sh::eval_basis_order2(w);
-            let c = self.sh(n);
-            let set = |k: usize| -> &[f32; 9] { c[9 * k..9 * k + 9].try_into().unwrap() };
-            [0.0, sh::dot9(&b, set(1)), sh::dot9(&b, set(2)), sh::dot9(&b, set(3))]
-        } else {
-            let mut b = [0.0f32; sh::MAX_COEFFS];
-            sh::eval_basis(order, w, &mut b);
-            sh::eval4_any(order, &b, self.sh(n))
+    }
+
+    /// The descent's weight of node `n` at receiver `x`: Y(I(ω))/d² from its centroid, clamped
+    /// at 0 (Y(Φ) where x is the centroid). The receiver's cosine is left to the leaves: a
+    /// bound of it per child cost more than it gained (MEASUREMENTS.md, "Emitter VPLs").
+    #[inline]
+    fn sampling_weight(&self, n: u32, x: Vec3) -> f32 {
+        let c = &self.nodes[n as usize];
+        let d = x - c.centroid;
+        let d2 = d.length_squared();
+        if !(d2 > 0.0) {
+            return luminance(self.power(n));
+        }
+        let w = d / d2.sqrt();
+        let y = match self.lobe(&c.cone, w) {
+            Lobe::Exact => c.y_lobe.dot(w),
+            Lobe::Zero => 0.0,
+            Lobe::Sh if self.params.sh_order == 2 => sh::dot9(&sh::eval_basis_order2(w), &c.y_sh),
+            Lobe::Sh => luminance(self.vpl_intensity(n, w)),
         };
-        Rgb::new(v[1], v[2], v[3]).max(Rgb::ZERO)
+        (luminance(self.iso(n)) + y).max(0.0) / d2
     }
 
     /// A VPL of node `n` drawn in proportion to its power (luminance), descending the tree
     /// with the random stream `r`: the end point of a cluster's stochastic shadow ray.
     pub fn sample_vpl(&self, mut n: u32, r: &mut Rng) -> usize {
         loop {
-            let node = self.octree.node(n);
-            if node.is_leaf() {
-                let range = node.range();
+            let ch = self.children(n);
+            if ch.is_empty() {
+                let range = self.rows(n);
                 return pick(range.clone().map(|s| luminance(self.vpls.power[s])), r.f32()).map_or(range.start, |k| range.start + k);
             }
-            let ch = node.children();
-            let k = pick(ch.clone().map(|c| luminance(self.power[c as usize])), r.f32()).unwrap_or(0);
+            let k = pick(ch.clone().map(|c| luminance(self.power(c))), r.f32()).unwrap_or(0);
             n = ch.start + k as u32;
         }
     }
@@ -596,7 +629,7 @@ impl<'v> LightTree<'v> {
         let ch = self.children(n);
         if ch.is_empty() {
             let v = &self.vpls;
-            let range = self.octree.node(n).range();
+            let range = self.rows(n);
             // π Y(I(ω))/d² ⟨n_x, −ω⟩⁺: Y(Φ_s) ⟨n_s, ω⟩⁺ ⟨n_x, −ω⟩⁺/d² for a VPL.
             let weight = |s: usize| {
                 let d = x - v.position[s];
@@ -632,11 +665,11 @@ impl<'v> LightTree<'v> {
         let mut w = [0.0f32; 8];
         let w = &mut w[..ch.len()];
         for (wi, c) in w.iter_mut().zip(ch.clone()) {
-            *wi = self.sampling_weight(c as usize, x);
+            *wi = self.sampling_weight(c, x);
         }
         if !w.iter().any(|&x| x > 0.0) {
             for (wi, c) in w.iter_mut().zip(ch.clone()) {
-                *wi = luminance(self.power[c as usize]);
+                *wi = luminance(self.power(c));
             }
         }
         while *dead_ends < DESCENT_DEAD_ENDS && w.iter().any(|&x| x > 0.0) {
@@ -654,12 +687,12 @@ impl<'v> LightTree<'v> {
     /// caller's set and not counted here.
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
-        let per_node = (self.stride * 4 + std::mem::size_of::<Rgb>() + std::mem::size_of::<[Vec3; 4]>() + std::mem::size_of::<ClusterNode>()) as u64;
+        let per_node = (std::mem::size_of::<LightNode>() + std::mem::size_of::<NodeSums>() + SH_SETS * sh::num_coeffs(self.params.sh_order) * 4) as u64;
         let copy = match &self.vpls {
             Cow::Owned(v) => v.len() as u64 * crate::vpl::VPL_BYTES as u64,
             Cow::Borrowed(_) => 0,
         };
-        let deltas = (self.iso.len() * std::mem::size_of::<Rgb>() + (self.delta_count.len() + self.spot_count.len() + self.delta_rows.len()) * 4 + self.deltas.len() * std::mem::size_of::<DeltaLight>()) as u64;
+        let deltas = (self.delta_rows.len() * 4 + self.deltas.len() * std::mem::size_of::<DeltaLight>()) as u64;
         self.octree.stats().bytes as u64 + n * per_node + copy + deltas
     }
 }
@@ -714,17 +747,17 @@ mod tests {
     #[test]
     fn node_sums_equal_the_vpl_sets() {
         let v = random_vpls(5000, 1);
-        let t = LightTree::build(&v, LightTreeParams::default());
+        let t = LightTree::build(&v, &[], LightTreeParams::default());
         let root = t.root().unwrap();
         let tp = v.total_power();
-        let p = t.power[root as usize];
+        let p = t.power(root);
         for c in 0..3 {
             // f32 sums of 5000 values in two orders: 1e-4 relative.
             assert!((p[c] as f64 - tp[c]).abs() <= 1e-4 * tp[c], "{p:?} vs {tp:?}");
         }
         // The mean of A(ω) over the sphere, c_00 · Y_00, is Σ a_s / 4 (a one-sided flat
         // piece's projected area averages a/4 over all directions).
-        let a00 = t.sh(root)[0] * sh::eval_basis_order2(Vec3::Z)[0];
+        let a00 = t.sh_set(root, ShSet::Area)[0] * sh::eval_basis_order2(Vec3::Z)[0];
         let total_area = v.total_area() as f32;
         assert!((a00 - total_area / 4.0).abs() <= 1e-3 * total_area, "{a00} vs {}", total_area / 4.0);
         // Every node: spheres hold their VPLs, cones their normals, VSL radius the max.
@@ -757,7 +790,7 @@ mod tests {
                 Vpl { position: p, normal: Vec3::Y, power: Rgb::ONE, radius: 0.0, area: 0.01 }
             })
             .collect();
-        let t = LightTree::build(&v, LightTreeParams::default());
+        let t = LightTree::build(&v, &[], LightTreeParams::default());
         let root = t.root().unwrap();
         let (x, nx) = (Vec3::new(0.0, 0.1, 0.0), Vec3::X);
         let behind = (0..2000).filter(|&k| t.vpls.position[t.sample_vpl_toward(root, x, nx, &mut Rng::new(32, k))].x <= 0.0).count();
@@ -787,7 +820,7 @@ mod tests {
                 Vpl { position: p, normal: m, power: Rgb::ONE, radius: 0.0, area: 1.0 }
             })
             .collect();
-        let t = LightTree::build(&v, LightTreeParams::default());
+        let t = LightTree::build(&v, &[], LightTreeParams::default());
         let nodes = t.octree.num_nodes() as u32;
         let mut r = Rng::new(42, 0);
         let mut culled = 0;
@@ -828,7 +861,7 @@ mod tests {
     #[test]
     fn intensity_of_a_single_vpl_is_its_truncated_lobe() {
         let v: VplSet = [Vpl { position: Vec3::ZERO, normal: Vec3::Z, power: Rgb::new(3.0, 2.0, 1.0), radius: 0.0, area: 2.0 }].into_iter().collect();
-        let t = LightTree::build(&v, LightTreeParams { sh_order: 4, ..Default::default() });
+        let t = LightTree::build(&v, &[], LightTreeParams { sh_order: 4, ..Default::default() });
         let (a, i) = t.area_and_intensity(0, Vec3::Z);
         // Order 4 at the axis: the truncated clamped-cosine series is 0.969 (sh tests), so
         // both are within 4% of the exact a·1 and Φ/π·1.
@@ -851,7 +884,7 @@ mod tests {
         ];
         for exact_lobes in [true, false] {
             let p = LightTreeParams { exact_lobes, ..Default::default() };
-            let (plain, t) = (LightTree::build(&v, p), LightTree::build_with_deltas(&v, &deltas, p));
+            let (plain, t) = (LightTree::build(&v, &[], p), LightTree::build(&v, &deltas, p));
             let root = t.root().unwrap();
             assert_eq!(t.vpls.len(), 303);
             assert!(t.has_spot(root) && t.has_delta(root) && t.iso(root) == Rgb::splat(2.5));
@@ -883,7 +916,7 @@ mod tests {
         let mut v = random_vpls(2, 2);
         v.position = vec![Vec3::ZERO, Vec3::splat(100.0)];
         v.power = vec![Rgb::ONE, Rgb::splat(3.0)];
-        let t = LightTree::build(&v, LightTreeParams { leafsize: 1, ..Default::default() });
+        let t = LightTree::build(&v, &[], LightTreeParams { leafsize: 1, ..Default::default() });
         let hi = t.vpls.power.iter().position(|p| p.x == 3.0).unwrap();
         let n = 20_000;
         let hits = (0..n).filter(|&i| t.sample_vpl(0, &mut Rng::new(5, i)) == hi).count();
@@ -896,10 +929,10 @@ mod tests {
     #[test]
     fn thread_count_does_not_change_the_tree() {
         let v = random_vpls(20_000, 3);
-        let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, LightTreeParams::default()));
+        let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, &[], LightTreeParams::default()));
         let (a, b) = (build(1), build(3));
         assert_eq!(a.sh, b.sh);
-        assert_eq!(a.power, b.power);
+        assert!((0..a.octree.num_nodes() as u32).all(|id| a.power(id) == b.power(id)));
         assert!((0..a.octree.num_nodes() as u32).all(|id| a.centroid(id) == b.centroid(id)));
         assert_eq!(a.vpls, b.vpls);
     }
@@ -908,13 +941,13 @@ mod tests {
     fn coincident_vpls_and_tiny_sets() {
         let mut v = random_vpls(10_000, 4);
         v.position.iter_mut().for_each(|p| *p = Vec3::splat(1.0));
-        let t = LightTree::build(&v, LightTreeParams::default());
+        let t = LightTree::build(&v, &[], LightTreeParams::default());
         assert!(t.octree.stats().depth <= 6);
-        assert!(t.power.iter().all(|p| p.is_finite()));
+        assert!((0..t.octree.num_nodes() as u32).all(|id| t.power(id).is_finite()));
         assert!((0..t.octree.num_nodes() as u32).all(|id| (t.centroid(id) - Vec3::splat(1.0)).length() < 1e-5));
-        let empty = LightTree::build(&VplSet::default(), LightTreeParams::default());
+        let empty = LightTree::build(&VplSet::default(), &[], LightTreeParams::default());
         assert!(empty.root().is_none());
-        let one = LightTree::build(&random_vpls(1, 5), LightTreeParams::default());
+        let one = LightTree::build(&random_vpls(1, 5), &[], LightTreeParams::default());
         assert_eq!(one.octree.num_nodes(), 1);
     }
 }

@@ -2,8 +2,9 @@
 //!
 //! Built for bicluster's two hierarchies (Jarabo et al. 2015, Section 4.1): the light tree T_L over
 //! VPL positions and the shading tree T_E over camera shading points. The octree only knows points;
-//! callers attach their own per-node data (SH lobes, power, normal cones, ...) as separate arrays
-//! indexed by node id, typically with [`Octree::fold_up`] (bottom-up, level by level, in parallel).
+//! callers attach their own per-node data (SH lobes, power, normal cones, ...) as arrays indexed by
+//! node id, computed with [`Octree::fold_up`] (bottom-up, level by level, in parallel): the one
+//! bottom-up pass of both trees and of the octree's own boxes.
 //!
 //! # Construction
 //! * The root cell is the bounding **cube** of all finite points: centred on their AABB, side = the
@@ -27,11 +28,6 @@
 //!   finite point remains the tree is empty. Nothing panics or hangs on such input.
 //! * **Zero points** give an empty tree: no nodes, no levels, [`Octree::root`] is `None`.
 //!   One point gives a single leaf root.
-//! * Optional chain collapsing ([`BuildOptions::collapse_chains`]): instead of creating a node with a
-//!   single child when all items of a node fall into one octant, a node splits directly at the first
-//!   Morton digit where its items differ. Leaf item sets and `order` are identical to the plain
-//!   build; only the single-child nodes disappear (every internal node then has >= 2 children).
-//!   The default (`Octree::build`) is the plain octree of the paper.
 //!
 //! # Layout
 //! Nodes are stored in breadth-first order in one `Vec<Node>`, root at 0; the children of a node are
@@ -53,21 +49,21 @@
 //!
 //! # Memory
 //! `size_of::<Node>() == 16`. Per node the tree stores `Node` (16) + parent (4) + `Sphere` (16) +
-//! `Aabb` (24) = 60 bytes, plus 4 bytes per item for `order`. Build temporaries: 16 bytes per item for
+//! `Bounds3` (24) = [`BYTES_PER_NODE`] = 60 bytes, plus 4 bytes per item for `order`. Build temporaries: 16 bytes per item for
 //! the sorted `(code, index)` keys, then 12 bytes per item for positions in tree order.
 
+use crate::geometry::Bounds3;
+use crate::morton::{self, digit, BITS as MORTON_BITS};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use std::ops::Range;
 
 /// Marker for "no node" (the root's parent, a leaf's `first_child`).
 pub const NONE: u32 = u32::MAX;
-/// Bits per axis of the Morton codes, and hence the maximum spatial cell level.
-pub const MORTON_BITS: u32 = 21;
-/// Maximum cell level (cell side = cube_size / 2^21).
-pub const MAX_LEVEL: u8 = MORTON_BITS as u8;
-/// The paper's leaf size.
-pub const DEFAULT_LEAFSIZE: usize = 8;
+/// Bytes the tree holds per node: `Node`, parent, `Sphere`, `Bounds3`.
+pub const BYTES_PER_NODE: u64 = (std::mem::size_of::<Node>() + 4 + std::mem::size_of::<Sphere>() + std::mem::size_of::<Bounds3>()) as u64;
+/// Bytes the tree holds per item (`order`).
+pub const BYTES_PER_ITEM: u64 = 4;
 
 const GRID: f64 = (1u64 << MORTON_BITS) as f64;
 /// Ranges longer than this are reduced with nested parallelism.
@@ -95,7 +91,7 @@ pub struct Node {
     pub end: u32,
     /// Id of the first child, [`NONE`] for a leaf.
     pub first_child: u32,
-    /// Number of children (0 for a leaf, 1..=8 otherwise; >= 2 except plain-mode single-child nodes).
+    /// Number of children (0 for a leaf, 1..=8 otherwise; >= 2 for count splits).
     pub child_count: u8,
     /// Depth in the tree (root 0); equals the index of its entry in [`Octree::levels`].
     pub depth: u8,
@@ -146,55 +142,6 @@ pub struct Sphere {
     pub radius: f32,
 }
 
-/// Axis-aligned box: 24 bytes.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Aabb {
-    pub min: Vec3,
-    pub max: Vec3,
-}
-
-impl Aabb {
-    /// The empty box (min = +inf, max = -inf), identity of [`Aabb::union`].
-    pub const EMPTY: Aabb = Aabb { min: Vec3::INFINITY, max: Vec3::NEG_INFINITY };
-
-    #[inline]
-    pub fn union(self, o: Aabb) -> Aabb {
-        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
-    }
-    #[inline]
-    pub fn grow(self, p: Vec3) -> Aabb {
-        Aabb { min: self.min.min(p), max: self.max.max(p) }
-    }
-    pub fn from_points<'a>(pts: impl IntoIterator<Item = &'a Vec3>) -> Aabb {
-        pts.into_iter().fold(Aabb::EMPTY, |b, p| b.grow(*p))
-    }
-    /// Centre, computed in f64 and rounded to f32 (exactly `min` when `min == max`; no overflow).
-    #[inline]
-    pub fn center(&self) -> Vec3 {
-        ((self.min.as_dvec3() + self.max.as_dvec3()) * 0.5).as_vec3()
-    }
-    #[inline]
-    pub fn contains(&self, p: Vec3) -> bool {
-        p.cmpge(self.min).all() && p.cmple(self.max).all()
-    }
-}
-
-/// Build parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct BuildOptions {
-    /// Maximum items per leaf, >= 1.
-    pub leafsize: usize,
-    /// Skip single-child nodes (see the crate docs). Default false (plain octree).
-    pub collapse_chains: bool,
-}
-
-impl Default for BuildOptions {
-    fn default() -> Self {
-        BuildOptions { leafsize: DEFAULT_LEAFSIZE, collapse_chains: false }
-    }
-}
-
 /// Summary statistics, see [`Octree::stats`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OctreeStats {
@@ -209,13 +156,11 @@ pub struct OctreeStats {
     pub max_leaf_items: usize,
     /// Nodes of kind [`NodeKind::CountSplit`].
     pub count_split_nodes: usize,
-    /// Internal nodes with exactly one child (0 with `collapse_chains`).
+    /// Internal nodes with exactly one child (all items in one octant).
     pub single_child_nodes: usize,
     /// Heap bytes of all arrays held by the tree (nodes, parents, spheres, aabbs, levels, order,
     /// skipped).
     pub bytes: usize,
-    /// Bytes of the per-node arrays (Node + parent + Sphere + Aabb) per node: 60.
-    pub bytes_per_node: f64,
 }
 
 /// The octree. See the crate documentation for the construction rules and guarantees.
@@ -226,10 +171,10 @@ pub struct Octree {
     levels: Vec<Range<u32>>,
     order: Vec<u32>,
     spheres: Vec<Sphere>,
-    aabbs: Vec<Aabb>,
+    aabbs: Vec<Bounds3>,
     skipped: Vec<u32>,
     input_len: usize,
-    options: BuildOptions,
+    leafsize: usize,
     cube_min: DVec3,
     cube_size: f64,
 }
@@ -263,44 +208,8 @@ impl Quantizer {
     #[inline]
     fn code(&self, p: Vec3) -> u64 {
         let [x, y, z] = self.cell(p);
-        morton3(x, y, z)
+        morton::encode(x, y, z)
     }
-}
-
-/// Spreads the low 21 bits of `v` so that bit i moves to bit 3i.
-#[inline]
-fn spread3(v: u32) -> u64 {
-    let mut x = (v as u64) & 0x1f_ffff;
-    x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
-    x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
-    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
-    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
-    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
-    x
-}
-
-/// Inverse of [`spread3`].
-#[inline]
-fn compact3(v: u64) -> u32 {
-    let mut x = v & 0x1249_2492_4924_9249;
-    x = (x | (x >> 2)) & 0x10c3_0c30_c30c_30c3;
-    x = (x | (x >> 4)) & 0x100f_00f0_0f00_f00f;
-    x = (x | (x >> 8)) & 0x001f_0000_ff00_00ff;
-    x = (x | (x >> 16)) & 0x001f_0000_0000_ffff;
-    x = (x | (x >> 32)) & 0x1f_ffff;
-    x as u32
-}
-
-/// 63-bit Morton code; each 3-bit digit is `x<<2 | y<<1 | z` (digit 0 = most significant).
-#[inline]
-fn morton3(x: u32, y: u32, z: u32) -> u64 {
-    (spread3(x) << 2) | (spread3(y) << 1) | spread3(z)
-}
-
-/// The 3-bit octant digit `j` (0 = top) of a code.
-#[inline]
-fn digit(code: u64, j: u32) -> u64 {
-    (code >> (3 * (MORTON_BITS - 1 - j))) & 7
 }
 
 /// Smallest f32 >= x (x >= 0, finite or not).
@@ -325,11 +234,11 @@ fn max_dist2(pts: &[Vec3], c: DVec3) -> f64 {
     }
 }
 
-fn aabb_of(pts: &[Vec3]) -> Aabb {
+fn bounds_of(pts: &[Vec3]) -> Bounds3 {
     if pts.len() > PAR_RANGE {
-        pts.par_chunks(PAR_CHUNK).map(Aabb::from_points).reduce(|| Aabb::EMPTY, Aabb::union)
+        pts.par_chunks(PAR_CHUNK).map(Bounds3::from_points).reduce(|| Bounds3::EMPTY, Bounds3::union)
     } else {
-        Aabb::from_points(pts)
+        Bounds3::from_points(pts)
     }
 }
 
@@ -341,7 +250,7 @@ struct Split {
     kind: NodeKind,
 }
 
-fn split_node(n: &Node, keys: &[(u64, u32)], leafsize: usize, collapse: bool) -> Split {
+fn split_node(n: &Node, keys: &[(u64, u32)], leafsize: usize) -> Split {
     let mut s = Split { bounds: [0; 9], count: 0, child_level: n.level, kind: NodeKind::CountSplit };
     let len = n.len();
     if len <= leafsize {
@@ -359,9 +268,8 @@ fn split_node(n: &Node, keys: &[(u64, u32)], leafsize: usize, collapse: bool) ->
         return s;
     }
     // Items differ in their codes, so they differ at some digit >= n.level (they share the first
-    // n.level digits); the plain octree splits at digit n.level, the collapsed one at the first
-    // differing digit.
-    let j = if collapse { ((first ^ last).leading_zeros() - 1) / 3 } else { n.level as u32 };
+    // n.level digits): split at digit n.level.
+    let j = n.level as u32;
     debug_assert!(j < MORTON_BITS && j >= n.level as u32);
     let slice = &keys[start..end];
     let mut prev = 0usize;
@@ -387,7 +295,7 @@ fn split_node(n: &Node, keys: &[(u64, u32)], leafsize: usize, collapse: bool) ->
 /// Re-sorts a range whose items share one global code by a local Morton code in the tight cube of
 /// its own items (index tie-break). Codes stay (they are all equal).
 fn local_sort(s: &mut [(u64, u32)], positions: &[Vec3]) {
-    let b = s.iter().fold(Aabb::EMPTY, |b, k| b.grow(positions[k.1 as usize]));
+    let b = s.iter().fold(Bounds3::EMPTY, |b, k| b.union_point(positions[k.1 as usize]));
     let q = Quantizer::cube_of(b.min, b.max);
     let mut loc: Vec<(u64, u32)> =
         s.iter().map(|&(_, i)| (q.code(positions[i as usize]), i)).collect();
@@ -416,17 +324,11 @@ fn disjoint_mut<'a, T>(mut data: &'a mut [T], ranges: &[Range<usize>]) -> Vec<&'
 }
 
 impl Octree {
-    /// Builds the plain octree with at most `leafsize` items per leaf (panics if `leafsize == 0` or
+    /// Builds the octree with at most `leafsize` items per leaf (panics if `leafsize == 0` or
     /// if there are `u32::MAX` or more positions). Uses the current rayon pool.
     pub fn build(positions: &[Vec3], leafsize: usize) -> Octree {
-        Self::build_with(positions, BuildOptions { leafsize, collapse_chains: false })
-    }
-
-    /// Builds with explicit options.
-    pub fn build_with(positions: &[Vec3], options: BuildOptions) -> Octree {
-        assert!(options.leafsize >= 1, "Octree: leafsize must be >= 1");
+        assert!(leafsize >= 1, "Octree: leafsize must be >= 1");
         assert!(positions.len() < u32::MAX as usize, "Octree: too many items for u32 indices");
-        let leafsize = options.leafsize;
 
         let skipped: Vec<u32> = positions
             .par_iter()
@@ -438,8 +340,8 @@ impl Octree {
             .par_iter()
             .with_min_len(4096)
             .filter(|p| p.is_finite())
-            .fold(|| Aabb::EMPTY, |b, p| b.grow(*p))
-            .reduce(|| Aabb::EMPTY, Aabb::union);
+            .fold(|| Bounds3::EMPTY, |b, p| b.union_point(*p))
+            .reduce(|| Bounds3::EMPTY, Bounds3::union);
 
         let mut tree = Octree {
             nodes: Vec::new(),
@@ -450,7 +352,7 @@ impl Octree {
             aabbs: Vec::new(),
             skipped,
             input_len: positions.len(),
-            options,
+            leafsize,
             cube_min: DVec3::ZERO,
             cube_size: 1.0,
         };
@@ -508,7 +410,7 @@ impl Octree {
 
             let splits: Vec<Split> = nodes[cur.clone()]
                 .par_iter()
-                .map(|n| split_node(n, &keys, leafsize, options.collapse_chains))
+                .map(|n| split_node(n, &keys, leafsize))
                 .collect();
             let next = nodes.len();
             for (k, s) in splits.iter().enumerate() {
@@ -541,29 +443,15 @@ impl Octree {
         drop(keys);
         let pts: Vec<Vec3> = order.par_iter().map(|&i| positions[i as usize]).collect();
 
-        // Tight AABBs bottom-up, level by level.
-        let nn = nodes.len();
-        let mut aabbs = vec![Aabb::EMPTY; nn];
-        for r in levels.iter().rev() {
-            let (head, below) = aabbs.split_at_mut(r.end as usize);
-            let base = r.end as usize;
-            head[r.start as usize..]
-                .par_iter_mut()
-                .zip(nodes[r.start as usize..r.end as usize].par_iter())
-                .for_each(|(a, n)| {
-                    *a = if n.is_leaf() {
-                        aabb_of(&pts[n.range()])
-                    } else {
-                        let f = n.first_child as usize - base;
-                        below[f..f + n.child_count as usize]
-                            .iter()
-                            .fold(Aabb::EMPTY, |b, c| b.union(*c))
-                    };
-                });
-        }
+        tree.nodes = nodes;
+        tree.parents = parents;
+        tree.levels = levels;
+        // Tight boxes bottom-up.
+        let aabbs = tree.fold_up_values(|id| bounds_of(&pts[tree.nodes[id as usize].range()]), |_, ch| ch.iter().fold(Bounds3::EMPTY, |b, c| b.union(*c)));
 
         // Spheres: exact max distance from the AABB centre to the items (f64, rounded up).
-        let spheres: Vec<Sphere> = nodes
+        let spheres: Vec<Sphere> = tree
+            .nodes
             .par_iter()
             .zip(aabbs.par_iter())
             .map(|(n, a)| {
@@ -573,9 +461,6 @@ impl Octree {
             })
             .collect();
 
-        tree.nodes = nodes;
-        tree.parents = parents;
-        tree.levels = levels;
         tree.order = order;
         tree.spheres = spheres;
         tree.aabbs = aabbs;
@@ -608,18 +493,15 @@ impl Octree {
     pub fn spheres(&self) -> &[Sphere] {
         &self.spheres
     }
-    pub fn aabbs(&self) -> &[Aabb] {
+    pub fn aabbs(&self) -> &[Bounds3] {
         &self.aabbs
     }
     /// Original indices of the non-finite positions that were left out, increasing.
     pub fn skipped(&self) -> &[u32] {
         &self.skipped
     }
-    pub fn options(&self) -> BuildOptions {
-        self.options
-    }
     pub fn leafsize(&self) -> usize {
-        self.options.leafsize
+        self.leafsize
     }
     /// Root id (0), or `None` for an empty tree.
     pub fn root(&self) -> Option<u32> {
@@ -639,118 +521,60 @@ impl Octree {
     pub fn num_nodes(&self) -> usize {
         self.nodes.len()
     }
-    /// Root cube (min corner, side) in f64.
-    pub fn cube(&self) -> (DVec3, f64) {
-        (self.cube_min, self.cube_size)
-    }
     /// Ids of all leaves, increasing.
     pub fn leaves(&self) -> impl Iterator<Item = u32> + '_ {
         self.nodes.iter().enumerate().filter(|(_, n)| n.is_leaf()).map(|(i, _)| i as u32)
     }
 
-    /// The 63-bit Morton code the build gives to a finite position (clamped into the root cube).
-    /// Returns `None` for an empty tree or a non-finite position.
-    pub fn morton_code(&self, p: Vec3) -> Option<u64> {
-        if self.nodes.is_empty() || !p.is_finite() {
-            return None;
-        }
-        let q = Quantizer { min: self.cube_min, size: self.cube_size, scale: GRID / self.cube_size };
-        Some(q.code(p))
-    }
-
-    /// The node's cubic cell (min corner, side), in f64. `positions` must be the build's input.
-    /// A count-split node has its parent's cell.
-    pub fn cell(&self, id: u32, positions: &[Vec3]) -> (DVec3, f64) {
-        let n = &self.nodes[id as usize];
-        let code = self.morton_code(positions[self.order[n.start as usize] as usize]).unwrap();
-        let l = n.level as u32;
-        let prefix = if l == 0 { 0 } else { code >> (3 * (MORTON_BITS - l)) };
-        let side = self.cube_size / (1u64 << l) as f64;
-        let (x, y, z) = (compact3(prefix >> 2), compact3(prefix >> 1), compact3(prefix));
-        (self.cube_min + DVec3::new(x as f64, y as f64, z as f64) * side, side)
-    }
-
-    /// Leaf node id for every tree position (`result[i]` is the leaf holding `order()[i]`).
-    pub fn leaf_of_position(&self) -> Vec<u32> {
-        let mut out = vec![NONE; self.order.len()];
-        for (id, n) in self.nodes.iter().enumerate() {
-            if n.is_leaf() {
-                out[n.range()].fill(id as u32);
-            }
-        }
-        out
-    }
-
-    /// One value per node, bottom-up, level by level in parallel: a leaf's value is
-    /// `leaf(items)` (original indices in tree order), an internal node's is `combine(children's
-    /// values)` in child order. Deterministic if `leaf` and `combine` are.
+    /// Per-node values bottom-up, level by level (deepest first), each level in parallel: node
+    /// `id` owns `out[id * stride..(id + 1) * stride]`, written by `leaf(id, slot)` for a leaf
+    /// and by `inner(id, children, slot)` otherwise, where `children` are the slots of its
+    /// children, already computed (children are contiguous, so theirs is one slice). The one
+    /// bottom-up pass of the trees. Deterministic if the closures are.
     pub fn fold_up<T: Send + Sync>(
         &self,
-        leaf: impl Fn(&[u32]) -> T + Sync,
-        combine: impl Fn(&[T]) -> T + Sync,
-    ) -> Vec<T> {
-        self.fold_up_with(|_, items| leaf(items), |_, ch| combine(ch))
-    }
-
-    /// [`Octree::fold_up`] with the node id passed to both closures.
-    pub fn fold_up_with<T: Send + Sync>(
-        &self,
-        leaf: impl Fn(u32, &[u32]) -> T + Sync,
-        combine: impl Fn(u32, &[T]) -> T + Sync,
-    ) -> Vec<T> {
-        let mut per_level: Vec<Vec<T>> = Vec::with_capacity(self.levels.len());
-        for (d, r) in self.levels.iter().enumerate().rev() {
-            let below: &[T] = per_level.last().map(|v| v.as_slice()).unwrap_or(&[]);
-            let base = self.levels.get(d + 1).map_or(0, |r| r.start) as usize;
-            let vals: Vec<T> = (r.start..r.end)
-                .into_par_iter()
-                .map(|id| {
+        out: &mut [T],
+        stride: usize,
+        leaf: impl Fn(u32, &mut [T]) + Sync,
+        inner: impl Fn(u32, &[T], &mut [T]) + Sync,
+    ) {
+        assert_eq!(out.len(), self.nodes.len() * stride, "one slot of `stride` values per node");
+        if stride == 0 {
+            return;
+        }
+        for r in self.levels.iter().rev() {
+            let (head, below) = out.split_at_mut(r.end as usize * stride);
+            let base = r.end as usize;
+            head[r.start as usize * stride..]
+                .par_chunks_mut(stride)
+                .with_min_len(64)
+                .zip(r.start..r.end)
+                .for_each(|(slot, id)| {
                     let n = &self.nodes[id as usize];
                     if n.is_leaf() {
-                        leaf(id, &self.order[n.range()])
+                        leaf(id, slot);
                     } else {
-                        let f = n.first_child as usize - base;
-                        combine(id, &below[f..f + n.child_count as usize])
+                        let f = (n.first_child as usize - base) * stride;
+                        inner(id, &below[f..f + n.child_count as usize * stride], slot);
                     }
-                })
-                .collect();
-            per_level.push(vals);
+                });
         }
-        per_level.into_iter().rev().flatten().collect()
     }
 
-    /// One value per node, top-down, level by level in parallel: the root gets `root`, every other
-    /// node `child(id, &parent's value)` (e.g. to push SH accumulated in shading nodes to leaves).
-    pub fn fold_down<T: Send + Sync>(
-        &self,
-        root: T,
-        child: impl Fn(u32, &T) -> T + Sync,
-    ) -> Vec<T> {
-        if self.nodes.is_empty() {
-            return Vec::new();
-        }
-        let mut per_level: Vec<Vec<T>> = vec![vec![root]];
-        for d in 1..self.levels.len() {
-            let above = per_level.last().unwrap();
-            let base = self.levels[d - 1].start as usize;
-            let r = self.levels[d].clone();
-            let vals: Vec<T> = (r.start..r.end)
-                .into_par_iter()
-                .map(|id| child(id, &above[self.parents[id as usize] as usize - base]))
-                .collect();
-            per_level.push(vals);
-        }
-        per_level.into_iter().flatten().collect()
+    /// [`Octree::fold_up`] of one value a node: `leaf(id)`, `inner(id, children's values)`.
+    pub fn fold_up_values<T: Send + Sync + Clone + Default>(&self, leaf: impl Fn(u32) -> T + Sync, inner: impl Fn(u32, &[T]) -> T + Sync) -> Vec<T> {
+        let mut out = vec![T::default(); self.nodes.len()];
+        self.fold_up(&mut out, 1, |id, s| s[0] = leaf(id), |id, ch, s| s[0] = inner(id, ch));
+        out
     }
 
     /// Counts and memory.
     pub fn stats(&self) -> OctreeStats {
         use std::mem::size_of;
         let nn = self.nodes.len();
-        let per_node = size_of::<Node>() + size_of::<u32>() + size_of::<Sphere>() + size_of::<Aabb>();
-        let bytes = nn * per_node
+        let bytes = nn * BYTES_PER_NODE as usize
             + self.levels.len() * size_of::<Range<u32>>()
-            + (self.order.len() + self.skipped.len()) * size_of::<u32>();
+            + (self.order.len() + self.skipped.len()) * BYTES_PER_ITEM as usize;
         let mut leaves = 0;
         let mut max_leaf_items = 0;
         let mut count_split_nodes = 0;
@@ -777,7 +601,6 @@ impl Octree {
             count_split_nodes,
             single_child_nodes,
             bytes,
-            bytes_per_node: if nn == 0 { 0.0 } else { per_node as f64 },
         }
     }
 }
@@ -786,33 +609,35 @@ impl Octree {
 mod tests {
     use super::*;
     use proptest::prelude::*;
-    use std::time::Instant;
+    use crate::vpl::rng::Rng;
 
-    /// SplitMix64: a tiny seeded generator for test data.
-    struct Rng(u64);
-    impl Rng {
-        fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^ (z >> 31)
-        }
-        /// Uniform in [0, 1).
-        fn f32(&mut self) -> f32 {
-            (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-        }
-        fn vec3(&mut self) -> Vec3 {
-            Vec3::new(self.f32(), self.f32(), self.f32())
-        }
-        fn below(&mut self, n: usize) -> usize {
-            (self.next_u64() % n as u64) as usize
-        }
+    fn vec3(r: &mut Rng) -> Vec3 {
+        Vec3::new(r.f32(), r.f32(), r.f32())
+    }
+    fn below(r: &mut Rng, n: usize) -> usize {
+        (r.next_u64() % n as u64) as usize
     }
 
     fn uniform(n: usize, seed: u64) -> Vec<Vec3> {
-        let mut r = Rng(seed);
-        (0..n).map(|_| r.vec3()).collect()
+        let mut r = Rng::new(seed, 0);
+        (0..n).map(|_| vec3(&mut r)).collect()
+    }
+
+    /// The Morton code the build gives to a finite position (clamped into the root cube).
+    fn code_of(t: &Octree, p: Vec3) -> u64 {
+        Quantizer { min: t.cube_min, size: t.cube_size, scale: GRID / t.cube_size }.code(p)
+    }
+
+    /// The cubic cell (min corner, side) of node `id`, in f64, from its first item's code
+    /// prefix (a count-split node has its parent's cell).
+    fn cell(t: &Octree, id: u32, positions: &[Vec3]) -> (DVec3, f64) {
+        let n = &t.nodes[id as usize];
+        let code = code_of(t, positions[t.order[n.start as usize] as usize]);
+        let l = n.level as u32;
+        let prefix = if l == 0 { 0 } else { code >> (3 * (MORTON_BITS - l)) };
+        let side = t.cube_size / (1u64 << l) as f64;
+        let (x, y, z) = (morton::compact3(prefix >> 2), morton::compact3(prefix >> 1), morton::compact3(prefix));
+        (t.cube_min + DVec3::new(x as f64, y as f64, z as f64) * side, side)
     }
 
     /// Checks every structural and geometric invariant; returns the stats.
@@ -872,10 +697,8 @@ mod tests {
             }
         }
 
-        let leaf_of = t.leaf_of_position();
-        assert!(leaf_of.iter().all(|&l| l != NONE), "a position is in no leaf");
         let mut covered = vec![0u8; finite.len()];
-        let codes: Vec<u64> = t.order().iter().map(|&i| t.morton_code(pos[i as usize]).unwrap()).collect();
+        let codes: Vec<u64> = t.order().iter().map(|&i| code_of(t, pos[i as usize])).collect();
         for (id, n) in nodes.iter().enumerate() {
             assert!(n.start < n.end, "empty node {id}");
             if n.is_leaf() {
@@ -883,12 +706,11 @@ mod tests {
                 assert!(n.len() <= ls, "leaf {id} holds {} > {ls}", n.len());
                 for p in n.range() {
                     covered[p] += 1;
-                    assert_eq!(leaf_of[p] as usize, id);
                 }
             } else {
                 assert!(n.len() > ls, "internal node {id} with <= leafsize items");
                 assert!((1..=8).contains(&n.child_count));
-                if t.options().collapse_chains || n.kind == NodeKind::CountSplit {
+                if n.kind == NodeKind::CountSplit {
                     assert!(n.child_count >= 2);
                 }
                 let ch: Vec<Node> = n.children().map(|c| nodes[c as usize]).collect();
@@ -904,11 +726,7 @@ mod tests {
                         NodeKind::CountSplit => assert_eq!(cn.level, n.level),
                         NodeKind::Spatial => {
                             assert_eq!(n.kind, NodeKind::Spatial);
-                            if t.options().collapse_chains {
-                                assert!(cn.level > n.level);
-                            } else {
-                                assert_eq!(cn.level, n.level + 1);
-                            }
+                            assert_eq!(cn.level, n.level + 1);
                         }
                     }
                 }
@@ -930,8 +748,8 @@ mod tests {
                 }
             }
             // Cell check in f64 (cell computed independently from the code prefix).
-            let (cmin, side) = t.cell(id as u32, pos);
-            let (qmin, qsize) = t.cube();
+            let (cmin, side) = cell(t, id as u32, pos);
+            let (qmin, qsize) = (t.cube_min, t.cube_size);
             // Tolerance: quantisation and cell corners are both f64; allow 1e-9 of the cube side.
             let tol = qsize * 1e-9;
             for &i in t.items(id as u32) {
@@ -947,7 +765,7 @@ mod tests {
             // Geometry.
             let items: Vec<Vec3> = t.items(id as u32).iter().map(|&i| pos[i as usize]).collect();
             let a = t.aabbs()[id];
-            assert_eq!(a, Aabb::from_points(&items), "AABB of {id} not tight");
+            assert_eq!(a, Bounds3::from_points(&items), "box of {id} not tight");
             let s = t.spheres()[id];
             assert_eq!(s.center, a.center());
             assert!(a.contains(s.center));
@@ -978,22 +796,7 @@ mod tests {
     fn node_is_16_bytes() {
         assert_eq!(std::mem::size_of::<Node>(), 16);
         assert_eq!(std::mem::size_of::<Sphere>(), 16);
-        assert_eq!(std::mem::size_of::<Aabb>(), 24);
-    }
-
-    #[test]
-    fn morton_roundtrip_and_order() {
-        let mut r = Rng(1);
-        for _ in 0..10_000 {
-            let v = (r.next_u64() & 0x1f_ffff) as u32;
-            let s = spread3(v);
-            // Naive spread: bit i -> bit 3i.
-            let naive = (0..21).fold(0u64, |acc, i| acc | (((v >> i) & 1) as u64) << (3 * i));
-            assert_eq!(s, naive);
-            assert_eq!(compact3(s), v);
-        }
-        assert_eq!(morton3(0x1f_ffff, 0x1f_ffff, 0x1f_ffff), (1u64 << 63) - 1);
-        assert_eq!(digit(morton3(1 << 20, 0, 1 << 20), 0), 0b101);
+        assert_eq!(BYTES_PER_NODE, 60);
     }
 
     #[test]
@@ -1002,8 +805,7 @@ mod tests {
         check(&t, &[]);
         assert!(t.root().is_none() && t.is_empty());
         assert_eq!(t.stats().nodes, 0);
-        assert!(t.fold_up(|it| it.len(), |c| c.iter().sum()).is_empty());
-        assert!(t.fold_down(0u32, |_, p| p + 1).is_empty());
+        assert!(t.fold_up_values(|_| 1usize, |_, c| c.iter().sum()).is_empty());
 
         let p = [Vec3::new(1.0, -2.0, 3.0)];
         let t = Octree::build(&p, 8);
@@ -1029,25 +831,7 @@ mod tests {
             let t = Octree::build(&p, ls);
             let st = check(&t, &p);
             assert_eq!(st.count_split_nodes, 0); // distinct random points never share a code
-            let tc = Octree::build_with(&p, BuildOptions { leafsize: ls, collapse_chains: true });
-            let sc = check(&tc, &p);
-            assert_eq!(sc.single_child_nodes, 0);
-            same_leaves(&t, &tc);
         }
-    }
-
-    /// Collapsing chains keeps `order` and the leaf item sets.
-    fn same_leaves(a: &Octree, b: &Octree) {
-        assert_eq!(a.order(), b.order());
-        let la: Vec<Range<usize>> = {
-            let mut v: Vec<_> = a.leaves().map(|l| a.node(l).range()).collect();
-            v.sort_by_key(|r| r.start);
-            v
-        };
-        let mut lb: Vec<_> = b.leaves().map(|l| b.node(l).range()).collect();
-        lb.sort_by_key(|r| r.start);
-        assert_eq!(la, lb);
-        assert!(b.num_nodes() <= a.num_nodes());
     }
 
     #[test]
@@ -1071,9 +855,9 @@ mod tests {
 
     #[test]
     fn duplicates_leafsize_one() {
-        let mut r = Rng(3);
+        let mut r = Rng::new(3, 0);
         let base = uniform(50, 4);
-        let p: Vec<Vec3> = (0..2_000).map(|_| base[r.below(base.len())]).collect();
+        let p: Vec<Vec3> = (0..2_000).map(|_| base[below(&mut r, base.len())]).collect();
         let t = Octree::build(&p, 1);
         let st = check(&t, &p);
         assert_eq!(st.leaves, p.len());
@@ -1088,7 +872,7 @@ mod tests {
 
     #[test]
     fn plane_and_line() {
-        let mut r = Rng(5);
+        let mut r = Rng::new(5, 0);
         let plane: Vec<Vec3> = (0..30_000).map(|_| Vec3::new(r.f32() * 4.0 - 2.0, r.f32(), 0.5)).collect();
         let st = check(&Octree::build(&plane, 8), &plane);
         assert!(st.depth <= 12);
@@ -1168,37 +952,48 @@ mod tests {
     }
 
     #[test]
-    fn fold_up_and_down() {
+    fn fold_up_sums_children_and_strides() {
         let p = uniform(30_000, 21);
         let t = Octree::build(&p, 8);
-        let counts = t.fold_up(|it| it.len(), |c| c.iter().sum());
-        let sums = t.fold_up(|it| it.iter().map(|&i| i as u64).sum::<u64>(), |c| c.iter().sum());
+        let counts = t.fold_up_values(|id| t.node(id).len(), |_, c| c.iter().sum());
+        let sums = t.fold_up_values(|id| t.items(id).iter().map(|&i| i as u64).sum::<u64>(), |_, c| c.iter().sum());
         for (id, n) in t.nodes().iter().enumerate() {
             assert_eq!(counts[id], n.len());
             assert_eq!(sums[id], t.items(id as u32).iter().map(|&i| i as u64).sum::<u64>());
         }
-        // AABBs recomputed with fold_up equal the stored ones.
-        let boxes = t.fold_up(
-            |it| Aabb::from_points(it.iter().map(|&i| &p[i as usize])),
-            |c| c.iter().fold(Aabb::EMPTY, |a, b| a.union(*b)),
+        // Boxes recomputed by the fold equal the stored ones.
+        let boxes = t.fold_up_values(
+            |id| Bounds3::from_points(t.items(id).iter().map(|&i| &p[i as usize])),
+            |_, c| c.iter().fold(Bounds3::EMPTY, |a, b| a.union(*b)),
         );
         assert_eq!(boxes, t.aabbs());
-        let ids = t.fold_up_with(|id, _| id, |id, _| id);
-        assert_eq!(ids, (0..t.num_nodes() as u32).collect::<Vec<_>>());
-        let depth = t.fold_down(0u8, |_, d| d + 1);
-        assert!(t.nodes().iter().zip(&depth).all(|(n, d)| n.depth == *d));
+        // A stride of 3: each node's slot holds (count, id, the sum of its children's ids).
+        let mut out = vec![0u64; 3 * t.num_nodes()];
+        t.fold_up(
+            &mut out,
+            3,
+            |id, s| s.copy_from_slice(&[t.node(id).len() as u64, id as u64, 0]),
+            |id, ch, s| {
+                let c: Vec<&[u64]> = ch.chunks(3).collect();
+                s.copy_from_slice(&[c.iter().map(|x| x[0]).sum(), id as u64, c.iter().map(|x| x[1]).sum()]);
+            },
+        );
+        for (id, n) in t.nodes().iter().enumerate() {
+            assert_eq!(&out[3 * id..3 * id + 2], &[n.len() as u64, id as u64]);
+            assert_eq!(out[3 * id + 2], n.children().map(|c| c as u64).sum::<u64>());
+        }
     }
 
     fn mixed(n: usize, seed: u64) -> Vec<Vec3> {
-        let mut r = Rng(seed);
+        let mut r = Rng::new(seed, 0);
         let mut p: Vec<Vec3> = Vec::with_capacity(n);
         for i in 0..n {
             p.push(match i % 5 {
-                0 | 1 => r.vec3(),
+                0 | 1 => vec3(&mut r),
                 2 => Vec3::new(r.f32(), r.f32(), 0.0), // a plane
                 3 => Vec3::splat(0.125),               // a pile of coincident points
                 _ => {
-                    let j = r.below(i);
+                    let j = below(&mut r, i);
                     p[j] // duplicate of an earlier point
                 }
             });
@@ -1218,42 +1013,29 @@ mod tests {
     #[test]
     fn thread_count_independent() {
         let p = mixed(300_000, 31);
-        for collapse in [false, true] {
-            let opts = BuildOptions { leafsize: 8, collapse_chains: collapse };
-            let trees: Vec<Octree> = [1usize, 2, 3]
-                .iter()
-                .map(|&k| {
-                    rayon::ThreadPoolBuilder::new()
-                        .num_threads(k)
-                        .build()
-                        .unwrap()
-                        .install(|| Octree::build_with(&p, opts))
-                })
-                .collect();
-            let st = check(&trees[0], &p);
-            assert!(st.count_split_nodes > 0);
-            for t in &trees[1..] {
-                assert!(t == &trees[0], "tree differs between thread counts");
-                assert_eq!(bits(t), bits(&trees[0]));
-                assert_eq!(t.stats(), trees[0].stats());
-            }
-            // fold_up is deterministic too.
-            let f = |t: &Octree| t.fold_up(|it| it.iter().map(|&i| p[i as usize].x as f64).sum::<f64>(), |c| c.iter().sum());
-            let a = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| f(&trees[0]));
-            let b = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| f(&trees[0]));
-            assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        let pool = |k| rayon::ThreadPoolBuilder::new().num_threads(k).build().unwrap();
+        let trees: Vec<Octree> = [1usize, 2, 3].iter().map(|&k| pool(k).install(|| Octree::build(&p, 8))).collect();
+        let st = check(&trees[0], &p);
+        assert!(st.count_split_nodes > 0);
+        for t in &trees[1..] {
+            assert!(t == &trees[0], "tree differs between thread counts");
+            assert_eq!(bits(t), bits(&trees[0]));
+            assert_eq!(t.stats(), trees[0].stats());
         }
+        // fold_up is deterministic too.
+        let f = |t: &Octree| t.fold_up_values(|id| t.items(id).iter().map(|&i| p[i as usize].x as f64).sum::<f64>(), |_, c| c.iter().sum());
+        let (a, b) = (pool(1).install(|| f(&trees[0])), pool(3).install(|| f(&trees[0])));
+        assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
     }
 
     #[test]
     fn seeded_random_sets() {
         for seed in 0..40u64 {
-            let mut r = Rng(seed);
-            let n = r.below(3_000);
-            let ls = 1 + r.below(12);
+            let mut r = Rng::new(seed, 1);
+            let n = below(&mut r, 3_000);
+            let ls = 1 + below(&mut r, 12);
             let p = mixed(n, seed);
             check(&Octree::build(&p, ls), &p);
-            check(&Octree::build_with(&p, BuildOptions { leafsize: ls, collapse_chains: true }), &p);
         }
     }
 
@@ -1274,83 +1056,14 @@ mod tests {
             pts in prop::collection::vec((coord(), coord(), coord()), 0..300),
             dup in prop::collection::vec(any::<prop::sample::Index>(), 0..100),
             ls in 1usize..10,
-            collapse in any::<bool>(),
         ) {
             let mut p: Vec<Vec3> = pts.iter().map(|&(x, y, z)| Vec3::new(x, y, z)).collect();
             if !p.is_empty() {
                 let extra: Vec<Vec3> = dup.iter().map(|i| p[i.index(p.len())]).collect();
                 p.extend(extra);
             }
-            let t = Octree::build_with(&p, BuildOptions { leafsize: ls, collapse_chains: collapse });
+            let t = Octree::build(&p, ls);
             check(&t, &p);
         }
-    }
-
-    fn planes(n: usize, seed: u64) -> Vec<Vec3> {
-        // Points on 5 walls of a Cornell-like box plus a small dense patch.
-        let mut r = Rng(seed);
-        (0..n)
-            .map(|i| {
-                let (u, v) = (r.f32(), r.f32());
-                match i % 6 {
-                    0 => Vec3::new(u, v, 0.0),
-                    1 => Vec3::new(u, 0.0, v),
-                    2 => Vec3::new(0.0, u, v),
-                    3 => Vec3::new(1.0, u, v),
-                    4 => Vec3::new(u, 1.0, v),
-                    _ => Vec3::new(0.4 + 0.01 * u, 0.5 + 0.01 * v, 0.3),
-                }
-            })
-            .collect()
-    }
-
-    fn report(name: &str, p: &[Vec3], opts: BuildOptions) -> Octree {
-        let mut best = f64::INFINITY;
-        let mut t = None;
-        for _ in 0..3 {
-            let t0 = Instant::now();
-            let tree = Octree::build_with(p, opts);
-            best = best.min(t0.elapsed().as_secs_f64());
-            t = Some(tree);
-        }
-        let t = t.unwrap();
-        let st = t.stats();
-        println!(
-            "{name}: n={} threads={} collapse={} build={:.3}s (best of 3) nodes={} leaves={} depth={} \
-             max_leaf={} count_split={} single_child={} bytes={} ({:.1} MB, {:.1} B/item, {} B/node)",
-            p.len(),
-            rayon::current_num_threads(),
-            opts.collapse_chains,
-            best,
-            st.nodes,
-            st.leaves,
-            st.depth,
-            st.max_leaf_items,
-            st.count_split_nodes,
-            st.single_child_nodes,
-            st.bytes,
-            st.bytes as f64 / 1e6,
-            st.bytes as f64 / p.len() as f64,
-            st.bytes_per_node
-        );
-        t
-    }
-
-    /// `cargo test --release -- --ignored --nocapture scale` (not a timed assert).
-    #[test]
-    #[ignore]
-    fn scale_report() {
-        let p = uniform(1_000_000, 41);
-        report("uniform 1M", &p, BuildOptions::default());
-        let p = planes(1_000_000, 42);
-        let t = report("planes 1M", &p, BuildOptions::default());
-        check(&t, &p);
-        report("planes 1M", &p, BuildOptions { leafsize: 8, collapse_chains: true });
-        let p = uniform(8_000_000, 43);
-        report("uniform 8M", &p, BuildOptions::default());
-        report("uniform 8M", &p, BuildOptions { leafsize: 8, collapse_chains: true });
-        drop(p);
-        let p = planes(8_000_000, 44);
-        report("planes 8M", &p, BuildOptions::default());
     }
 }

@@ -7,8 +7,8 @@
 //! position back to the point's index in camera order.
 
 use super::cone::Cone;
-use super::octree::{Octree, Sphere};
-use crate::geometry::Vec3;
+use super::octree::{self, Octree, Sphere};
+use crate::geometry::{SurfacePoint, Vec3};
 use crate::shading_points::ShadingPoints;
 use rayon::prelude::*;
 
@@ -23,11 +23,11 @@ pub struct ShadingTree {
     pub cone: Vec<Cone>,
 }
 
-/// Bytes per shading-tree node: the octree's 60 (node, parent, sphere, box) and the cone.
-pub const BYTES_PER_NODE: u64 = 60 + std::mem::size_of::<Cone>() as u64;
-/// Bytes per point the tree holds: the octree's order and ours (4 + 4) and the tree-order
-/// copies of position, shading and geometric normal (36).
-pub const BYTES_PER_TREE_POINT: u64 = 44;
+/// Bytes per shading-tree node: the octree's (node, parent, sphere, box) and the cone.
+pub const BYTES_PER_NODE: u64 = octree::BYTES_PER_NODE + std::mem::size_of::<Cone>() as u64;
+/// Bytes per point the tree holds: the octree's order and ours, and the tree-order copies of
+/// position, shading and geometric normal.
+pub const BYTES_PER_TREE_POINT: u64 = octree::BYTES_PER_ITEM + 4 + 3 * std::mem::size_of::<Vec3>() as u64;
 /// Bytes per point the build needs on top, freed when it ends: the sorted (Morton code,
 /// index) keys (16) and the positions in tree order (12).
 pub const BUILD_BYTES_PER_POINT: u64 = 28;
@@ -51,26 +51,20 @@ impl ShadingTree {
         let order = octree.order().to_vec();
         let take = |col: &[Vec3]| -> Vec<Vec3> { order.par_iter().map(|&i| col[i as usize]).collect() };
         let (position, normal, ng) = (take(&pts.position), take(&pts.normal), take(&pts.ng));
-        let mut cone = vec![Cone::ALL; octree.num_nodes()];
-        for lv in octree.levels().iter().rev() {
-            let ids = lv.start as usize..lv.end as usize;
-            let level: Vec<Cone> = ids
-                .clone()
-                .into_par_iter()
-                .with_min_len(256)
-                .map(|id| {
-                    let node = octree.node(id as u32);
-                    if node.is_leaf() {
-                        Cone::of(normal[node.range()].iter().copied())
-                    } else {
-                        let parts: Vec<(Cone, f32)> = node.children().map(|c| (cone[c as usize], octree.node(c).len() as f32)).collect();
-                        Cone::union(&parts)
-                    }
-                })
-                .collect();
-            cone[ids].copy_from_slice(&level);
-        }
+        let cone = octree.fold_up_values(
+            |id| Cone::of(normal[octree.node(id).range()].iter().copied()),
+            |id, ch| {
+                let parts: Vec<(Cone, f32)> = octree.node(id).children().zip(ch).map(|(c, &k)| (k, octree.node(c).len() as f32)).collect();
+                Cone::union(&parts)
+            },
+        );
         ShadingTree { octree, order, position, normal, ng, cone }
+    }
+
+    /// Tree position `k` as a receiving surface point.
+    #[inline]
+    pub fn surface(&self, k: usize) -> SurfacePoint {
+        SurfacePoint { p: self.position[k], n: self.normal[k], ng: self.ng[k] }
     }
 
     pub fn root(&self) -> Option<u32> {
@@ -82,7 +76,7 @@ impl ShadingTree {
     /// Bytes of the tree and its tree-order copies.
     pub fn bytes(&self) -> u64 {
         let n = self.octree.num_nodes() as u64;
-        self.octree.stats().bytes as u64 + n * std::mem::size_of::<Cone>() as u64 + self.order.len() as u64 * (4 + 3 * 12)
+        self.octree.stats().bytes as u64 + n * std::mem::size_of::<Cone>() as u64 + self.order.len() as u64 * (BYTES_PER_TREE_POINT - octree::BYTES_PER_ITEM)
     }
 }
 

@@ -1,73 +1,54 @@
 //! `bidir`: bidirectional clustering (the paper's Section 4). Both the VPLs (light tree T_L)
 //! and the camera's shading points (shading tree T_E) are clustered, and one adaptive cut
 //! runs through their combined hierarchy of pairs (c_L, c_E), starting at the two roots.
+//! Each pair's fate (terminate, cull, refine the light or the shading side by Eq. 7–8) is
+//! [`crate::cluster::cut::classify`]'s, the same function `pbgi` cuts with; this file holds
+//! the pair recursion over the shading tree and the incoming light it accumulates. Refining
+//! a shading leaf hands the light nodes to each of its points, where the cut continues as
+//! `pbgi`'s ([`crate::cluster::cut::cut_from`]), so with ε̃E = 0 and a shading leaf size of
+//! 1 `bidir` is `pbgi`, and with every ε = 0 it is the exact sum.
 //!
-//! A pair terminates when, with d between the nodes' centres,
-//!
-//!   Ω = A(ω)/d² < εL,  Ω̃_L = π r_L²/d² < ε̃L,  Ω̃_E = π r_E²/d² < ε̃E  and  θ(c_E) ≤ α
-//!
-//! (θ ≤ α rather than <, so that α = 0 still clusters coplanar points). Otherwise one side is
-//! refined by Eq. 7–8: h_L = max(Ω/εL, Ω̃_L/ε̃L), h_E = ∞ if θ(c_E) > α else Ω̃_E/ε̃E; the
-//! light node if h_L > h_E, the shading node otherwise (a threshold of 0 makes its ratio ∞).
-//! Where the two spheres overlap, Ω has no meaning and Ω̃_L stands in for it in h_L. A light
-//! leaf is never refined: the shading side is. Refining a shading leaf hands the
-//! light node to each of its points, where the cut continues exactly as `pbgi`'s (exact
-//! cosine, same criteria, same visibility keys), so with ε̃E = 0 and a shading leaf size of 1
-//! `bidir` is `pbgi`, and with every ε = 0 it is the exact sum.
-//!
-//! A terminated pair adds the cluster's incoming radiance (Eq. 9) to c_E: irradiance
-//! I(ω)/d² · V arriving from the light cluster's direction, stored per colour as SH of the
-//! incoming direction; V is one shadow ray from a random point of c_E to a VPL of c_L drawn
-//! by its contribution there. Every point then sums what its ancestors received, convolves it
-//! with the cosine about its own normal, and adds its own per-point cut. That is `shading=sh`,
-//! the paper's. With `shading=hybrid` (the default) a pair terminates only if its direction
-//! lies above the horizon of every normal of c_E's cone, and the delta is kept as a vector
-//! (its cosine-weighted sum is then exact: E = n·Σ w s); below every horizon it is dropped (it
-//! adds exactly 0); across some horizon the shading side is refined. The order-2 SH of a delta
-//! is 17/16 of the cosine head-on and 3/32 of the weight at the horizon, where the cosine is 0:
-//! on the Cornell box (512² crop, 100 k VPLs, no visibility) that biased bidir by +1.2%.
+//! A terminated pair adds the cluster's incoming irradiance (Eq. 9) to c_E: I(ω)/d² · V
+//! arriving from the light cluster's direction; V is one shadow ray from a random point of
+//! c_E to a VPL of c_L drawn by its contribution there. Every point then sums what its
+//! ancestors received, weighted by the cosine about its own normal, and adds its own
+//! per-point cut. With `shading=hybrid` (the default) a pair terminates only where its
+//! direction lies above every normal of c_E's cone, and the delta is kept as a vector (its
+//! cosine-weighted sum is then exact: E = n·Σ w s); `shading=sh`, the paper's, stores it as
+//! SH of the incoming direction per colour, convolved with the cosine at each point.
 //!
 //! Parallel and deterministic: a pair writes only into c_E's subtree, so the shading subtrees
 //! are independent tasks; the output is written in tree order (a subtree is one contiguous
-//! range) and random numbers are keyed by the pair, never by the thread. The accumulated SH
-//! travels down the recursion by value (no per-node storage).
+//! range) and random numbers are keyed by the receiver and the light node, never by the
+//! thread. The accumulated incoming light travels down the recursion by value (no per-node
+//! storage).
 //!
-//! | parameter | type | default | meaning |
-//! |---|---|---|---|
-//! | epsetilde | float | 0.0001 | ε̃E: largest solid angle π r_E²/d² of a shading cluster seen from the light cluster |
-//! | alpha | float | 0.1 | α: largest normal-cone half-angle (radians) of a shading cluster |
-//! | shadingleafsize | integer | leafsize | most points in a shading-tree leaf |
-//! | shading | string | hybrid | shading clusters' incoming light: hybrid or sh (see above) |
-//!
-//! Point and spot lights (`direct=vpl`) are light-tree members as in `pbgi`: point lights
-//! cluster, a node holding a spot light is never a terminated pair's light side.
-//!
-//! plus `pbgi`'s light-cut parameters (epsl, epsltilde, leafsize, shorder, shwindow, lobes,
-//! visibility) and the VPL pipeline's.
+//! Parameters: [`PARAMS`], `pbgi`'s light-cut parameters ([`super::pbgi::PARAMS`]) and the
+//! VPL pipeline's; `bicluster integrators` lists them.
 
-use super::pbgi::{self, cut_from, point_key, CutSettings, Receiver, Visibility};
+use super::pbgi;
 use super::pipeline::{self, Gather, GatherContext, VplSettings};
 use super::{IntegratorInfo, ParamDoc, Params, RenderContext};
 use crate::cluster::cone::Cone;
+use crate::cluster::cut::{self, CutSettings, Fate, Receiver, ShadingCriteria, Visibility};
 use crate::cluster::light_tree::LightTree;
 use crate::cluster::shading_tree::ShadingTree;
 use crate::diag::{Diagnostics, Result};
 use crate::film::Film;
-use crate::geometry::{shadow_ray, Rgb, Vec3};
-use crate::sampling::rng::hash_words;
+use crate::geometry::{Rgb, Vec3};
 use crate::scene::ParamSet;
 use crate::sh;
 use crate::stats::{RenderStats, Summary};
-use crate::vpl::rng::Rng;
 use crate::vpl::vsl::{self, VplEval};
 use std::f32::consts::PI;
 
-pub static PARAMS: &[ParamDoc] = &[
-    ParamDoc { name: "epsetilde", ty: "float", default: "0.0001", doc: "epsE~: largest solid angle pi r_E^2/d^2 of a shading cluster" },
-    ParamDoc { name: "alpha", ty: "float", default: "0.1", doc: "largest normal-cone half-angle (radians) of a shading cluster" },
-    ParamDoc { name: "shadingleafsize", ty: "integer", default: "leafsize", doc: "most points in a shading-tree leaf" },
-    ParamDoc { name: "shading", ty: "string", default: "hybrid", doc: "shading clusters' incoming light: hybrid (exact vector above every horizon, SH near it) or sh (SH only, as the paper)" },
-];
+pub const EPSETILDE: ParamDoc = ParamDoc { name: "epsetilde", ty: "float", default: "0.0001", doc: "epsE~: largest solid angle pi r_E^2/d^2 of a shading cluster" };
+pub const ALPHA: ParamDoc = ParamDoc { name: "alpha", ty: "float", default: "0.1", doc: "largest normal-cone half-angle (radians) of a shading cluster" };
+/// Its default is `leafsize`'s value.
+pub const SHADINGLEAFSIZE: ParamDoc = ParamDoc { name: "shadingleafsize", ty: "integer", default: "leafsize", doc: "most points in a shading-tree leaf" };
+pub const SHADING: ParamDoc = ParamDoc { name: "shading", ty: "string", default: "hybrid", doc: "shading clusters' incoming light: hybrid (exact vector above every horizon, SH near it) or sh (SH only, as the paper)" };
+
+pub static PARAMS: &[ParamDoc] = &[EPSETILDE, ALPHA, SHADINGLEAFSIZE, SHADING];
 
 pub static INFO: IntegratorInfo = IntegratorInfo {
     name: "bidir",
@@ -94,21 +75,19 @@ crate::stat!(pub SHADING_SECONDS = "shading tree/seconds", Seconds, "shading-tre
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BidirSettings {
+    /// The cut, with the shading clusters' criteria ([`CutSettings::shading`]).
     pub cut: CutSettings,
-    pub epsetilde: f32,
-    pub alpha: f32,
     pub shading_leafsize: usize,
-    pub hybrid: bool,
 }
 
 impl BidirSettings {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let cut = CutSettings::from_params(p)?;
-        let epsetilde = p.float_in("epsetilde", 1e-4, 0.0, f32::MAX)?;
-        let alpha = p.float_in("alpha", 0.1, 0.0, PI)?;
-        let shading_leafsize = p.int_in("shadingleafsize", cut.tree.leafsize as i64, 1, 1 << 16)? as usize;
-        let hybrid = p.choice("shading", "hybrid", &[("hybrid", true), ("sh", false)])?;
-        Ok(BidirSettings { cut, epsetilde, alpha, shading_leafsize, hybrid })
+        let epsetilde = p.float(&EPSETILDE, 0.0, f32::MAX)?;
+        let alpha = p.float(&ALPHA, 0.0, PI)?;
+        let hybrid = p.option(&SHADING, &[("hybrid", true), ("sh", false)])?;
+        let cut = pbgi::cut_settings(p, ShadingCriteria { epsetilde, alpha, hybrid })?;
+        let shading_leafsize = p.int_in(SHADINGLEAFSIZE.name, cut.tree.leafsize as i64, 1, 1 << 16)? as usize;
+        Ok(BidirSettings { cut, shading_leafsize })
     }
 }
 
@@ -186,7 +165,7 @@ impl Incoming {
     #[inline]
     fn add(&mut self, s: Vec3, w: Rgb, cone: Cone, order: usize, hybrid: bool) {
         if hybrid {
-            // `pair` terminates only deltas above every horizon of the cone in this mode.
+            // `classify` terminates only deltas above every horizon of the cone in this mode.
             debug_assert!(cone.all_above(s));
             for c in 0..3 {
                 self.vector[c] += s * w[c];
@@ -206,122 +185,34 @@ impl Incoming {
     }
 }
 
-/// How a pair (c_L, c_E) ends.
-enum Pair {
-    /// Irradiance `w` from direction `s` (toward the light cluster) at c_E, before visibility.
-    Terminate { s: Vec3, w: Rgb },
-    /// Adds nothing to any point of c_E.
-    Culled,
-    RefineLight,
-    RefineShading,
-}
-
-/// x / ε, ∞ for ε = 0 (a zero threshold can never be met).
-#[inline]
-fn ratio(x: f32, eps: f32) -> f32 {
-    if eps > 0.0 { x / eps } else { f32::INFINITY }
-}
-
 struct Traversal<'a> {
     lt: &'a LightTree<'a>,
     st: &'a ShadingTree,
-    s: BidirSettings,
+    cut: CutSettings,
     g: &'a GatherContext<'a>,
     eval: VplEval,
     order: usize,
 }
 
 impl Traversal<'_> {
-    /// True if light node `l` adds nothing to any point of shading node `e`: behind every
-    /// tangent plane of e's cone of normals, or all its VPLs face away from e, or see e's
-    /// box at a grazing angle (a shading cluster on the VPLs' own wall).
-    #[inline]
-    fn culled(&self, l: u32, e: u32) -> bool {
-        let (sl, se) = (self.lt.sphere(l), self.st.sphere(e));
-        let u = sl.center - se.center;
-        let d = u.length();
-        let reach = sl.radius + self.lt.vsl_radius(l) + se.radius;
-        if !(d > reach) {
-            return false;
-        }
-        let u = u / d;
-        if self.st.cone[e as usize].all_face_away(u, reach / d) {
-            return true;
-        }
-        // Point and spot lights face every way the cone knows of.
-        if self.lt.has_delta(l) {
-            return false;
-        }
-        if self.lt.cone(l).all_face_away(-u, (sl.radius + se.radius) / d) {
-            return true;
-        }
-        let b = self.st.octree.aabbs()[e as usize];
-        self.lt.grazes(l, b.center(), 0.5 * (b.max - b.min))
+    /// Shading node `e` as a receiver.
+    fn receiver(&self, e: u32) -> Receiver {
+        let first = self.st.order[self.st.octree.node(e).start as usize] as usize;
+        let key = cut::receiver_key(self.g.seed, self.g.points.key[first], self.st.octree.node(e).depth as u32 + 1);
+        Receiver::cluster(self.st.sphere(e), self.st.cone[e as usize], self.st.octree.aabbs()[e as usize], key)
     }
 
-    fn pair(&self, l: u32, e: u32) -> Pair {
-        let c = &self.s.cut;
-        let (sl, se) = (self.lt.sphere(l), self.st.sphere(e));
-        let d2 = (se.center - sl.center).length_squared();
-        let (rl2, re2) = (sl.radius * sl.radius, se.radius * se.radius);
-        let overlap = !(d2 > (sl.radius + se.radius) * (sl.radius + se.radius));
-        let to = se.center - self.lt.centroid(l);
-        let dc2 = to.length_squared();
-        let theta_ok = self.st.cone[e as usize].theta <= self.s.alpha;
-        let (omega_tl, omega_te) = (PI * rl2 / d2, PI * re2 / d2);
-        let (mut omega_l, mut term) = (f32::INFINITY, None);
-        // A node holding a spot light is never a cluster (Ω stays ∞: refine it, or at a
-        // leaf the shading side, down to the points' exact evaluation).
-        if !overlap && dc2 > 0.0 && !self.lt.has_spot(l) {
-            let w = to / dc2.sqrt();
-            omega_l = self.lt.area(l, w) / dc2;
-            if omega_l < c.epsl && omega_tl < c.epsltilde && omega_te < self.s.epsetilde && theta_ok {
-                let intensity = self.lt.intensity(l, w);
-                let cone = self.st.cone[e as usize];
-                term = Some(if !self.s.hybrid || cone.all_above(-w) {
-                    Pair::Terminate { s: -w, w: intensity / dc2 }
-                } else if cone.all_below(-w) {
-                    // Below the horizon of every normal of c_E: it adds exactly nothing.
-                    Pair::Culled
-                } else {
-                    // Across some normals' horizons: only the points can tell (the order-2 SH of
-                    // a delta there is 3/32 of its weight where the cosine is 0, a bias).
-                    Pair::RefineShading
-                });
-            }
-        }
-        if let Some(t) = term {
-            return t;
-        }
-        // Overlapping spheres leave Ω undefined; to choose the side to refine, the bound
-        // π r_L²/d² stands in for it (a spot light's node keeps ∞: it is always refined). An
-        // infinite Ω here refined the light node down to its leaves against a shading cluster
-        // much larger than it, and every point below was handed those leaves.
-        let omega_l = if omega_l.is_finite() || self.lt.has_spot(l) || omega_tl.is_nan() { omega_l } else { omega_tl };
-        let h_l = ratio(omega_l, c.epsl).max(ratio(omega_tl, c.epsltilde));
-        let h_e = if theta_ok { ratio(omega_te, self.s.epsetilde) } else { f32::INFINITY };
-        if h_l > h_e && !self.lt.children(l).is_empty() { Pair::RefineLight } else { Pair::RefineShading }
-    }
-
-    /// The visibility of a terminated pair: one shadow ray from a point of `e` drawn at
-    /// random to a VPL of `l` drawn by its contribution there (keyed by the pair).
-    fn visible(&self, l: u32, e: u32, rays: &mut u64) -> bool {
-        let vis = self.s.cut.visibility;
-        if vis == Visibility::None {
-            return true;
-        }
+    /// The visibility of the terminated pair (`l`, `e`): one shadow ray from a point of `e`
+    /// drawn at random (its first under `visibility=centre`) to light node `l`.
+    fn visible(&self, l: u32, e: u32, r: &Receiver, rays: &mut u64) -> bool {
+        let vis = self.cut.visibility;
         let range = self.st.octree.node(e).range();
-        let mut r = Rng::new(hash_words(&[self.g.seed, 0xb1d1_2ec7, e as u64]), l as u64);
-        let k = if vis == Visibility::Centre { range.start } else { (range.start + (r.f32() * range.len() as f32) as usize).min(range.end - 1) };
-        let (x, nx, ng) = (self.st.position[k], self.st.normal[k], self.st.ng[k]);
-        *rays += 1;
-        let ray = if vis == Visibility::Centre {
-            shadow_ray(x, ng, self.lt.centroid(l), Vec3::ZERO)
-        } else {
-            let v = self.lt.sample_vpl_toward(l, x, nx, &mut r);
-            shadow_ray(x, ng, self.lt.vpls.position[v], self.lt.vpls.normal[v])
-        };
-        !self.g.accel.occluded(&ray)
+        let mut rng = cut::visibility_rng(r, l);
+        let k = if vis == Visibility::Stochastic { (range.start + (rng.f32() * range.len() as f32) as usize).min(range.end - 1) } else { range.start };
+        let mut n = 0;
+        let v = cut::visible(self.lt, vis, self.g.accel, l, &self.st.surface(k), &mut rng, &mut n);
+        *rays += n as u64;
+        v
     }
 
     /// Processes shading node `e` with the light nodes `work` paired with it, then its
@@ -331,31 +222,23 @@ impl Traversal<'_> {
         let node = *self.st.octree.node(e);
         let mut down = Vec::new();
         if node.len() > 1 {
-            let cone = self.st.cone[e as usize];
+            let r = self.receiver(e);
             let mut stack = work;
             stack.reverse();
             while let Some(l) = stack.pop() {
-                if self.culled(l, e) {
-                    counts.culled += 1;
-                    continue;
-                }
-                match self.pair(l, e) {
-                    Pair::Terminate { s, w } => {
+                match cut::classify(self.lt, l, &r, &self.cut) {
+                    Fate::Terminate { dir, e: w } => {
                         counts.pairs += 1;
                         inc.pairs += 1;
-                        let depth = (self.lt.octree.node(l).depth as usize).min(LEVELS - 1);
-                        counts.by_light_level[depth] += 1;
+                        counts.by_light_level[(self.lt.depth(l) as usize).min(LEVELS - 1)] += 1;
                         counts.by_shading_level[(node.depth as usize).min(LEVELS - 1)] += 1;
-                        if w.max_element() > 0.0 && self.visible(l, e, &mut counts.rays) {
-                            inc.add(s, w, cone, self.order, self.s.hybrid);
+                        if w.max_element() > 0.0 && self.visible(l, e, &r, &mut counts.rays) {
+                            inc.add(dir, w, r.cone, self.order, self.cut.shading.hybrid);
                         }
                     }
-                    Pair::RefineLight => {
-                        let ch = self.lt.children(l);
-                        stack.extend(ch.rev());
-                    }
-                    Pair::RefineShading => down.push(l),
-                    Pair::Culled => counts.culled += 1,
+                    Fate::RefineLight => stack.extend(self.lt.children(l).rev()),
+                    Fate::RefineReceiver => down.push(l),
+                    Fate::Culled => counts.culled += 1,
                 }
             }
         } else {
@@ -368,18 +251,7 @@ impl Traversal<'_> {
             return counts;
         }
         if node.is_leaf() || node.len() == 1 {
-            let mut stack = Vec::new();
-            for (j, k) in node.range().enumerate() {
-                let i = self.st.order[k] as usize;
-                let p = Receiver { x: self.st.position[k], nx: self.st.normal[k], ngx: self.st.ng[k], key: point_key(self.g.seed, self.g.points, i) };
-                let (sum, c) = cut_from(self.lt, &self.s.cut, self.eval, self.g.accel, &p, &down, &mut stack);
-                counts.point_clusters += c.clusters as u64;
-                counts.point_leaves += c.leaves as u64;
-                counts.rays += c.rays as u64;
-                let e_in = if inc.pairs > 0 { inc.irradiance(p.nx, self.order) * PI } else { Rgb::ZERO };
-                out[j] = vsl::radiance(self.g.points.albedo[i], sum + e_in, 1.0);
-                cut_sizes[j] = inc.pairs + c.clusters + c.leaves;
-            }
+            self.leaf(node.range(), &down, &inc, out, cut_sizes, &mut counts);
             return counts;
         }
         // Children: their ranges partition this node's, in order.
@@ -407,12 +279,29 @@ impl Traversal<'_> {
         }
         counts
     }
+
+    /// The points of a shading leaf (tree positions `range`): each runs its own cut below the
+    /// light nodes `down` and adds what its ancestors received.
+    fn leaf(&self, range: std::ops::Range<usize>, down: &[u32], inc: &Incoming, out: &mut [Rgb], cut_sizes: &mut [u32], counts: &mut Counts) {
+        let mut stack = Vec::new();
+        for (j, k) in range.enumerate() {
+            let i = self.st.order[k] as usize;
+            let at = self.st.surface(k);
+            let key = cut::receiver_key(self.g.seed, self.g.points.key[i], 0);
+            let (e, c) = cut::cut_from(self.lt, &self.cut, self.eval, self.g.accel, &at, key, down, &mut stack);
+            counts.point_clusters += c.clusters as u64;
+            counts.point_leaves += c.leaves as u64;
+            counts.rays += c.rays as u64;
+            let e_in = if inc.pairs > 0 { inc.irradiance(at.n, self.order) } else { Rgb::ZERO };
+            out[j] = vsl::reflected(self.g.points.albedo[i], e + e_in);
+            cut_sizes[j] = inc.pairs + c.clusters + c.leaves;
+        }
+    }
 }
 
 impl Gather for Bidirectional {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-        let mut slot = None;
-        let lt = pbgi::light_tree_for(g, self.0.cut.tree, stats, &mut slot);
+        let lt = g.tree();
         let n = g.points.len();
         let tree_bytes = crate::cluster::shading_tree::estimate_bytes(n, self.0.shading_leafsize);
         // The tree, then the per-point results, cut sizes and the tree-order output.
@@ -433,7 +322,7 @@ impl Gather for Bidirectional {
         stats.memory.push(("bidir accumulators".into(), acc_bytes));
         let mut result = vec![Rgb::ZERO; n];
         let (Some(re), Some(rl)) = (st.root(), lt.root()) else { return Ok(result) };
-        let tr = Traversal { lt, st: &st, s: self.0, g, eval: g.eval, order: self.0.cut.tree.sh_order };
+        let tr = Traversal { lt, st: &st, cut: self.0.cut, g, eval: g.eval, order: self.0.cut.tree.sh_order };
         let mut out = vec![Rgb::ZERO; n];
         let mut cut = vec![0u32; n];
         let counts = tr.node(re, vec![rl], Incoming::ZERO, &mut out, &mut cut);

@@ -34,7 +34,11 @@ use crate::stats::{Progress, RayCounts, RenderStats};
 use rayon::prelude::*;
 
 /// One documented integrator parameter. `ty` is the scene-file type word
-/// (`integer`, `float`, `bool`, `string`); `default` is shown by `bicluster integrators`.
+/// (`integer`, `float`, `bool`, `string`); `default` is the one statement of its default:
+/// the look-ups [`Params::int`], [`Params::float`] and [`Params::option`] read it,
+/// `bicluster integrators` prints it and a test holds the README's table to it. A default
+/// that is no value of the type (`auto`, another parameter's name) is decided by the code
+/// that reads the parameter, which says so.
 #[derive(Clone, Copy, Debug)]
 pub struct ParamDoc {
     pub name: &'static str,
@@ -61,6 +65,14 @@ pub struct IntegratorInfo {
 
 /// Creates a VPL integrator's parts from its parameters (see [`IntegratorInfo::vpl_gather`]).
 pub type GatherFn = fn(&ParamSet, &mut Diagnostics) -> Result<(pipeline::VplSettings, Box<dyn pipeline::Gather>)>;
+
+impl ParamDoc {
+    /// The default as a value of the parameter's type (a programming error, caught by the
+    /// registry's test, if it is none).
+    pub fn default_value<T: std::str::FromStr>(&self) -> T {
+        self.default.parse().unwrap_or_else(|_| panic!("parameter \"{}\": default \"{}\" is no {}", self.name, self.default, self.ty))
+    }
+}
 
 impl IntegratorInfo {
     /// Every parameter, own ones first.
@@ -282,6 +294,18 @@ impl<'a> Params<'a> {
             return Err(self.error(name, format!("{} is out of range [{}, {}]", v, min, max)));
         }
         Ok(v)
+    }
+    /// The integer parameter `doc` (its default is the doc's), in `[min, max]`.
+    pub fn int(&self, doc: &ParamDoc, min: i64, max: i64) -> Result<i64> {
+        self.int_in(doc.name, doc.default_value::<i64>(), min, max)
+    }
+    /// The float parameter `doc` (its default is the doc's), finite and in `[min, max]`.
+    pub fn float(&self, doc: &ParamDoc, min: f32, max: f32) -> Result<f32> {
+        self.float_in(doc.name, doc.default_value::<f32>(), min, max)
+    }
+    /// The string parameter `doc` (its default is the doc's), one of the named `options`.
+    pub fn option<T: Copy>(&self, doc: &ParamDoc, options: &[(&str, T)]) -> Result<T> {
+        self.choice(doc.name, doc.default, options)
     }
     /// One of the named `options`.
     pub fn choice<T: Copy>(&self, name: &str, default: &str, options: &[(&str, T)]) -> Result<T> {

@@ -53,7 +53,7 @@ pub static PARAMS: &[ParamDoc] = &[
     ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
     ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
     ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
-    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: MEASUREMENTS.md, "Emitter VPLs"" },
+    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: MEASUREMENTS.md, Emitter VPLs" },
     ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" },
     ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" },
     ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
@@ -275,10 +275,10 @@ impl VplInputs<'_> {
 /// What a gather step may use.
 pub struct GatherContext<'a> {
     pub accel: &'a dyn Accel,
+    /// The VPLs (the light tree's, in its order, when there is one).
     pub vpls: &'a VplSet,
-    /// The light tree over `vpls` when the pipeline built it ([`gather_in_place`]): then
-    /// `vpls` is in its tree order and there is no second copy. `None`: a gather that needs
-    /// one builds it from `vpls` and `deltas` ([`Gather::light_tree`]).
+    /// The light tree a gather asked for ([`Gather::light_tree`]), built by the pipeline;
+    /// `None` for a gather that asked for none.
     pub light_tree: Option<&'a LightTree<'a>>,
     /// Point and spot lights gathered with the VPLs (`direct=vpl`).
     pub deltas: &'a [DeltaLight],
@@ -291,14 +291,22 @@ pub struct GatherContext<'a> {
     pub budget: crate::memory::MemoryBudget,
 }
 
+impl<'a> GatherContext<'a> {
+    /// The light tree of a gather that asked for one ([`Gather::light_tree`]).
+    pub fn tree(&self) -> &'a LightTree<'a> {
+        self.light_tree.expect("the pipeline builds the light tree a gather asks for")
+    }
+}
+
 /// An integrator's part of the pipeline: the light the VPL set reflects at every shading
 /// point toward the camera (one entry per point, in point order). Stages and statistics of
 /// its own go into `stats`; shadow rays into `stats.rays.shadow`.
 pub trait Gather: Sync {
     fn gather(&self, g: &GatherContext, stats: &mut RenderStats) -> Result<Vec<Rgb>>;
 
-    /// The light tree this gather clusters the VPLs with, if any: [`gather_in_place`]
-    /// builds it in the VPL set's own memory and hands it over in the context.
+    /// The light tree this gather clusters the VPLs with, if any: the pipeline builds it
+    /// (in the VPL set's own memory where it can, [`gather_in_place`]) and hands it over
+    /// in the context ([`GatherContext::tree`]).
     fn light_tree(&self) -> Option<LightTreeParams> {
         None
     }
@@ -387,29 +395,50 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
 }
 
 /// Runs `gather` on prepared inputs (stage "shade"). The inputs are left as they are, so
-/// several gathers can share them (`compare`); a light tree is a copy of the VPLs.
+/// several gathers can share them (`compare`): a light tree the gather asks for is built
+/// over a copy of the VPLs.
 pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let t = StageTimer::start("shade");
-    let l = run_gather(ctx, s, &inputs.hits.points, &inputs.vpls, None, &inputs.deltas, inputs.seed, g, stats)?;
+    let tree = g.light_tree().map(|p| timed_tree_build(stats, || LightTree::build(&inputs.vpls, &inputs.deltas, p)));
+    let l = run_gather(ctx, s, &inputs.hits.points, tree.as_ref().map_or(&inputs.vpls, |t| &t.vpls), tree.as_ref(), &inputs.deltas, inputs.seed, g, stats)?;
     stats.stages.push(t.finish());
     Ok(l)
 }
 
 /// [`gather`] for a single gather: a light tree it asks for is built in the generated VPL
-/// set's own memory ([`LightTree::build_in_place`]), which leaves `inputs.vpls` in tree
-/// order, so the set is held once. VPLs borrowed from a file, or joined by point and spot
-/// lights (the tree appends their rows to a copy), are copied as by [`gather`].
+/// set's own memory ([`LightTree::build_in_place`], the point and spot lights appended as
+/// rows and removed again afterwards), which leaves `inputs.vpls` in tree order, so the set
+/// is held once. VPLs borrowed from a file are copied as by [`gather`].
 pub fn gather_in_place(ctx: &RenderContext, s: &VplSettings, inputs: &mut VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
-    let t = StageTimer::start("shade");
-    let l = match (g.light_tree(), &mut inputs.vpls) {
-        (Some(p), std::borrow::Cow::Owned(set)) if inputs.deltas.is_empty() => {
-            let tree = super::pbgi::build_light_tree_in_place(set, p, stats);
-            run_gather(ctx, s, &inputs.hits.points, &tree.vpls, Some(&tree), &[], inputs.seed, g, stats)?
-        }
-        _ => run_gather(ctx, s, &inputs.hits.points, &inputs.vpls, None, &inputs.deltas, inputs.seed, g, stats)?,
+    let (Some(p), std::borrow::Cow::Owned(set)) = (g.light_tree(), &mut inputs.vpls) else {
+        return gather(ctx, s, inputs, g, stats);
     };
+    let t = StageTimer::start("shade");
+    let tree = timed_tree_build(stats, || LightTree::build_in_place(set, &inputs.deltas, p));
+    let l = run_gather(ctx, s, &inputs.hits.points, &tree.vpls, Some(&tree), &inputs.deltas, inputs.seed, g, stats);
+    let rows = tree.delta_rows().to_vec();
+    drop(tree);
+    set.remove_rows(&rows);
     stats.stages.push(t.finish());
-    Ok(l)
+    l
+}
+
+crate::stat!(pub TREE_NODES = "light tree/nodes", Count, "light-tree nodes");
+crate::stat!(pub TREE_DEPTH = "light tree/depth", Count, "light-tree depth");
+crate::stat!(pub TREE_BYTES = "light tree/bytes", Bytes, "light tree (with its VPL copy if it keeps one, not if built in the VPL set)");
+crate::stat!(pub TREE_SECONDS = "light tree/seconds", Seconds, "light-tree build (part of the shade stage)");
+
+/// A light-tree build, timed, with its statistics.
+fn timed_tree_build<'v>(stats: &mut RenderStats, build: impl FnOnce() -> LightTree<'v>) -> LightTree<'v> {
+    let t = std::time::Instant::now();
+    let tree = build();
+    let s = tree.octree.stats();
+    stats.counters.set(&TREE_SECONDS, t.elapsed().as_secs_f64());
+    stats.counters.set(&TREE_NODES, s.nodes as f64);
+    stats.counters.set(&TREE_DEPTH, s.depth as f64);
+    stats.counters.set(&TREE_BYTES, tree.bytes() as f64);
+    stats.memory.push(("light tree".into(), tree.bytes()));
+    tree
 }
 
 fn run_gather(ctx: &RenderContext, s: &VplSettings, points: &ShadingPoints, vpls: &VplSet, light_tree: Option<&LightTree>, deltas: &[DeltaLight], seed: u64, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {

@@ -16,7 +16,6 @@
 
 use crate::geometry::{shadow_ray, Ray, Rgb, Vec3};
 use crate::lights::{spot_falloff, SceneLights};
-use std::f32::consts::PI;
 
 /// A spot light's cone (pbrt-v3's `coneangle` and `conedeltaangle` as cosines).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,10 +50,9 @@ impl DeltaLight {
         }
     }
 
-    /// The light's term at a receiver x (shading normal `ns`, geometric normal `ng`) in the
-    /// exact sum's units (Σ Φ·G, which `vsl::radiance` turns into ρ/π² · Φ·G): the irradiance
-    /// I(ω) cos θx / d² times π. `None` where it adds nothing (below either horizon, outside
-    /// a spot's cone): no shadow ray is due there.
+    /// The irradiance I(ω) cos θx / d² the light gives a receiver x (shading normal `ns`,
+    /// geometric normal `ng`), in the units of [`crate::vpl::vsl::irradiance`]. `None` where it
+    /// adds nothing (below either horizon, outside a spot's cone): no shadow ray is due there.
     #[inline]
     pub fn term(&self, x: Vec3, ns: Vec3, ng: Vec3) -> Option<Rgb> {
         let d = self.position - x;
@@ -71,7 +69,7 @@ impl DeltaLight {
         if !(i.max_element() > 0.0) {
             return None;
         }
-        Some(i * (PI * cos / d2))
+        Some(i * (cos / d2))
     }
 
     /// The shadow ray from a receiver at x (geometric normal `ng`) to the light.

@@ -14,7 +14,7 @@
 //!   the sphere's centre (it varies slowly compared to 1/d², and keeps VPLs one-sided).
 
 use crate::geometry::{Rgb, Vec3};
-use std::f32::consts::PI;
+use std::f32::consts::{FRAC_1_PI, PI};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum VplEval {
@@ -79,10 +79,25 @@ pub fn geometry(mode: VplEval, x: Vec3, nx: Vec3, y: Vec3, ny: Vec3, r: f32) -> 
     }
 }
 
-/// Reflected radiance from one VPL given G: ρx/π · Φ/π · G.
+/// The irradiance one VPL of flux Φ gives a receiver, from its G: E = Φ/π · G.
+///
+/// The units every gather sums in (the exact sum, a cut's leaves and clusters, bidir's
+/// shading clusters), so that one function, [`reflected`], turns any of them into radiance. A
+/// VPL's intensity toward the receiver is I = Φ/π ⟨n_s, ω⟩⁺ (W/sr), so E = I/d² ⟨n_x, −ω⟩⁺ =
+/// Φ/π · G with G = ⟨n_s, ω⟩⁺⟨n_x, −ω⟩⁺/d² (or its clamped or spherical form, [`geometry`]). A
+/// cluster's E is the same with I_c(ω) = Σ Φ_s/π ⟨n_s, ω⟩⁺, and a point or spot light's with
+/// its own I(ω).
 #[inline]
-pub fn radiance(rho_x: Rgb, power: Rgb, g: f32) -> Rgb {
-    rho_x * power * (g * (1.0 / (PI * PI)))
+pub fn irradiance(power: Rgb, g: f32) -> Rgb {
+    power * (g * FRAC_1_PI)
+}
+
+/// The radiance a Lambertian receiver of albedo ρ reflects under irradiance E: ρ/π · E (the
+/// BRDF ρ/π times the cosine-weighted incoming radiance, which E is). With [`irradiance`],
+/// one VPL gives ρ/π · Φ/π · G, the convention of [`super`]'s module notes.
+#[inline]
+pub fn reflected(albedo: Rgb, e: Rgb) -> Rgb {
+    albedo * e * FRAC_1_PI
 }
 
 #[cfg(test)]

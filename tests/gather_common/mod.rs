@@ -14,7 +14,8 @@ use bicluster::camera::Camera;
 use bicluster::cluster::light_tree::LightTreeParams;
 use bicluster::film::{Film, Filter, Image};
 use bicluster::geometry::{Rgb, Vec3};
-use bicluster::integrators::pbgi::{CutSettings, Visibility};
+use bicluster::cluster::cut::{CutSettings, ShadingCriteria, Visibility};
+use bicluster::integrators::bidir::BidirSettings;
 use bicluster::integrators::pipeline::{self, Direct, Gather, VplInputs, VplSettings};
 use bicluster::integrators::{Integrator, RenderContext};
 use bicluster::lights::LightStrategy;
@@ -89,7 +90,12 @@ pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
 }
 
 pub fn cut(epsl: f32, epsltilde: f32, visibility: Visibility) -> CutSettings {
-    CutSettings { epsl, epsltilde, tree: LightTreeParams::default(), visibility }
+    CutSettings { epsl, epsltilde, tree: LightTreeParams::default(), visibility, shading: ShadingCriteria::POINTS_ONLY }
+}
+
+/// `bidir` over the light cut `cut` with the shading criteria ε̃E, α (the horizon rule on).
+pub fn bidir_with(cut: CutSettings, epsetilde: f32, alpha: f32, shading_leafsize: usize) -> BidirSettings {
+    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde, alpha, hybrid: true }, ..cut }, shading_leafsize }
 }
 
 pub fn defaults() -> CutSettings {
@@ -197,7 +203,7 @@ pub fn mean(img: &Image) -> Rgb {
     img.pixels.iter().copied().sum::<Rgb>() / img.pixels.len() as f32
 }
 
-/// Σ Φ·G without visibility at every point, in f64, as radiance.
+/// Σ Φ/π·G without visibility at every point, in f64, as radiance.
 pub fn unoccluded_sum(p: &Prepared, eval: VplEval) -> Vec<Rgb> {
     let (v, pts) = (&p.vpls, &p.points);
     (0..pts.len())
@@ -211,7 +217,7 @@ pub fn unoccluded_sum(p: &Prepared, eval: VplEval) -> Vec<Rgb> {
                     }
                 }
             }
-            vsl::radiance(pts.albedo[i], Rgb::new(s[0] as f32, s[1] as f32, s[2] as f32), 1.0)
+            vsl::reflected(pts.albedo[i], vsl::irradiance(Rgb::new(s[0] as f32, s[1] as f32, s[2] as f32), 1.0))
         })
         .collect()
 }

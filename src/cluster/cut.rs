@@ -1,0 +1,314 @@
+//! The light cut: how a light cluster is judged, culled and made visible at a receiver, the
+//! one piece `pbgi` and `bidir` are made of (Sections 3 and 4 of the paper).
+//!
+//! A receiver is a shading point (radius 0, a cone of one normal) or, for `bidir`, a shading
+//! cluster (the shading tree's sphere, normal cone and box). [`classify`] decides the fate of
+//! a pair (light node, receiver) with, d between the nodes' centres and ω from the light
+//! node's power-weighted centroid:
+//!
+//!   Ω = A(ω)/d² < εL,  Ω̃_L = π r_L²/d² < ε̃L  and, for a shading cluster only,
+//!   Ω̃_E = π r_E²/d² < ε̃E  and  θ(c_E) ≤ α
+//!
+//! (θ ≤ α rather than <, so that α = 0 still clusters coplanar points). A pair that passes
+//! terminates: the cluster's irradiance at normal incidence I(ω)/d², from direction −ω. A
+//! point weighs it by its exact cosine; a shading cluster, under the horizon rule
+//! (`hybrid`), terminates only where −ω lies above every normal of its cone (below every
+//! one it adds nothing; across some, only its points can tell: refine the receiver). A pair
+//! that fails refines one side: at a point always the light node (a leaf is then evaluated
+//! VPL by VPL, as the exact sum does: [`leaf_exact`]); at a shading cluster the side of
+//! Eq. 7–8, h_L = max(Ω/εL, Ω̃_L/ε̃L) against h_E = Ω̃_E/ε̃E (∞ if θ > α), the light side if
+//! h_L > h_E, never a light leaf. Where the two spheres overlap Ω is undefined and Ω̃_L stands
+//! in for it in h_L. A node holding a spot light is never accepted.
+//!
+//! Every comparison is strict, so a threshold of 0 never clusters: at ε = 0 the cut is the
+//! exact sum. With one-point shading leaves and ε̃E = 0 no shading cluster terminates a pair,
+//! every point runs [`cut_from`] itself, and `bidir` is `pbgi` by construction.
+//!
+//! Culling ([`culled`]) is conservative: a light node is dropped only where it adds exactly
+//! nothing: wholly behind every tangent plane of the receiver's normals, every VPL facing
+//! away from the receiver, or grazing it (a receiver on the VPLs' own plane). One test for
+//! both kinds of receiver: a point is the cone of its normal with θ = 0, for which the
+//! normal-cone test is the tangent-plane test (less a margin of 1e-4 of d).
+//!
+//! A terminated cluster's visibility V is one shadow ray ([`visible`]) drawn from the stream
+//! [`visibility_rng`] keyed by (receiver, light node): the one key scheme of both integrators.
+
+use super::cone::Cone;
+use super::light_tree::{LightTree, LightTreeParams};
+use super::octree::Sphere;
+use crate::accel::Accel;
+use crate::geometry::{shadow_ray, Bounds3, Rgb, SurfacePoint, Vec3};
+use crate::sampling::rng::hash_words;
+use crate::vpl::brute;
+use crate::vpl::rng::Rng;
+use crate::vpl::vsl::VplEval;
+use std::f32::consts::PI;
+
+/// How an accepted cluster's visibility V is estimated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visibility {
+    /// One shadow ray to a VPL of the cluster drawn in proportion to its estimated
+    /// contribution at the receiver (`LightTree::sample_vpl_toward`), with random numbers
+    /// keyed by (receiver, node): the paper's stochastic visibility "along the projected
+    /// solid angle" (no banding, Figure 5).
+    Stochastic,
+    /// One shadow ray to the cluster's centroid: deterministic, shows the paper's banding.
+    Centre,
+    /// No shadow rays at all, for clusters and leaf VPLs alike (the cost of visibility).
+    None,
+}
+
+/// The criteria a shading cluster must meet to receive a light cluster (`bidir`'s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadingCriteria {
+    /// ε̃E: largest solid angle π r_E²/d² of the shading cluster seen from the light cluster.
+    pub epsetilde: f32,
+    /// α: largest half-angle (radians) of the shading cluster's normal cone.
+    pub alpha: f32,
+    /// The horizon rule: terminate only light above every normal of the cone (its cosine
+    /// sum is then exact); otherwise the paper's SH of the incoming light (`shading=sh`).
+    pub hybrid: bool,
+}
+
+impl ShadingCriteria {
+    /// For a cut whose receivers are points only (`pbgi`): no shading cluster would ever
+    /// terminate a pair (ε̃E = 0).
+    pub const POINTS_ONLY: ShadingCriteria = ShadingCriteria { epsetilde: 0.0, alpha: 0.0, hybrid: true };
+}
+
+/// The cut's criteria and the light tree they cut.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CutSettings {
+    /// εL: largest projected solid angle A(ω)/d² of an accepted cluster.
+    pub epsl: f32,
+    /// ε̃L: largest solid angle π r²/d² of its bounding sphere.
+    pub epsltilde: f32,
+    pub tree: LightTreeParams,
+    pub visibility: Visibility,
+    /// What a shading cluster must meet as a receiver (points ignore it).
+    pub shading: ShadingCriteria,
+}
+
+/// A receiver of light: a shading point or a shading cluster.
+#[derive(Clone, Copy, Debug)]
+pub struct Receiver {
+    pub center: Vec3,
+    /// 0 for a point.
+    pub radius: f32,
+    /// The cone of its shading normals (a point's: its normal, θ = 0).
+    pub cone: Cone,
+    /// Its box, as centre and half extent (a point's: itself, 0).
+    pub box_center: Vec3,
+    pub box_half: Vec3,
+    /// The key of its random streams ([`receiver_key`]).
+    pub key: u64,
+    /// A single shading point: its cosine is exact, the shading criteria do not apply and
+    /// it cannot be refined.
+    pub point: bool,
+}
+
+impl Receiver {
+    /// A shading point.
+    #[inline]
+    pub fn point(at: &SurfacePoint, key: u64) -> Receiver {
+        Receiver { center: at.p, radius: 0.0, cone: Cone::single(at.n), box_center: at.p, box_half: Vec3::ZERO, key, point: true }
+    }
+
+    /// A shading cluster of points within `sphere` and `bounds` whose normals lie in `cone`.
+    #[inline]
+    pub fn cluster(sphere: Sphere, cone: Cone, bounds: Bounds3, key: u64) -> Receiver {
+        Receiver { center: sphere.center, radius: sphere.radius, cone, box_center: bounds.center(), box_half: bounds.half_extent(), key, point: false }
+    }
+}
+
+/// The key of a receiver's random streams: the sample key of its (first) shading point and
+/// its level, 0 for a point, a shading cluster's depth + 1 (clusters that share a first point
+/// are a chain of ancestors, distinct in depth). From the sample key, not a tree index, so a
+/// point draws the same numbers whatever crop or tile holds it.
+#[inline]
+pub fn receiver_key(seed: u64, sample_key: u64, level: u32) -> u64 {
+    hash_words(&[seed, sample_key, level as u64])
+}
+
+/// The fate of a pair (light node, receiver).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fate {
+    /// Accepted: irradiance at normal incidence `e` = I(ω)/d² arriving from the unit
+    /// direction `dir` (toward the light cluster), before the receiver's cosine and V.
+    Terminate { dir: Vec3, e: Rgb },
+    /// Adds nothing to any point of the receiver.
+    Culled,
+    /// Open the light node (at a point: a leaf is then evaluated exactly).
+    RefineLight,
+    /// Open the receiver (a shading cluster).
+    RefineReceiver,
+}
+
+/// x / ε, ∞ for ε = 0 (a zero threshold can never be met).
+#[inline]
+fn ratio(x: f32, eps: f32) -> f32 {
+    if eps > 0.0 { x / eps } else { f32::INFINITY }
+}
+
+/// True if light node `n` adds nothing to any point of receiver `r` (see the module notes).
+#[inline]
+pub fn culled(tree: &LightTree, n: u32, r: &Receiver) -> bool {
+    let s = tree.sphere(n);
+    let u = s.center - r.center;
+    let d = u.length();
+    // Behind every tangent plane of the receiver's normals, the VSL spheres included.
+    let reach = s.radius + tree.vsl_radius(n) + r.radius;
+    if d > reach && r.cone.all_face_away(u / d, reach / d) {
+        return true;
+    }
+    // Point and spot lights face every way the cone knows of.
+    if tree.has_delta(n) {
+        return false;
+    }
+    let spread = s.radius + r.radius;
+    if !(d > spread) {
+        return false;
+    }
+    tree.cone(n).all_face_away(-u / d, spread / d) || tree.grazes(n, r.box_center, r.box_half)
+}
+
+/// The fate of the pair (light node `n`, receiver `r`) under `cut` (see the module notes).
+#[inline]
+pub fn classify(tree: &LightTree, n: u32, r: &Receiver, cut: &CutSettings) -> Fate {
+    if culled(tree, n, r) {
+        return Fate::Culled;
+    }
+    let sl = tree.sphere(n);
+    let d2 = (r.center - sl.center).length_squared();
+    let overlap = !(d2 > (sl.radius + r.radius) * (sl.radius + r.radius));
+    let omega_tl = PI * sl.radius * sl.radius / d2;
+    let spot = tree.has_spot(n);
+    let to = r.center - tree.centroid(n);
+    let dc2 = to.length_squared();
+    if r.point {
+        if spot || tree.is_single(n) || overlap || !(omega_tl < cut.epsltilde) || !(dc2 > 0.0) {
+            return Fate::RefineLight;
+        }
+        let w = to / dc2.sqrt();
+        // A(ω) first: I(ω) only for an accepted cluster.
+        if !(tree.area(n, w) < cut.epsl * dc2) {
+            return Fate::RefineLight;
+        }
+        return Fate::Terminate { dir: -w, e: tree.intensity(n, w) / dc2 };
+    }
+    let sc = &cut.shading;
+    let theta_ok = r.cone.theta <= sc.alpha;
+    let omega_te = PI * r.radius * r.radius / d2;
+    let mut omega_l = f32::INFINITY;
+    if !overlap && dc2 > 0.0 && !spot {
+        let w = to / dc2.sqrt();
+        omega_l = tree.area(n, w) / dc2;
+        if omega_l < cut.epsl && omega_tl < cut.epsltilde && omega_te < sc.epsetilde && theta_ok {
+            return if !sc.hybrid || r.cone.all_above(-w) {
+                Fate::Terminate { dir: -w, e: tree.intensity(n, w) / dc2 }
+            } else if r.cone.all_below(-w) {
+                // Below the horizon of every normal: it adds exactly nothing.
+                Fate::Culled
+            } else {
+                // Across some normals' horizons: the order-2 SH of a delta there is 3/32 of
+                // its weight where the cosine is 0, a bias; the points can tell.
+                Fate::RefineReceiver
+            };
+        }
+    }
+    // A spot light's node keeps Ω = ∞: it is always refined.
+    let omega_l = if omega_l.is_finite() || spot || omega_tl.is_nan() { omega_l } else { omega_tl };
+    let h_l = ratio(omega_l, cut.epsl).max(ratio(omega_tl, cut.epsltilde));
+    let h_e = if theta_ok { ratio(omega_te, sc.epsetilde) } else { f32::INFINITY };
+    if h_l > h_e && !tree.children(n).is_empty() { Fate::RefineLight } else { Fate::RefineReceiver }
+}
+
+/// The stream a cluster's visibility at a receiver draws from: keyed by the receiver and
+/// the light node, never by the thread.
+#[inline]
+pub fn visibility_rng(r: &Receiver, n: u32) -> Rng {
+    Rng::new(r.key, n as u64)
+}
+
+/// The visibility of light node `n` from the point `at`: one shadow ray to a VPL drawn by
+/// its contribution there (`Stochastic`, from `rng`), to its centroid (`Centre`), or none.
+#[inline]
+pub fn visible(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, at: &SurfacePoint, rng: &mut Rng, rays: &mut u32) -> bool {
+    let (y, ny) = match vis {
+        Visibility::None => return true,
+        Visibility::Centre => (tree.centroid(n), Vec3::ZERO),
+        Visibility::Stochastic => {
+            let s = tree.sample_vpl_toward(n, at.p, at.n, rng);
+            (tree.vpls.position[s], tree.vpls.normal[s])
+        }
+    };
+    *rays += 1;
+    !accel.occluded(&shadow_ray(at.p, at.ng, y, ny))
+}
+
+/// What one point's cut cost.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CutCounts {
+    pub clusters: u32,
+    pub leaves: u32,
+    pub culled: u32,
+    pub rays: u32,
+}
+
+/// The irradiance of leaf `n`'s VPLs (and point and spot lights) at `at`, each evaluated as
+/// the exact sum evaluates it ([`brute::vpl_term`], [`brute::delta_term`]).
+#[inline]
+pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn Accel, n: u32, at: &SurfacePoint, c: &mut CutCounts) -> Rgb {
+    let shadows = vis != Visibility::None;
+    let rows = tree.rows(n);
+    c.leaves += rows.len() as u32;
+    let deltas = tree.has_delta(n);
+    let mut e = Rgb::ZERO;
+    for s in rows {
+        e += match if deltas { tree.delta_at(s) } else { None } {
+            Some(d) => brute::delta_term(accel, at, d, shadows, &mut c.rays),
+            None => brute::vpl_term(accel, eval, at, &tree.vpls, s, shadows, &mut c.rays),
+        };
+    }
+    e
+}
+
+/// The light cut at the shading point `at` (random-stream key `key`) below the light nodes
+/// `starts`: its irradiance Σ E·V over clusters and leaf VPLs, and what it cost.
+pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
+    let r = Receiver::point(at, key);
+    let mut c = CutCounts::default();
+    let mut sum = Rgb::ZERO;
+    stack.clear();
+    stack.extend(starts.iter().rev());
+    while let Some(n) = stack.pop() {
+        match classify(tree, n, &r, cut) {
+            Fate::Culled => c.culled += 1,
+            Fate::Terminate { dir, e } => {
+                c.clusters += 1;
+                let e = e * at.n.dot(dir).max(0.0);
+                if e.max_element() > 0.0 && visible(tree, cut.visibility, accel, n, at, &mut visibility_rng(&r, n), &mut c.rays) {
+                    sum += e;
+                }
+            }
+            Fate::RefineLight | Fate::RefineReceiver => {
+                let children = tree.children(n);
+                if children.is_empty() {
+                    sum += leaf_exact(tree, cut.visibility, eval, accel, n, at, &mut c);
+                } else {
+                    stack.extend(children);
+                }
+            }
+        }
+    }
+    (sum, c)
+}
+
+/// The light cut of one shading point over the whole tree (nothing for an empty tree).
+#[inline]
+pub fn cut_at(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
+    match tree.root() {
+        Some(root) => cut_from(tree, cut, eval, accel, at, key, &[root], stack),
+        None => (Rgb::ZERO, CutCounts::default()),
+    }
+}
