@@ -28,7 +28,7 @@
 //! nothing: wholly behind every tangent plane of the receiver's normals, every VPL facing
 //! away from the receiver, or grazing it (a receiver on the VPLs' own plane). One test for
 //! both kinds of receiver: a point is the cone of its normal with θ = 0, for which the
-//! normal-cone test is the tangent-plane test (less a margin of 1e-4 of d).
+//! normal-cone test is its tangent plane's (tested so, exactly and without a root).
 //!
 //! A terminated cluster's visibility V is one shadow ray ([`visible`]) drawn from the stream
 //! [`visibility_rng`] keyed by (receiver, light node): the one key scheme of both integrators.
@@ -155,10 +155,14 @@ fn ratio(x: f32, eps: f32) -> f32 {
 pub fn culled(tree: &LightTree, n: u32, r: &Receiver) -> bool {
     let s = tree.sphere(n);
     let u = s.center - r.center;
-    let d = u.length();
-    // Behind every tangent plane of the receiver's normals, the VSL spheres included.
+    // Behind every tangent plane of the receiver's normals, the VSL spheres included. For a
+    // point (a cone of θ = 0) that is its own tangent plane, tested without a root.
     let reach = s.radius + tree.vsl_radius(n) + r.radius;
-    if d > reach && r.cone.all_face_away(u / d, reach / d) {
+    if r.point && r.cone.axis.dot(u) < -reach {
+        return true;
+    }
+    let d = u.length();
+    if !r.point && d > reach && r.cone.all_face_away(u / d, reach / d) {
         return true;
     }
     // Point and spot lights face every way the cone knows of.
@@ -180,13 +184,15 @@ pub fn classify(tree: &LightTree, n: u32, r: &Receiver, cut: &CutSettings) -> Fa
     }
     let sl = tree.sphere(n);
     let d2 = (r.center - sl.center).length_squared();
-    let overlap = !(d2 > (sl.radius + r.radius) * (sl.radius + r.radius));
-    let omega_tl = PI * sl.radius * sl.radius / d2;
     let spot = tree.has_spot(n);
-    let to = r.center - tree.centroid(n);
-    let dc2 = to.length_squared();
     if r.point {
-        if spot || tree.is_single(n) || overlap || !(omega_tl < cut.epsltilde) || !(dc2 > 0.0) {
+        // Outside the bounding sphere, π r²/d² < ε̃L (the cheap tests first), then A(ω)/d² < εL.
+        if spot || tree.is_single(n) || !(d2 > sl.radius * sl.radius) || !(PI * sl.radius * sl.radius < cut.epsltilde * d2) {
+            return Fate::RefineLight;
+        }
+        let to = r.center - tree.centroid(n);
+        let dc2 = to.length_squared();
+        if !(dc2 > 0.0) {
             return Fate::RefineLight;
         }
         let w = to / dc2.sqrt();
@@ -194,8 +200,12 @@ pub fn classify(tree: &LightTree, n: u32, r: &Receiver, cut: &CutSettings) -> Fa
         if !(tree.area(n, w) < cut.epsl * dc2) {
             return Fate::RefineLight;
         }
-        return Fate::Terminate { dir: -w, e: tree.intensity(n, w) / dc2 };
+        return Fate::Terminate { dir: -w, e: tree.intensity(n, w) * dc2.recip() };
     }
+    let overlap = !(d2 > (sl.radius + r.radius) * (sl.radius + r.radius));
+    let omega_tl = PI * sl.radius * sl.radius / d2;
+    let to = r.center - tree.centroid(n);
+    let dc2 = to.length_squared();
     let sc = &cut.shading;
     let theta_ok = r.cone.theta <= sc.alpha;
     let omega_te = PI * r.radius * r.radius / d2;
@@ -205,7 +215,7 @@ pub fn classify(tree: &LightTree, n: u32, r: &Receiver, cut: &CutSettings) -> Fa
         omega_l = tree.area(n, w) / dc2;
         if omega_l < cut.epsl && omega_tl < cut.epsltilde && omega_te < sc.epsetilde && theta_ok {
             return if !sc.hybrid || r.cone.all_above(-w) {
-                Fate::Terminate { dir: -w, e: tree.intensity(n, w) / dc2 }
+                Fate::Terminate { dir: -w, e: tree.intensity(n, w) * dc2.recip() }
             } else if r.cone.all_below(-w) {
                 // Below the horizon of every normal: it adds exactly nothing.
                 Fate::Culled
@@ -232,7 +242,7 @@ pub fn visibility_rng(r: &Receiver, n: u32) -> Rng {
 
 /// The visibility of light node `n` from the point `at`: one shadow ray to a VPL drawn by
 /// its contribution there (`Stochastic`, from `rng`), to its centroid (`Centre`), or none.
-#[inline]
+#[inline(always)]
 pub fn visible(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, at: &SurfacePoint, rng: &mut Rng, rays: &mut u32) -> bool {
     let (y, ny) = match vis {
         Visibility::None => return true,

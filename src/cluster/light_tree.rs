@@ -591,7 +591,9 @@ impl<'v> LightTree<'v> {
             Lobe::Sh if self.params.sh_order == 2 => sh::dot9(&sh::eval_basis_order2(w), &c.y_sh),
             Lobe::Sh => luminance(self.vpl_intensity(n, w)),
         };
-        (luminance(self.iso(n)) + y).max(0.0) / d2
+        // Only a node holding point lights has an isotropic term (and reads its sums for it).
+        let iso = if c.flags & DELTA != 0 { luminance(self.iso(n)) } else { 0.0 };
+        (iso + y).max(0.0) / d2
     }
 
     /// A VPL of node `n` drawn in proportion to its power (luminance), descending the tree

@@ -44,7 +44,7 @@ pub fn shade_point(accel: &dyn Accel, pts: &ShadingPoints, i: usize, vpls: &VplS
 
 /// The irradiance VPL `s` of `vpls` gives the point `at`, occluded or not by one shadow ray
 /// (traced only where G > 0, and only if `shadows`; counted in `rays`).
-#[inline]
+#[inline(always)]
 pub fn vpl_term(accel: &dyn Accel, eval: VplEval, at: &SurfacePoint, vpls: &VplSet, s: usize, shadows: bool, rays: &mut u32) -> Rgb {
     let (y, ny) = (vpls.position[s], vpls.normal[s]);
     let g = geometry(eval, at.p, at.n, y, ny, vpls.radius[s]);
