@@ -66,14 +66,14 @@ fn bench(c: &mut Criterion) {
     let n_tri = accel.triangle_count();
     let areas: Vec<f32> = (0..n_tri as u32).map(|i| accel.triangle(i).area).collect();
     let dist = bicluster::sampling::Distribution1D::new(&areas);
-    let point = |r: &mut bicluster::vpl::rng::Rng| {
+    let point = |r: &mut bicluster::sampling::rng::Rng| {
         let (k, _, _) = dist.sample_discrete(r.f32());
         let t = accel.triangle(k as u32);
         (t.point(bicluster::lights::barycentrics(bicluster::sampling::warp::uniform_triangle(r.v2()))), t.ng)
     };
     let segs: Vec<bicluster::geometry::Ray> = (0..1_000_000u64)
         .map(|i| {
-            let mut r = bicluster::vpl::rng::Rng::new(9, i);
+            let mut r = bicluster::sampling::rng::Rng::new(9, i);
             let (a, na) = point(&mut r);
             let (b, nb) = point(&mut r);
             bicluster::geometry::shadow_ray(a, na, b, nb)

@@ -47,7 +47,7 @@ mod tests {
 
     #[test]
     fn spread_is_the_naive_interleave_and_compact_inverts_it() {
-        let mut r = crate::vpl::rng::Rng::new(1, 0);
+        let mut r = crate::sampling::rng::Rng::new(1, 0);
         for _ in 0..10_000 {
             let v = (r.next_u64() & 0x1f_ffff) as u32;
             let s = spread3(v);

@@ -96,6 +96,34 @@ fn concat_runs<T: Send, J: Send>(runs: Vec<(usize, J)>, fill: impl Fn(J, &mut Sl
     out
 }
 
+/// Work items per chunk. Fixed, so results never depend on the thread count.
+pub const CHUNK: usize = 4096;
+
+/// Runs `f(i)` for i in 0..n in parallel and concatenates the `Some` results in index order.
+pub fn par_chunks_ordered<T: Send>(n: usize, f: impl Fn(usize) -> Option<T> + Sync) -> Vec<T> {
+    par_chunks_ordered_multi(n, |i, out| {
+        if let Some(x) = f(i) {
+            out.push(x)
+        }
+    })
+}
+
+/// Like `par_chunks_ordered`, but each item may emit any number of results.
+pub fn par_chunks_ordered_multi<T: Send>(n: usize, f: impl Fn(usize, &mut Vec<T>) + Sync) -> Vec<T> {
+    let chunks = n.div_ceil(CHUNK);
+    let parts: Vec<Vec<T>> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut out = Vec::new();
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                f(i, &mut out);
+            }
+            out
+        })
+        .collect();
+    par_concat_vecs(parts)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,10 +2,13 @@
 //!
 //! What the renderer stores as SH (see the paper notes, "Spherical harmonics"):
 //! * light-tree nodes: sums of clamped-cosine lobes, a_s⟨n_s,ω⟩⁺ (projected area) and
-//!   Φ_s/π⟨n_s,ω⟩⁺ (intensity, one set per colour) — built with [`add_clamped_cosine`] /
-//!   [`add_clamped_cosine4`], read with [`eval`] / [`eval4`];
-//! * shading-tree nodes: incoming radiance as a sum of deltas, [`add_radiance_delta`], read as
-//!   irradiance about a normal with [`irradiance`] (cosine convolution).
+//!   Φ_s/π⟨n_s,ω⟩⁺ (intensity, one set per colour) — each lobe is [`clamped_cosine`] times
+//!   its weight, read back as [`dot`] (or [`dot9`]) with the basis [`eval_basis`]
+//!   ([`eval_basis_order2`]) toward ω;
+//! * shading-tree nodes (`bidir`'s `shading=sh`): incoming radiance as a sum of deltas,
+//!   [`add_radiance_delta`], read as irradiance about a normal with [`irradiance`] (cosine
+//!   convolution);
+//! * both optionally windowed against ringing ([`Window`], [`apply_window`]).
 //!
 //! # Convention
 //! Real, orthonormal on the unit sphere (∫ Y_i Y_j dω = δ_ij), orders `L = 0..=MAX_ORDER` (4),
@@ -24,10 +27,8 @@
 //! x²+y²+z² = 1 to drop terms (e.g. `Y_20 ∝ 3z²−1`), which is only valid on the sphere.
 //!
 //! Storage: a coefficient set is a plain `[f32]` of length `num_coeffs(order)`; the renderer keeps
-//! many in flat `Vec<f32>` with that stride. The free functions take slices and touch only the
-//! first `num_coeffs(order)` entries; [`Sh`] is a fixed-size owned wrapper for convenience.
-//! Several sets sharing one direction (area + RGB) are stored *planar*: set k occupies
-//! `[k·n, (k+1)·n)`, so each set is itself a stride-n slice.
+//! many in flat `Vec<f32>` with that stride. The functions take slices and touch only the
+//! first `num_coeffs(order)` entries.
 
 use glam::Vec3;
 use std::f32::consts::PI;
@@ -36,8 +37,6 @@ use std::f32::consts::PI;
 pub const MAX_ORDER: usize = 4;
 /// Coefficients at `MAX_ORDER`: the capacity of any scratch buffer.
 pub const MAX_COEFFS: usize = num_coeffs(MAX_ORDER);
-/// The paper's choice: nine coefficients per quantity.
-pub const DEFAULT_ORDER: usize = 2;
 
 /// Number of coefficients of an order-`order` expansion, (order+1)².
 #[inline]
@@ -45,15 +44,8 @@ pub const fn num_coeffs(order: usize) -> usize {
     (order + 1) * (order + 1)
 }
 
-/// Flat index of (l, m): l(l+1)+m.
-#[inline]
-pub const fn index(l: usize, m: i32) -> usize {
-    debug_assert!(m.unsigned_abs() as usize <= l);
-    ((l * (l + 1)) as i32 + m) as usize
-}
-
-/// Band l of each flat index (per-band scalings — convolution, windowing — use it).
-pub const BAND: [usize; MAX_COEFFS] = {
+/// Band l of each flat index (per-band scalings — windowing — use it).
+const BAND: [usize; MAX_COEFFS] = {
     let mut t = [0usize; MAX_COEFFS];
     let mut i = 0;
     while i < MAX_COEFFS {
@@ -164,50 +156,9 @@ pub fn eval_basis(order: usize, dir: Vec3, out: &mut [f32]) {
     }
 }
 
-/// All 25 basis functions (order 4) at unit `dir`.
-#[inline]
-pub fn eval_basis_all(dir: Vec3) -> [f32; MAX_COEFFS] {
-    let mut out = [0.0; MAX_COEFFS];
-    eval_basis(MAX_ORDER, dir, &mut out);
-    out
-}
-
 // ---------------------------------------------------------------------------------------------
-// Coefficient slices: the operations the flat storage needs
+// Evaluation
 // ---------------------------------------------------------------------------------------------
-
-/// Sets every coefficient to zero.
-#[inline]
-pub fn zero(coeffs: &mut [f32]) {
-    coeffs.fill(0.0);
-}
-
-/// `dst += src` (e.g. a parent accumulating a child). Lengths must match: a mismatch is a
-/// stride bug in the caller.
-#[inline]
-pub fn add(dst: &mut [f32], src: &[f32]) {
-    assert_eq!(dst.len(), src.len());
-    for (d, s) in dst.iter_mut().zip(src) {
-        *d += s;
-    }
-}
-
-/// `dst += s · src`.
-#[inline]
-pub fn add_scaled(dst: &mut [f32], src: &[f32], s: f32) {
-    assert_eq!(dst.len(), src.len());
-    for (d, x) in dst.iter_mut().zip(src) {
-        *d += s * x;
-    }
-}
-
-/// `coeffs *= s`.
-#[inline]
-pub fn scale(coeffs: &mut [f32], s: f32) {
-    for c in coeffs {
-        *c *= s;
-    }
-}
 
 /// Σ basis_i · coeffs_i over the common prefix: the value of the represented function at the
 /// direction the basis was evaluated at. Taking the common prefix lets a basis evaluated at a
@@ -228,57 +179,6 @@ pub fn dot9(a: &[f32; 9], b: &[f32; 9]) -> f32 {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Evaluation
-// ---------------------------------------------------------------------------------------------
-
-/// Value at unit `dir` of the function represented by `coeffs[..num_coeffs(order)]`. Not clamped:
-/// truncated SH can be (slightly) negative and callers decide how to clamp.
-#[inline]
-pub fn eval(order: usize, coeffs: &[f32], dir: Vec3) -> f32 {
-    if order == 2 {
-        return eval_order2(coeffs[..9].try_into().unwrap(), dir);
-    }
-    let mut b = [0.0; MAX_COEFFS];
-    eval_basis(order, dir, &mut b);
-    let n = num_coeffs(order);
-    dot(&b[..n], &coeffs[..n])
-}
-
-/// Order-2 evaluation.
-#[inline(always)]
-pub fn eval_order2(coeffs: &[f32; 9], dir: Vec3) -> f32 {
-    dot9(&eval_basis_order2(dir), coeffs)
-}
-
-/// Four order-2 sets (planar: area, R, G, B — `coeffs[9k..9k+9]` is set k) evaluated with one
-/// shared basis, `basis = eval_basis_order2(ω)`. The light-cluster lookup of the traversal.
-#[inline(always)]
-pub fn eval4(basis: &[f32; 9], coeffs: &[f32; 36]) -> [f32; 4] {
-    let set = |k: usize| -> &[f32; 9] { coeffs[9 * k..9 * k + 9].try_into().unwrap() };
-    [
-        dot9(basis, set(0)),
-        dot9(basis, set(1)),
-        dot9(basis, set(2)),
-        dot9(basis, set(3)),
-    ]
-}
-
-/// [`eval4`] at any order: `basis` holds at least `n = num_coeffs(order)` values and `coeffs`
-/// four planar sets of stride n.
-#[inline]
-pub fn eval4_any(order: usize, basis: &[f32], coeffs: &[f32]) -> [f32; 4] {
-    let n = num_coeffs(order);
-    let b = &basis[..n];
-    let c = &coeffs[..4 * n];
-    [
-        dot(b, &c[..n]),
-        dot(b, &c[n..2 * n]),
-        dot(b, &c[2 * n..3 * n]),
-        dot(b, &c[3 * n..]),
-    ]
-}
-
-// ---------------------------------------------------------------------------------------------
 // Zonal harmonics and the clamped cosine
 // ---------------------------------------------------------------------------------------------
 
@@ -286,12 +186,14 @@ pub fn eval4_any(order: usize, basis: &[f32], coeffs: &[f32]) -> [f32; 4] {
 /// coefficients are m = 0): f_l = 2π N_l0 ∫₀¹ t P_l(t) dt, with ∫₀¹ t P_l = 1/2, 1/3, 1/8, 0, −1/48:
 /// f_0 = √π/2, f_1 = √(π/3), f_2 = √(5π)/8, f_3 = 0, f_4 = −√(9π)/48 = −√π/16.
 /// (Verified by quadrature in the tests.)
-pub const CLAMPED_COSINE_ZH: [f32; MAX_ORDER + 1] =
+#[cfg(test)]
+const CLAMPED_COSINE_ZH: [f32; MAX_ORDER + 1] =
     [0.886_226_95, 1.023_326_8, 0.495_415_93, 0.0, -0.110_778_37];
 
 /// √(4π/(2l+1)): the factor that turns zonal coefficients z_l into those of the same profile
 /// rotated to an axis n, c_lm = √(4π/(2l+1)) z_l Y_lm(n) (addition theorem).
-pub const ZONAL_ROTATION: [f32; MAX_ORDER + 1] = [
+#[cfg(test)]
+const ZONAL_ROTATION: [f32; MAX_ORDER + 1] = [
     3.544_907_8,
     2.046_653_5,
     1.585_331,
@@ -302,8 +204,8 @@ pub const ZONAL_ROTATION: [f32; MAX_ORDER + 1] = [
 /// Cosine-convolution kernel Â_l = √(4π/(2l+1)) f_l = 2π ∫₀¹ t P_l(t) dt:
 /// π, 2π/3, π/4, 0, −π/24 (Ramamoorthi & Hanrahan 2001 for l ≤ 2; verified by quadrature).
 /// Note Â_l Y_lm(n) is also the projection of max(⟨n,ω⟩,0) itself, which is why the same
-/// table serves both [`add_clamped_cosine`] and [`irradiance`].
-pub const COSINE_KERNEL: [f32; MAX_ORDER + 1] = [PI, 2.0 * PI / 3.0, PI / 4.0, 0.0, -PI / 24.0];
+/// table serves both [`clamped_cosine`] and [`irradiance`].
+const COSINE_KERNEL: [f32; MAX_ORDER + 1] = [PI, 2.0 * PI / 3.0, PI / 4.0, 0.0, -PI / 24.0];
 
 // Â_l folded into the order-2 basis constants so a lobe costs one basis evaluation.
 const C00: f32 = PI * K00; // = f_0 = √π/2
@@ -312,22 +214,9 @@ const C2A: f32 = (PI / 4.0) * K2A;
 const C20: f32 = (PI / 4.0) * K20;
 const C22: f32 = (PI / 4.0) * K22;
 
-/// Adds `weight · z_l` rotated to `axis`: for any zonal profile z (e.g. [`CLAMPED_COSINE_ZH`]),
-/// `coeffs_lm += weight · √(4π/(2l+1)) · z_l · Y_lm(axis)`. `zonal` needs `order + 1`
-/// entries. General but not the fast path.
-pub fn add_zonal(order: usize, axis: Vec3, zonal: &[f32], weight: f32, coeffs: &mut [f32]) {
-    let n = num_coeffs(order);
-    let mut b = [0.0; MAX_COEFFS];
-    eval_basis(order, axis, &mut b);
-    for i in 0..n {
-        let l = BAND[i];
-        coeffs[i] += weight * ZONAL_ROTATION[l] * zonal[l] * b[i];
-    }
-}
-
 /// SH projection of max(⟨axis, ω⟩, 0) at order 2: `Â_l Y_lm(axis)`.
 #[inline(always)]
-pub fn clamped_cosine_order2(axis: Vec3) -> [f32; 9] {
+fn clamped_cosine_order2(axis: Vec3) -> [f32; 9] {
     let (x, y, z) = (axis.x, axis.y, axis.z);
     [
         C00,
@@ -364,41 +253,6 @@ pub fn clamped_cosine(order: usize, axis: Vec3, out: &mut [f32]) {
     }
 }
 
-/// `coeffs += weight · proj(max(⟨axis, ω⟩, 0))` — the per-VPL tree-build operation
-/// (weight a_s for the area lobe, Φ_s/π per channel for the intensity lobe).
-#[inline]
-pub fn add_clamped_cosine(order: usize, axis: Vec3, weight: f32, coeffs: &mut [f32]) {
-    if order == 2 {
-        return add_clamped_cosine_order2(axis, weight, (&mut coeffs[..9]).try_into().unwrap());
-    }
-    let mut c = [0.0; MAX_COEFFS];
-    clamped_cosine(order, axis, &mut c);
-    let n = num_coeffs(order);
-    add_scaled(&mut coeffs[..n], &c[..n], weight);
-}
-
-/// Order-2 [`add_clamped_cosine`].
-#[inline(always)]
-pub fn add_clamped_cosine_order2(axis: Vec3, weight: f32, coeffs: &mut [f32; 9]) {
-    let c = clamped_cosine_order2(axis);
-    for i in 0..9 {
-        coeffs[i] += weight * c[i];
-    }
-}
-
-/// One VPL into its leaf's four order-2 planar sets (area, R, G, B) with one basis evaluation:
-/// `coeffs[9k..9k+9] += weights[k] · proj(max(⟨axis,ω⟩,0))`, typically
-/// `weights = [a_s, Φ_r/π, Φ_g/π, Φ_b/π]`.
-#[inline(always)]
-pub fn add_clamped_cosine4(axis: Vec3, weights: [f32; 4], coeffs: &mut [f32; 36]) {
-    let c = clamped_cosine_order2(axis);
-    for k in 0..4 {
-        for i in 0..9 {
-            coeffs[9 * k + i] += weights[k] * c[i];
-        }
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // Radiance and irradiance (shading-point clusters)
 // ---------------------------------------------------------------------------------------------
@@ -412,25 +266,10 @@ pub fn add_clamped_cosine4(axis: Vec3, weights: [f32; 4], coeffs: &mut [f32; 36]
 /// at normal incidence (e.g. I_c(ω)/d² · V for one channel).
 #[inline]
 pub fn add_radiance_delta(order: usize, dir_toward_source: Vec3, weight: f32, coeffs: &mut [f32]) {
-    if order == 2 {
-        return add_radiance_delta_order2(
-            dir_toward_source,
-            weight,
-            (&mut coeffs[..9]).try_into().unwrap(),
-        );
-    }
     let mut b = [0.0; MAX_COEFFS];
     eval_basis(order, dir_toward_source, &mut b);
-    let n = num_coeffs(order);
-    add_scaled(&mut coeffs[..n], &b[..n], weight);
-}
-
-/// Order-2 [`add_radiance_delta`].
-#[inline(always)]
-pub fn add_radiance_delta_order2(dir_toward_source: Vec3, weight: f32, coeffs: &mut [f32; 9]) {
-    let b = eval_basis_order2(dir_toward_source);
-    for i in 0..9 {
-        coeffs[i] += weight * b[i];
+    for (c, x) in coeffs[..num_coeffs(order)].iter_mut().zip(b) {
+        *c += weight * x;
     }
 }
 
@@ -440,35 +279,12 @@ pub fn add_radiance_delta_order2(dir_toward_source: Vec3, weight: f32, coeffs: &
 #[inline]
 pub fn irradiance(order: usize, radiance: &[f32], normal: Vec3) -> f32 {
     if order == 2 {
-        return irradiance_order2(radiance[..9].try_into().unwrap(), normal);
+        return dot9(&clamped_cosine_order2(normal), radiance[..9].try_into().unwrap());
     }
     let mut c = [0.0; MAX_COEFFS];
     clamped_cosine(order, normal, &mut c);
     let n = num_coeffs(order);
     dot(&c[..n], &radiance[..n])
-}
-
-/// Order-2 [`irradiance`].
-#[inline(always)]
-pub fn irradiance_order2(radiance: &[f32; 9], normal: Vec3) -> f32 {
-    dot9(&clamped_cosine_order2(normal), radiance)
-}
-
-/// Irradiance of three planar order-2 radiance sets (R, G, B: `radiance[9k..9k+9]`) about one
-/// normal, sharing the kernel evaluation.
-#[inline]
-pub fn irradiance_rgb_order2(radiance: &[f32; 27], normal: Vec3) -> [f32; 3] {
-    let c = clamped_cosine_order2(normal);
-    let set = |k: usize| -> &[f32; 9] { radiance[9 * k..9 * k + 9].try_into().unwrap() };
-    [dot9(&c, set(0)), dot9(&c, set(1)), dot9(&c, set(2))]
-}
-
-/// In-place cosine convolution, L_lm ← Â_l L_lm. Afterwards [`eval`] at n gives the irradiance
-/// E(n): useful when one node is looked up at many normals.
-pub fn convolve_cosine(order: usize, coeffs: &mut [f32]) {
-    for (i, c) in coeffs[..num_coeffs(order)].iter_mut().enumerate() {
-        *c *= COSINE_KERNEL[BAND[i]];
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -532,7 +348,7 @@ impl Window {
 }
 
 /// σ_l for l = 0..=MAX_ORDER (precompute once; multiply coefficients by `table[BAND[i]]`).
-pub fn window_factors(window: Window) -> [f32; MAX_ORDER + 1] {
+fn window_factors(window: Window) -> [f32; MAX_ORDER + 1] {
     std::array::from_fn(|l| window.factor(l))
 }
 
@@ -548,107 +364,6 @@ pub fn apply_window(order: usize, window: Window, coeffs: &mut [f32]) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Owned fixed-size coefficient set
-// ---------------------------------------------------------------------------------------------
-
-/// An owned coefficient set of `N = (L+1)²` floats (order `L = Sh::<N>::ORDER`); `Sh2` (9) is the
-/// renderer's default. Layout-compatible with the slice functions via `.c` / `as_slice`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sh<const N: usize> {
-    pub c: [f32; N],
-}
-
-/// Order-2 set (9 coefficients).
-pub type Sh2 = Sh<9>;
-/// Order-4 set (25 coefficients).
-pub type Sh4 = Sh<25>;
-
-const fn order_of(n: usize) -> usize {
-    let mut l = 0;
-    while l <= MAX_ORDER {
-        if num_coeffs(l) == n {
-            return l;
-        }
-        l += 1;
-    }
-    panic!("Sh<N>: N must be (L+1)^2 with L <= MAX_ORDER");
-}
-
-impl<const N: usize> Default for Sh<N> {
-    fn default() -> Self {
-        Self::ZERO
-    }
-}
-
-impl<const N: usize> Sh<N> {
-    /// The order L (compile-time error if N is not (L+1)², L ≤ 4).
-    pub const ORDER: usize = order_of(N);
-    pub const ZERO: Self = Sh { c: [0.0; N] };
-
-    pub fn from_slice(s: &[f32]) -> Self {
-        Sh {
-            c: s[..N].try_into().unwrap(),
-        }
-    }
-    pub fn as_slice(&self) -> &[f32] {
-        &self.c
-    }
-    pub fn as_mut_slice(&mut self) -> &mut [f32] {
-        &mut self.c
-    }
-    /// Value at unit `dir` (not clamped).
-    #[inline]
-    pub fn eval(&self, dir: Vec3) -> f32 {
-        eval(Self::ORDER, &self.c, dir)
-    }
-    /// See [`add_clamped_cosine`].
-    #[inline]
-    pub fn add_clamped_cosine(&mut self, axis: Vec3, weight: f32) {
-        add_clamped_cosine(Self::ORDER, axis, weight, &mut self.c)
-    }
-    /// See [`add_radiance_delta`].
-    #[inline]
-    pub fn add_radiance_delta(&mut self, dir_toward_source: Vec3, weight: f32) {
-        add_radiance_delta(Self::ORDER, dir_toward_source, weight, &mut self.c)
-    }
-    /// See [`irradiance`].
-    #[inline]
-    pub fn irradiance(&self, normal: Vec3) -> f32 {
-        irradiance(Self::ORDER, &self.c, normal)
-    }
-    /// See [`apply_window`].
-    pub fn windowed(mut self, window: Window) -> Self {
-        apply_window(Self::ORDER, window, &mut self.c);
-        self
-    }
-}
-
-impl<const N: usize> std::ops::AddAssign for Sh<N> {
-    fn add_assign(&mut self, o: Self) {
-        add(&mut self.c, &o.c)
-    }
-}
-impl<const N: usize> std::ops::Add for Sh<N> {
-    type Output = Self;
-    fn add(mut self, o: Self) -> Self {
-        self += o;
-        self
-    }
-}
-impl<const N: usize> std::ops::MulAssign<f32> for Sh<N> {
-    fn mul_assign(&mut self, s: f32) {
-        scale(&mut self.c, s)
-    }
-}
-impl<const N: usize> std::ops::Mul<f32> for Sh<N> {
-    type Output = Self;
-    fn mul(mut self, s: f32) -> Self {
-        self *= s;
-        self
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
 // Tests
 // ---------------------------------------------------------------------------------------------
 
@@ -660,15 +375,14 @@ mod tests {
 
     // ---- deterministic helpers (f64 references, independent of the code under test) ----------
 
-    /// SplitMix64: tiny, deterministic, good enough to scatter test directions.
-    struct Rng(u64);
+    /// The renderer's random stream, with f64 draws to scatter test directions.
+    struct Rng(crate::sampling::rng::Rng);
     impl Rng {
+        fn seeded(seed: u64) -> Rng {
+            Rng(crate::sampling::rng::Rng::new(seed, 0))
+        }
         fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
+            self.0.next_u64()
         }
         fn unit(&mut self) -> f64 {
             (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
@@ -678,6 +392,36 @@ mod tests {
             let p = 2.0 * PI64 * self.unit();
             let r = (1.0 - z * z).max(0.0).sqrt();
             [r * p.cos(), r * p.sin(), z]
+        }
+    }
+
+    // The operations the renderer composes from the kept API, as the tests use them.
+    fn index(l: usize, m: i32) -> usize {
+        ((l * (l + 1)) as i32 + m) as usize
+    }
+    fn eval_basis_all(dir: Vec3) -> [f32; MAX_COEFFS] {
+        let mut out = [0.0; MAX_COEFFS];
+        eval_basis(MAX_ORDER, dir, &mut out);
+        out
+    }
+    fn eval(order: usize, coeffs: &[f32], dir: Vec3) -> f32 {
+        let n = num_coeffs(order);
+        dot(&eval_basis_all(dir)[..n], &coeffs[..n])
+    }
+    fn add_clamped_cosine(order: usize, axis: Vec3, weight: f32, coeffs: &mut [f32]) {
+        let mut c = [0.0; MAX_COEFFS];
+        clamped_cosine(order, axis, &mut c);
+        for (o, x) in coeffs[..num_coeffs(order)].iter_mut().zip(c) {
+            *o += weight * x;
+        }
+    }
+    /// `weight · z_l` rotated to `axis` by the addition theorem, c_lm = √(4π/(2l+1)) z_l Y_lm:
+    /// an independent route to a zonal profile's projection.
+    fn add_zonal(order: usize, axis: Vec3, zonal: &[f32], weight: f32, coeffs: &mut [f32]) {
+        let b = eval_basis_all(axis);
+        for i in 0..num_coeffs(order) {
+            let l = BAND[i];
+            coeffs[i] += weight * ZONAL_ROTATION[l] * zonal[l] * b[i];
         }
     }
 
@@ -862,7 +606,7 @@ mod tests {
     /// ≲ 1e-6; f32 input rounding of the direction adds ~1e-7 per unit of gradient (≤ ~10).
     #[test]
     fn basis_matches_trig_reference() {
-        let mut rng = Rng(1);
+        let mut rng = Rng::seeded(1);
         let mut dirs: Vec<[f64; 3]> = (0..500).map(|_| rng.dir()).collect();
         dirs.extend(test_axes());
         for d in dirs {
@@ -1045,7 +789,7 @@ mod tests {
     /// ringing: max |g_L − max(t,0)| and min g_L, which are the extremes over the sphere.
     #[test]
     fn clamped_cosine_reconstruction_is_truncated_series() {
-        let mut rng = Rng(7);
+        let mut rng = Rng::seeded(7);
         for axis in test_axes() {
             for order in 0..=MAX_ORDER {
                 let mut c = [0.0f32; MAX_COEFFS];
@@ -1078,7 +822,7 @@ mod tests {
     /// size ≤ 1, each product rounded at ~1e-7 relative; sum magnitude ≤ ~8).
     #[test]
     fn irradiance_convolution_vs_quadrature() {
-        let mut rng = Rng(3);
+        let mut rng = Rng::seeded(3);
         for order in 0..=MAX_ORDER {
             let n = num_coeffs(order);
             for _trial in 0..4 {
@@ -1101,10 +845,6 @@ mod tests {
                         .sum();
                     let e = irradiance(order, &coeffs, v3(nrm)) as f64;
                     assert!((e - q).abs() < 2e-5, "order {order} n {nrm:?}: {e} vs {q}");
-                    // same through convolve_cosine + eval
-                    let mut conv = coeffs.clone();
-                    convolve_cosine(order, &mut conv);
-                    assert!((eval(order, &conv, v3(nrm)) as f64 - q).abs() < 2e-5);
                 }
             }
         }
@@ -1116,7 +856,7 @@ mod tests {
     /// and order 4 is closer than order 2.
     #[test]
     fn delta_irradiance_approximates_cosine() {
-        let mut rng = Rng(11);
+        let mut rng = Rng::seeded(11);
         let mut worst = [0.0f64; MAX_ORDER + 1];
         for _ in 0..400 {
             let d = rng.dir();
@@ -1186,7 +926,7 @@ mod tests {
     /// tolerance 1e-4·a, vs a|t| within 2aε_L.
     #[test]
     fn disc_projected_area() {
-        let mut rng = Rng(5);
+        let mut rng = Rng::seeded(5);
         let nd = normalize([0.4, 0.7, -0.3]);
         let pieces = disc_pieces(0.5, 16, 32);
         let a: f64 = pieces.iter().sum();
@@ -1234,7 +974,7 @@ mod tests {
     /// 1e-4·A.
     #[test]
     fn curved_cap_projected_area() {
-        let mut rng = Rng(9);
+        let mut rng = Rng::seeded(9);
         let axis = normalize([-0.2, 0.5, 0.6]);
         let rho = 0.3;
         for (lo, label) in [(0.5f64, "60° cap"), (0.0, "hemisphere")] {
@@ -1338,94 +1078,32 @@ mod tests {
     /// equal); sums may associate differently, so 1e-6 relative for dot products.
     #[test]
     fn specialisations_match_general() {
-        let mut rng = Rng(13);
+        let mut rng = Rng::seeded(13);
         for _ in 0..200 {
             let d = v3(rng.dir());
             let mut b = [0.0f32; 9];
             eval_basis(2, d, &mut b);
             assert_eq!(b, eval_basis_order2(d));
 
-            let coeffs: [f32; 36] = std::array::from_fn(|_| (2.0 * rng.unit() - 1.0) as f32);
-            let e4 = eval4(&eval_basis_order2(d), &coeffs);
-            let e4a = eval4_any(2, &eval_basis_all(d), &coeffs);
-            for k in 0..4 {
-                let set = &coeffs[9 * k..9 * k + 9];
-                let single = eval(2, set, d);
-                let by_dot = dot(&b, set);
-                let generic = eval(
-                    4,
-                    &{
-                        let mut c = [0.0; 25];
-                        c[..9].copy_from_slice(set);
-                        c
-                    },
-                    d,
-                );
-                for v in [by_dot, e4[k], e4a[k], generic] {
-                    assert!((v - single).abs() <= 1e-6 * (1.0 + single.abs()));
-                }
-            }
+            let set: [f32; 9] = std::array::from_fn(|_| (2.0 * rng.unit() - 1.0) as f32);
+            let by_dot9 = dot9(&b, &set);
+            let mut padded = [0.0f32; 25];
+            padded[..9].copy_from_slice(&set);
+            let generic = eval(4, &padded, d);
+            assert!((by_dot9 - dot(&b, &set)).abs() <= 1e-6 * (1.0 + by_dot9.abs()));
+            assert!((generic - by_dot9).abs() <= 1e-6 * (1.0 + by_dot9.abs()));
 
             let axis = v3(rng.dir());
-            let w: [f32; 4] = std::array::from_fn(|_| rng.unit() as f32);
-            let mut c4 = [0.0f32; 36];
-            add_clamped_cosine4(axis, w, &mut c4);
-            for k in 0..4 {
-                let mut one = [0.0f32; 9];
-                add_clamped_cosine(2, axis, w[k], &mut one);
-                assert_eq!(&c4[9 * k..9 * k + 9], &one);
-                let mut z = [0.0f32; 9];
-                add_zonal(2, axis, &CLAMPED_COSINE_ZH, w[k], &mut z);
-                for i in 0..9 {
-                    assert!((z[i] - one[i]).abs() < 1e-6);
-                }
+            let w = rng.unit() as f32;
+            let (mut one, mut z) = ([0.0f32; 9], [0.0f32; 9]);
+            add_clamped_cosine(2, axis, w, &mut one);
+            add_zonal(2, axis, &CLAMPED_COSINE_ZH, w, &mut z);
+            for i in 0..9 {
+                assert!((z[i] - one[i]).abs() < 1e-6);
             }
-            let rad: [f32; 27] = std::array::from_fn(|_| (2.0 * rng.unit() - 1.0) as f32);
-            let rgb = irradiance_rgb_order2(&rad, axis);
-            for k in 0..3 {
-                let set = &rad[9 * k..9 * k + 9];
-                let mut padded = [0.0f32; 25];
-                padded[..9].copy_from_slice(set);
-                let general = irradiance(4, &padded, axis); // band ≥ 3 coefficients are zero
-                assert!((rgb[k] - irradiance(2, set, axis)).abs() < 1e-6);
-                assert!((general - rgb[k]).abs() <= 1e-6 * (1.0 + general.abs()));
-            }
+            let general = irradiance(4, &padded, axis); // band ≥ 3 coefficients are zero
+            let order2 = irradiance(2, &set, axis);
+            assert!((general - order2).abs() <= 1e-6 * (1.0 + general.abs()));
         }
-    }
-
-    #[test]
-    fn slice_ops_and_owned_type() {
-        let mut a = [1.0f32, 2.0, 3.0, 4.0];
-        let b = [0.5f32, -1.0, 2.0, 0.0];
-        add(&mut a, &b);
-        assert_eq!(a, [1.5, 1.0, 5.0, 4.0]);
-        add_scaled(&mut a, &b, 2.0);
-        assert_eq!(a, [2.5, -1.0, 9.0, 4.0]);
-        scale(&mut a, 0.5);
-        assert_eq!(a, [1.25, -0.5, 4.5, 2.0]);
-        assert_eq!(dot(&a, &b), 0.625 + 0.5 + 9.0);
-        zero(&mut a);
-        assert_eq!(a, [0.0; 4]);
-
-        // Strided flat storage: node k of order 2 at [9k, 9k+9).
-        let n = num_coeffs(2);
-        let mut flat = vec![0.0f32; 3 * n];
-        add_clamped_cosine(2, Vec3::Z, 2.0, &mut flat[n..2 * n]);
-        assert!(flat[..n].iter().chain(&flat[2 * n..]).all(|&x| x == 0.0));
-        assert!((eval(2, &flat[n..2 * n], Vec3::Z) - 2.0 * 17.0 / 16.0).abs() < 1e-5);
-
-        assert_eq!(Sh2::ORDER, 2);
-        assert_eq!(Sh4::ORDER, 4);
-        assert_eq!(Sh::<1>::ORDER, 0);
-        let mut s = Sh2::default();
-        s.add_clamped_cosine(Vec3::X, 1.0);
-        let t = s * 2.0 + s;
-        assert!((t.eval(Vec3::X) - 3.0 * 17.0 / 16.0).abs() < 1e-5);
-        let mut r = Sh4::ZERO;
-        r.add_radiance_delta(Vec3::Y, 1.0);
-        assert!((r.irradiance(Vec3::Y) as f64 - truncated_cosine(4, 1.0)).abs() < 1e-6);
-        let wnd = r.windowed(Window::hanning(4));
-        assert_eq!(wnd.c[0], r.c[0]);
-        assert_eq!(Sh2::from_slice(s.as_slice()), s);
     }
 }

@@ -135,7 +135,7 @@ mod tests {
         assert!(c.all_below(-up) && !c.all_below(Vec3::X));
         assert!(!Cone::ALL.all_above(Vec3::Z) && !Cone::ALL.all_below(Vec3::Z));
         // Brute force: random cones and directions, the tests never claim what is false.
-        let mut r = crate::vpl::rng::Rng::new(9, 0);
+        let mut r = crate::sampling::rng::Rng::new(9, 0);
         let mut dir = || Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5).normalize_or(Vec3::Z);
         for _ in 0..2000 {
             let (axis, w, theta) = (dir(), dir(), 1.2 * (dir().x + 0.5));

@@ -40,7 +40,7 @@ use crate::accel::Accel;
 use crate::geometry::{shadow_ray, Bounds3, Rgb, SurfacePoint, Vec3};
 use crate::sampling::rng::hash_words;
 use crate::vpl::brute;
-use crate::vpl::rng::Rng;
+use crate::sampling::rng::Rng;
 use crate::vpl::vsl::VplEval;
 use std::f32::consts::PI;
 

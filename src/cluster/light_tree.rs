@@ -37,7 +37,7 @@ use crate::geometry::{Rgb, Vec3};
 use crate::lights::luminance;
 use crate::sh;
 use crate::vpl::delta::DeltaLight;
-use crate::vpl::rng::Rng;
+use crate::sampling::rng::Rng;
 use crate::vpl::{Vpl, VplSet};
 use glam::DVec3;
 use rayon::prelude::*;

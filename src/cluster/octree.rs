@@ -609,7 +609,7 @@ impl Octree {
 mod tests {
     use super::*;
     use proptest::prelude::*;
-    use crate::vpl::rng::Rng;
+    use crate::sampling::rng::Rng;
 
     fn vec3(r: &mut Rng) -> Vec3 {
         Vec3::new(r.f32(), r.f32(), r.f32())

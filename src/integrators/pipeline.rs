@@ -39,7 +39,7 @@ use crate::lights::{luminance, LightStrategy, SceneLights};
 use crate::scene::ParamSet;
 use crate::shading_points::{CameraHits, ShadingPoints};
 use crate::stats::{ErrorVsExact, Progress, RenderStats, StageTimer};
-use crate::vpl::rng::Rng;
+use crate::sampling::rng::Rng;
 use crate::vpl::delta::DeltaLight;
 use crate::vpl::vsl::VplEval;
 use crate::vpl::{VplMode, VplParams, VplSet};

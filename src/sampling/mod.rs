@@ -119,7 +119,7 @@ impl Sampler {
                 let s = self.dim_seed();
                 sobol::owen_1d(self.index, s)
             }
-            SamplerKind::Random => self.rng.uniform(),
+            SamplerKind::Random => self.rng.f32(),
         }
     }
 
@@ -130,7 +130,7 @@ impl Sampler {
                 let s = self.dim_seed();
                 Vec2::from(sobol::owen_2d(self.index, s))
             }
-            SamplerKind::Random => Vec2::new(self.rng.uniform(), self.rng.uniform()),
+            SamplerKind::Random => self.rng.v2(),
         }
     }
 }

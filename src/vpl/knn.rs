@@ -107,7 +107,7 @@ pub fn kth_neighbour_distance(pts: &[Vec3], k: usize) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vpl::rng::Rng;
+    use crate::sampling::rng::Rng;
 
     #[test]
     fn matches_brute_force() {

@@ -3,7 +3,8 @@
 //! (survival probability = the largest albedo channel, so throughput never grows).
 //! `count` is the number of light paths; each path gives at most `max_depth` VPLs.
 
-use super::rng::{par_chunks_ordered_multi, Rng};
+use crate::parallel::par_chunks_ordered_multi;
+use crate::sampling::rng::Rng;
 use super::{Vpl, VplParams};
 use crate::scene::materials::{albedo, never_reflects};
 use crate::accel::Accel;

@@ -31,7 +31,7 @@ pub mod delta;
 pub mod file;
 pub mod knn;
 mod lighttrace;
-pub mod rng;
+
 mod surface;
 pub mod vsl;
 
@@ -316,7 +316,7 @@ pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
             // Systematic sampling: side k gets n_k ∈ {⌊c p_k⌋, ⌈c p_k⌉} VPLs, E[n_k] = c p_k,
             // each of flux Φ_k / (c p_k) so that the expected flux is Φ_k.
             let total: f64 = w.iter().sum();
-            let u0 = rng::Rng::new(seed ^ 0x5ec7_a7e1, 0).f32() as f64;
+            let u0 = crate::sampling::rng::Rng::new(seed ^ 0x5ec7_a7e1, 0).f32() as f64;
             let mut n = vec![0usize; w.len()];
             let (mut acc, mut next) = (0.0f64, u0);
             for (k, wk) in w.iter().enumerate() {
@@ -337,11 +337,11 @@ pub fn emitter_vpls(lights: &SceneLights, count: usize, seed: u64) -> VplSet {
         start.push(start.last().unwrap() + k);
     }
     let total = *start.last().unwrap();
-    let v: Vec<Vpl> = rng::par_chunks_ordered(total, |i| {
+    let v: Vec<Vpl> = crate::parallel::par_chunks_ordered(total, |i| {
         let k = start.partition_point(|&s| s <= i) - 1;
         let (light, back) = sides[k];
         let nk = n[k];
-        let mut r = rng::Rng::new(seed ^ 0x5eed_e417, i as u64);
+        let mut r = crate::sampling::rng::Rng::new(seed ^ 0x5eed_e417, i as u64);
         let u = stratum(i - start[k], nk, r.v2());
         let (p, normal) = lights.area_point(light, u, back)?;
         let side_area = lights.emitting_area(light) / if lights.is_two_sided(light) { 2.0 } else { 1.0 };

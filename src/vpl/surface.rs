@@ -9,7 +9,8 @@
 //! rays bound the estimate where light sampling alone has unbounded variance, at surfaces
 //! touching an emitter). A surface lit from both sides gives up to two VPLs, one per side.
 
-use super::rng::{par_chunks_ordered_multi, Rng};
+use crate::parallel::par_chunks_ordered_multi;
+use crate::sampling::rng::Rng;
 use super::{Vpl, VplParams};
 use crate::lights::barycentrics;
 use crate::scene::materials::{albedo, never_reflects};
@@ -63,7 +64,7 @@ pub(super) fn generate(scene: &Scene, accel: &dyn Accel, lights: &SceneLights, p
     if vpls.len() > target {
         let m = vpls.len();
         let scale = m as f32 / target as f32;
-        let u = super::rng::Rng::new(p.seed ^ 0x7417_5eed, 0).f32() as f64;
+        let u = Rng::new(p.seed ^ 0x7417_5eed, 0).f32() as f64;
         vpls = (0..target)
             .map(|k| {
                 let mut v = vpls[(((k as f64 + u) * m as f64 / target as f64) as usize).min(m - 1)];

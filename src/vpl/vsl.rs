@@ -103,7 +103,7 @@ pub fn reflected(albedo: Rgb, e: Rgb) -> Rgb {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vpl::rng::Rng;
+    use crate::sampling::rng::Rng;
 
     /// Monte Carlo integral of cos⁺ over the cone (uniform cone sampling).
     fn mc(cos_theta: f32, sin2: f32) -> f64 {
