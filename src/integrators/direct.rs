@@ -2,10 +2,8 @@
 //! light at the first hit. (pbrt-v3's `maxdepth` only limits specular recursion, which
 //! Lambertian scenes never take, so it is accepted and has no effect.)
 //!
-//! | parameter | type | default | meaning |
-//! |---|---|---|---|
-//! | strategy | string | all | `all`: one light sample and one BSDF sample for every light (MIS); `one`: one light chosen by power (= `path` with maxdepth 1) |
-//! | maxdepth | integer | 5 | specular recursion depth (no effect on Lambertian surfaces) |
+//! Parameters: [`PARAMS`] (`strategy=all`: one light sample and one BSDF sample for every
+//! light, with MIS; `one`: one light chosen by power, which is `path` with maxdepth 1).
 //!
 //! Simplification: pbrt-v3 takes `nsamples` light samples per area light; bicluster takes
 //! one per light per camera sample (raise the pixel samples instead).
@@ -38,8 +36,8 @@ pub static INFO: IntegratorInfo = IntegratorInfo {
 fn create(params: &ParamSet, diags: &mut Diagnostics) -> Result<Box<dyn super::Integrator>> {
     let _ = diags;
     let p = super::Params::new(params, "direct");
-    p.int_in("maxdepth", 5, 0, i32::MAX as i64)?;
-    match p.choice("strategy", "all", &[("all", true), ("one", false)])? {
+    p.int(&PARAMS[1], 0, i32::MAX as i64)?;
+    match p.option(&PARAMS[0], &[("all", true), ("one", false)])? {
         true => Ok(Box::new(DirectAll)),
         false => Ok(Box::new(PathIntegrator { max_depth: 1, rr_threshold: 1.0, strategy: LightStrategy::Power })),
     }

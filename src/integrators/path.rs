@@ -1,11 +1,9 @@
 //! `path`: unidirectional path tracing of Lambertian surfaces with next-event estimation and
 //! multiple importance sampling (power heuristic) for area and infinite lights.
 //!
-//! | parameter | type | default | meaning |
-//! |---|---|---|---|
-//! | maxdepth | integer | 5 | pbrt-v3's meaning: 1 = emission + direct light, 2 = + one indirect bounce, ... |
-//! | rrthreshold | float | 1 | Russian roulette after bounce 3 when max(beta) < rrthreshold, q = max(0.05, 1 - max(beta)); 0 = none |
-//! | lightsamplestrategy | string | spatial | `uniform`, `power`; `spatial` (pbrt-v3's default) is served by `power` |
+//! Parameters: [`PARAMS`], pbrt-v3's (`maxdepth` in pbrt-v3's meaning; Russian roulette
+//! after bounce 3 when max(β) < `rrthreshold`, with q = max(0.05, 1 − max(β)); `spatial`, pbrt-v3's
+//! default light strategy, is served by `power`).
 //!
 //! Estimator: pbrt-v3's, except that the BSDF-sampled ray used for MIS of the light sample
 //! is the path's continuation ray (as pbrt-v4 does) instead of an extra ray per bounce, and
@@ -51,9 +49,9 @@ pub struct PathIntegrator {
 impl PathIntegrator {
     pub fn from_params(params: &ParamSet, diags: &mut Diagnostics) -> Result<Self> {
         let p = super::Params::new(params, "path");
-        let max_depth = p.int_in("maxdepth", 5, 0, i32::MAX as i64)? as u32;
-        let rr_threshold = p.float_in("rrthreshold", 1.0, 0.0, f32::MAX)?;
-        let strategy = p.light_strategy("spatial", diags)?;
+        let max_depth = p.int(&PARAMS[0], 0, i32::MAX as i64)? as u32;
+        let rr_threshold = p.float(&PARAMS[1], 0.0, f32::MAX)?;
+        let strategy = p.light_strategy(PARAMS[2].default, diags)?;
         Ok(PathIntegrator { max_depth, rr_threshold, strategy })
     }
 }

@@ -9,21 +9,7 @@
 //!
 //! `compare` calls [`prepare`] once and hands the same [`VplInputs`] to every contender.
 //!
-//! | parameter | type | default | meaning |
-//! |---|---|---|---|
-//! | nvpls | integer | 100000 | surface mode: VPLs (the samples drawn are reported); lighttrace: light paths |
-//! | mode | string | surface | `surface` (the paper's: surfaces sampled by area, direct irradiance at each) or `lighttrace` (Keller's particles) |
-//! | maxdepth | integer | 1 | lighttrace: deepest bounce that deposits VPLs (1 = one indirect bounce) |
-//! | lightsamples | integer | 1 | surface mode: light samples (shadow rays) per VPL |
-//! | vslk | integer | 8 | k of the k-nearest-VPL distance that sets each VSL radius |
-//! | vslradius | float | 1 | VSL radius scale (× k-NN distance); 0 = point lights |
-//! | clamp | float | 0 | pbrt-v2 igi's `glimit` on G = cos cos / d² (point lights); 0 = off (use VSLs) |
-//! | direct | string | pbgi, bidir: auto; vpl: sampled | `sampled` (light sampling at each shading point), `vpl` (area lights become emitter VPLs, and point and spot lights join them as members of the light tree ([`crate::vpl::delta`]), with the indirect VPLs; `vpl` sums them all exactly; distant lights evaluated exactly at each point (at most [`DELTA_EXACT_MAX`], else sampled); infinite lights sampled), `none` (indirect only), `auto` (`vpl` if the scene has an area, point, spot or distant light, else `sampled`) |
-//! | directsamples | integer | 1 | light samples per shading point for the sampled lights |
-//! | directvpls | integer | auto | emitter VPLs for `direct=vpl`; not given: [`default_direct_vpls`] |
-//! | seed | integer | 0 | VPL seed, mixed with the sampler seed (`--seed`) |
-//! | lightsamplestrategy | string | power | light choice: uniform, power (spatial = power) |
-//! | errorpoints | integer | 0 | shading points at which the gathered term is compared with the exact VPL sum (0 = off) |
+//! Parameters: [`PARAMS`] (`bicluster integrators` lists them with their defaults).
 //!
 //! Emission seen directly by the camera is always added; `direct` only chooses how light
 //! reaches the shading points on its first bounce.
@@ -45,21 +31,22 @@ use crate::vpl::vsl::VplEval;
 use crate::vpl::{VplMode, VplParams, VplSet};
 use rayon::prelude::*;
 
-pub static PARAMS: &[ParamDoc] = &[
-    ParamDoc { name: "nvpls", ty: "integer", default: "100000", doc: "surface mode: VPLs (as many samples as that takes); lighttrace: light paths" },
-    ParamDoc { name: "mode", ty: "string", default: "surface", doc: "surface (sample surfaces by area) or lighttrace (particles from the lights)" },
-    ParamDoc { name: "maxdepth", ty: "integer", default: "1", doc: "lighttrace: deepest bounce depositing VPLs (1 = one indirect bounce; at most 64)" },
-    ParamDoc { name: "lightsamples", ty: "integer", default: "1", doc: "surface mode: light samples (shadow rays) per VPL (at most 1024)" },
-    ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" },
-    ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" },
-    ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" },
-    ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: MEASUREMENTS.md, Emitter VPLs" },
-    ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" },
-    ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" },
-    ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" },
-    ParamDoc { name: "lightsamplestrategy", ty: "string", default: "power", doc: "light choice: uniform, power (spatial = power)" },
-    ParamDoc { name: "errorpoints", ty: "integer", default: "0", doc: "shading points where the result is compared with the exact VPL sum (0 = off)" },
-];
+pub const NVPLS: ParamDoc = ParamDoc { name: "nvpls", ty: "integer", default: "100000", doc: "surface mode: VPLs (as many samples as that takes); lighttrace: light paths" };
+pub const MODE: ParamDoc = ParamDoc { name: "mode", ty: "string", default: "surface", doc: "surface (sample surfaces by area) or lighttrace (particles from the lights)" };
+pub const MAXDEPTH: ParamDoc = ParamDoc { name: "maxdepth", ty: "integer", default: "1", doc: "lighttrace: deepest bounce depositing VPLs (1 = one indirect bounce; at most 64)" };
+pub const LIGHTSAMPLES: ParamDoc = ParamDoc { name: "lightsamples", ty: "integer", default: "1", doc: "surface mode: light samples (shadow rays) per VPL (at most 1024)" };
+pub const VSLK: ParamDoc = ParamDoc { name: "vslk", ty: "integer", default: "8", doc: "k of the k-nearest-VPL distance setting each VSL radius (at most 256)" };
+pub const VSLRADIUS: ParamDoc = ParamDoc { name: "vslradius", ty: "float", default: "1", doc: "VSL radius scale (x k-NN distance); 0 = point lights" };
+pub const CLAMP: ParamDoc = ParamDoc { name: "clamp", ty: "float", default: "0", doc: "glimit on G = cos cos / d^2 with point lights (pbrt-v2 igi); 0 = off" };
+pub const DIRECT: ParamDoc = ParamDoc { name: "direct", ty: "string", default: "pbgi, bidir: auto; vpl: sampled", doc: "sampled (directsamples light samples per shading point, 1 shadow ray each), vpl (area lights as emitter VPLs, point and spot lights as light-tree members with their own intensity profile; clustered with the indirect VPLs by pbgi and bidir (point lights cluster, spot lights are always evaluated exactly), summed exactly by vpl: 1 shadow ray per emitter VPL or light and point; distant lights exact, 1 shadow ray each per point (up to 64, else sampled); infinite lights sampled), none (indirect only), auto (vpl unless the only lights are infinite ones). Measured time and error of each: MEASUREMENTS.md, Emitter VPLs" };
+pub const DIRECTSAMPLES: ParamDoc = ParamDoc { name: "directsamples", ty: "integer", default: "1", doc: "light samples per shading point for the sampled lights (at most 4096)" };
+pub const DIRECTVPLS: ParamDoc = ParamDoc { name: "directvpls", ty: "integer", default: "auto", doc: "emitter VPLs for direct=vpl; auto (not given): max(65536, 4 per emitting triangle side), at most 4 M" };
+pub const SEED: ParamDoc = ParamDoc { name: "seed", ty: "integer", default: "0", doc: "VPL seed, mixed with the sampler seed" };
+pub const LIGHTSAMPLESTRATEGY: ParamDoc = ParamDoc { name: "lightsamplestrategy", ty: "string", default: "power", doc: "light choice: uniform, power (spatial = power)" };
+pub const ERRORPOINTS: ParamDoc = ParamDoc { name: "errorpoints", ty: "integer", default: "0", doc: "shading points where the result is compared with the exact VPL sum (0 = off)" };
+
+/// The VPL pipeline's parameters, shared by `vpl`, `pbgi` and `bidir`.
+pub static PARAMS: &[ParamDoc] = &[NVPLS, MODE, MAXDEPTH, LIGHTSAMPLES, VSLK, VSLRADIUS, CLAMP, DIRECT, DIRECTSAMPLES, DIRECTVPLS, SEED, LIGHTSAMPLESTRATEGY, ERRORPOINTS];
 
 crate::stat!(pub VPLS = "vpl/vpls", Count, "VPLs in the set (indirect and emitter)");
 crate::stat!(pub VPLS_INDIRECT = "vpl/indirect", Count, "indirect VPLs");
@@ -115,25 +102,25 @@ impl VplSettings {
     pub fn from_params(params: &ParamSet, integrator: &'static str, diags: &mut Diagnostics) -> Result<Self> {
         let p = Params::new(params, integrator);
         let max_vpls = crate::vpl::MAX_VPLS as i64;
-        let nvpls = p.int_in("nvpls", 100_000, 0, max_vpls)? as usize;
-        let mode = p.choice("mode", "surface", &[("surface", VplMode::Surface), ("lighttrace", VplMode::LightTrace)])?;
-        let max_depth = p.int_in("maxdepth", 1, 1, 64)? as u32;
-        let light_samples = p.int_in("lightsamples", 1, 1, 1024)? as u32;
-        let vsl_k = p.int_in("vslk", 8, 0, 256)? as usize;
-        let vsl_scale = p.float_in("vslradius", 1.0, 0.0, f32::MAX)?;
-        let glimit = p.float_in("clamp", 0.0, 0.0, f32::MAX)?;
+        let nvpls = p.int(&NVPLS, 0, max_vpls)? as usize;
+        let mode = p.option(&MODE, &[("surface", VplMode::Surface), ("lighttrace", VplMode::LightTrace)])?;
+        let max_depth = p.int(&MAXDEPTH, 1, 64)? as u32;
+        let light_samples = p.int(&LIGHTSAMPLES, 1, 1024)? as u32;
+        let vsl_k = p.int(&VSLK, 0, 256)? as usize;
+        let vsl_scale = p.float(&VSLRADIUS, 0.0, f32::MAX)?;
+        let glimit = p.float(&CLAMP, 0.0, f32::MAX)?;
         // `vpl` is the exact reference: its default stays the unclustered light sampling.
         let direct_default = if integrator == "vpl" { "sampled" } else { "auto" };
-        let direct = p.choice("direct", direct_default, &[("sampled", Direct::Sampled), ("vpl", Direct::Vpl), ("none", Direct::None), ("auto", Direct::Auto)])?;
-        let direct_samples = p.int_in("directsamples", 1, 1, 4096)? as u32;
+        let direct = p.choice(DIRECT.name, direct_default, &[("sampled", Direct::Sampled), ("vpl", Direct::Vpl), ("none", Direct::None), ("auto", Direct::Auto)])?;
+        let direct_samples = p.int(&DIRECTSAMPLES, 1, 4096)? as u32;
         // Not given: the rule of `default_direct_vpls`, decided with the scene's lights.
-        let direct_vpls = match p.int_in("directvpls", -1, 0, max_vpls)? {
+        let direct_vpls = match p.int_in(DIRECTVPLS.name, -1, 0, max_vpls)? {
             -1 => None,
             n => Some(n as usize),
         };
-        let seed = p.int_in("seed", 0, i32::MIN as i64, i32::MAX as i64)? as u64;
-        let strategy = p.light_strategy("power", diags)?;
-        let error_points = p.int_in("errorpoints", 0, 0, 1 << 24)? as usize;
+        let seed = p.int(&SEED, i32::MIN as i64, i32::MAX as i64)? as u64;
+        let strategy = p.light_strategy(LIGHTSAMPLESTRATEGY.default, diags)?;
+        let error_points = p.int(&ERRORPOINTS, 0, 1 << 24)? as usize;
         let eval = if glimit > 0.0 {
             VplEval::Clamped { glimit }
         } else if vsl_scale > 0.0 && vsl_k > 0 {
