@@ -403,7 +403,7 @@ fn check_d1(scene: &str, integrator: &str, spp: u32, tol: f64) {
     let accel = bicluster::accel::cwbvh::CwBvhAccel::build(&s0);
     let render = |seed: u64| {
         let mut s = s0.clone();
-        let args = RenderArgs { scene: path.clone(), integrator: Some(integrator.into()), set: vec!["nvpls=0".into()], spp: Some(spp), seed, quiet: true, nthreads: 2, ..Default::default() };
+        let args = RenderArgs { scene: path.clone(), integrator: Some(integrator.into()), set: vec!["nvpls=0".into()], spp: Some(spp), seed: Some(seed), quiet: true, nthreads: 2, ..Default::default() };
         let out = render_scene(&mut s, &accel, &args, &mut bicluster::diag::Diagnostics::new(false)).unwrap();
         assert!(out.stats.counter(&pipeline::VPLS_EMITTER) >= pipeline::DIRECT_VPLS_MIN as f64, "the default is direct=vpl with the default count");
         out.image

@@ -121,6 +121,52 @@ fn merged_tiles_equal_the_single_render_bit_for_bit() {
     assert!(get(&mb, "bicluster.vplFile").unwrap().ends_with("frame.vpl"));
 }
 
+/// The VPL file decides the set: `vpls --set nvpls=150` (no integrator: the clustered
+/// integrators' defaults, emitter VPLs included) then `render --integrator pbgi --vpls FILE`
+/// with no `--set` is the frame of `render --integrator pbgi --set nvpls=150`, bit for bit;
+/// a generator parameter given explicitly to another value is refused, named with both values.
+#[test]
+fn the_vpl_file_decides_the_set_and_refuses_only_what_was_given() {
+    let scene = bundled("cornell-sphere.pbrt");
+    let dir = tempfile::tempdir().unwrap();
+    let vpls = dir.path().join("defaults.vpl");
+    vpl_file(&scene, &["--set", "nvpls=150", "--set", "directvpls=512"], &vpls);
+    let (single, from_file) = (dir.path().join("single.exr"), dir.path().join("file.exr"));
+    render(&scene, "pbgi", &["--set", "nvpls=150", "--set", "directvpls=512"], &single);
+    render(&scene, "pbgi", &["--vpls", s(&vpls)], &from_file);
+    let (a, b) = (Image::read(&single).unwrap(), Image::read(&from_file).unwrap());
+    assert!(a.mean()[0] > 0.0);
+    assert_eq!(a, b, "the file's set and seeds give the single render's frame");
+    // The file's seed is the render's unless --seed is given.
+    let seeded = dir.path().join("seeded.vpl");
+    vpl_file(&scene, &["--set", "nvpls=150", "--set", "directvpls=512", "--seed", "7"], &seeded);
+    let (single7, file7) = (dir.path().join("single7.exr"), dir.path().join("file7.exr"));
+    render(&scene, "bidir", &["--set", "nvpls=150", "--set", "directvpls=512", "--seed", "7"], &single7);
+    render(&scene, "bidir", &["--vpls", s(&seeded)], &file7);
+    assert_eq!(Image::read(&single7).unwrap(), Image::read(&file7).unwrap());
+
+    let refused = |extra: &[&str]| {
+        let mut a = vec![s(&scene), "--integrator", "pbgi"];
+        a.extend_from_slice(FRAME);
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&["--vpls", s(&vpls), "--outfile", s(&from_file)]);
+        fails(&a)
+    };
+    let err = refused(&["--set", "nvpls=200"]);
+    assert!(err.contains("nvpls = 150 in the file, 200 here"), "{err}");
+    let err = refused(&["--set", "direct=sampled"]);
+    assert!(err.contains("direct = sampled here") && err.contains("512 emitter VPLs"), "{err}");
+    let err = refused(&["--set", "directvpls=1024"]);
+    assert!(err.contains("directvpls = 1024 here, 512 emitter VPLs in the file"), "{err}");
+    let err = refused(&["--seed", "4"]);
+    assert!(err.contains("samplerseed = 0 in the file, 4 here"), "{err}");
+    // Given to the file's own value: no reason to refuse.
+    let mut a = vec![s(&scene), "--integrator", "pbgi"];
+    a.extend_from_slice(FRAME);
+    a.extend_from_slice(&["--set", "nvpls=150", "--set", "vslk=8", "--vpls", s(&vpls), "--outfile", s(&from_file)]);
+    ok(&a);
+}
+
 /// A wide, anisotropic filter (samples reach 2.5 pixels across a tile edge horizontally,
 /// 1.5 vertically) and 16 tiles of 40x30 (some 10 pixels wide): still bit for bit.
 #[test]

@@ -139,6 +139,6 @@ fn same_bytes_at_any_thread_count() {
     assert_eq!(bits(&a.image), bits(&c.image));
     assert_eq!(a.stats.rays, b.stats.rays);
     // Another seed gives another image (the noise is real).
-    let d = render(&scene, bicluster::cli::render::RenderArgs { seed: 1, ..args("path", &[], 2) });
+    let d = render(&scene, bicluster::cli::render::RenderArgs { seed: Some(1), ..args("path", &[], 2) });
     assert_ne!(bits(&a.image), bits(&d.image));
 }

@@ -42,7 +42,7 @@ fn render(scene: &str, depth: u32, seed: u64, spp: u32) -> Image {
     let path = testdata::scene(&format!("{}/zz-ref-d{}.pbrt", scene, depth)).expect("scene pack checked in run");
     let mut s = load_scene(&path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{}: {}", path.display(), e));
     let accel = CwBvhAccel::build(&s);
-    let args = RenderArgs { scene: path, spp: Some(spp), seed, quiet: true, nthreads: 2, ..Default::default() };
+    let args = RenderArgs { scene: path, spp: Some(spp), seed: Some(seed), quiet: true, nthreads: 2, ..Default::default() };
     render_scene(&mut s, &accel, &args, &mut Diagnostics::new(false)).expect("render").image
 }
 

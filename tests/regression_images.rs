@@ -88,7 +88,7 @@ impl Case {
             integrator: Some(self.integrator.into()),
             set: self.sets.iter().map(|s| s.to_string()).collect(),
             spp: Some(self.spp),
-            seed,
+            seed: Some(seed),
             resolution: Some(RESOLUTION.into()),
             quiet: true,
             nthreads: 2,

@@ -55,6 +55,7 @@ fn integrator_in(mode: VplMode, count: usize, eval: VplEval) -> VplIntegrator {
             direct_vpls: Some(0),
             strategy: LightStrategy::Power,
             error_points: 0,
+            explicit: Vec::new(),
         },
     }
 }

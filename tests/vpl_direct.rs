@@ -30,7 +30,7 @@ fn render(scene: &Scene, accel: &CwBvhAccel, direct: &str, seed: u64) -> [f64; 3
         integrator: Some("vpl".into()),
         set: vec!["nvpls=0".into(), format!("direct={direct}"), "directvpls=2048".into(), "directsamples=16".into()],
         spp: Some(1),
-        seed,
+        seed: Some(seed),
         resolution: Some("48x48".into()),
         quiet: true,
         nthreads: 2,

@@ -34,7 +34,7 @@ fn vpl_images_are_identical_at_1_2_and_3_threads() {
                 integrator: Some(integrator.to_string()),
                 set: sets.iter().map(|s| s.to_string()).collect(),
                 spp: Some(2),
-                seed: 3,
+                seed: Some(3),
                 resolution: Some("32x24".into()),
                 cropwindow: Some(vec!["0.1".into(), "0.9".into(), "0".into(), "1".into()]),
                 quiet: true,

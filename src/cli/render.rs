@@ -54,9 +54,9 @@ pub struct RenderArgs {
     /// Samples per pixel (overrides the Sampler's pixelsamples).
     #[arg(long)]
     pub spp: Option<u32>,
-    /// Seed of every random stream.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Seed of every random stream (default 0; with --vpls, the VPL file's).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Film resolution WxH (overrides the Film's).
     #[arg(long, conflicts_with = "scale")]
     pub resolution: Option<String>,
@@ -167,8 +167,28 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         None => crate::memory::MemoryBudget::machine(),
     };
 
+    // What identifies the frame: the scene (what VPLs depend on) and the view.
+    let t = StageTimer::start("scene hash");
+    let scene_hash = crate::fingerprint::scene_hash(scene, accel);
+    let hash_stage = t.finish();
+    // A shared VPL set.
+    let shared = match &args.vpls {
+        None => None,
+        Some(path) => {
+            if info.vpl_gather.is_none() {
+                return Err(Error::new(format!("--vpls: integrator \"{}\" uses no VPLs (use vpl, pbgi or bidir)", name)));
+            }
+            let t = StageTimer::start("vpl file");
+            let (header, set) = crate::vpl::VplSet::load(path)?;
+            let timing = t.finish();
+            Some((crate::integrators::pipeline::SharedVpls { path: path.display().to_string(), header, set, scene_hash }, timing))
+        }
+    };
+
+    // The seed: --seed, else the VPL file's (its set is a frame rendered with that seed).
+    let seed = args.seed.or_else(|| shared.as_ref().and_then(|(v, _)| v.header.provenance.sampler_seed())).unwrap_or(0);
     let kind = SamplerKind::from_pbrt_name(&scene.sampler.name, None, diags)?;
-    let sampler = SamplerSettings { kind, spp, seed: args.seed };
+    let sampler = SamplerSettings { kind, spp, seed };
     let cameras: Vec<Camera> =
         crate::camera::view_descs(&scene.camera, &scene.film)?.iter().map(|d| Camera::new(d, &scene.film)).collect::<Result<_>>()?;
     let camera = &cameras[0];
@@ -190,25 +210,7 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         return Err(Error::new("the crop window contains no pixels"));
     }
 
-    // What identifies the frame: the scene (what VPLs depend on) and the view.
-    let t = StageTimer::start("scene hash");
-    let scene_hash = crate::fingerprint::scene_hash(scene, accel);
-    let hash_stage = t.finish();
     let view_hash = crate::fingerprint::view_hash(&scene.camera, &scene.filter, film.full_resolution, film.scale);
-
-    // A shared VPL set.
-    let shared = match &args.vpls {
-        None => None,
-        Some(path) => {
-            if info.vpl_gather.is_none() {
-                return Err(Error::new(format!("--vpls: integrator \"{}\" uses no VPLs (use vpl, pbgi or bidir)", name)));
-            }
-            let t = StageTimer::start("vpl file");
-            let (header, set) = crate::vpl::VplSet::load(path)?;
-            let timing = t.finish();
-            Some((crate::integrators::pipeline::SharedVpls { path: path.display().to_string(), header, set, scene_hash }, timing))
-        }
-    };
 
     let threads = if args.nthreads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.nthreads };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -222,7 +224,7 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         parameters: params.iter().map(|p| (p.name.clone(), format_values(&p.values))).collect(),
         sampler: kind.name().to_string(),
         spp,
-        seed: args.seed,
+        seed,
         threads,
         resolution: [scene.film.xres, scene.film.yres],
         pixel_bounds: [film.pixel_bounds.min[0], film.pixel_bounds.max[0], film.pixel_bounds.min[1], film.pixel_bounds.max[1]],
@@ -282,7 +284,7 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
         (meta::PARAMETERS.into(), stats.parameters.iter().map(|(k, v)| format!("{}={}", k, v)).collect::<Vec<_>>().join(" ")),
         (meta::SAMPLER.into(), kind.name().into()),
         (meta::SPP.into(), spp.to_string()),
-        (meta::SEED.into(), args.seed.to_string()),
+        (meta::SEED.into(), seed.to_string()),
         (meta::RENDER_TIME.into(), format!("{:.3}", render_seconds)),
         ("bicluster.scene".into(), args.scene.display().to_string()),
         ("bicluster.cropPixelBounds".into(), format!("{:?}", stats.pixel_bounds)),

@@ -4,9 +4,11 @@
 //! The set is the one `render` would generate with the same integrator parameters (scene
 //! file, then `--set`) and `--seed`: the same pipeline function makes it
 //! ([`crate::integrators::pipeline::generate_vpls`]). The integrator is `--integrator`, else
-//! the scene's when it is a VPL integrator, else `vpl`; only the VPL parameters matter
-//! (`bicluster integrators` lists them), the others are accepted so that one `--set` list
-//! serves both commands.
+//! the scene's when it is a VPL integrator, else `bidir`, so that by default the file holds
+//! what the clustered integrators' defaults need (the emitter VPLs of `direct=auto`); only
+//! the VPL parameters matter (`bicluster integrators` lists them), the others are accepted so
+//! that one `--set` list serves both commands. `render --vpls` takes the generator's
+//! parameters and seeds from the file (`VplSettings::adopting`).
 
 use crate::diag::{Diagnostics, Error, Result};
 use crate::integrators::pipeline;
@@ -23,7 +25,7 @@ pub struct VplsArgs {
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
     /// Integrator whose parameters apply (vpl, pbgi or bidir); default: the scene's if it is
-    /// one of them, else vpl.
+    /// one of them, else bidir (the clustered integrators' defaults).
     #[arg(long)]
     pub integrator: Option<String>,
     /// Override an integrator parameter, as for `render` (repeatable).
@@ -59,7 +61,7 @@ pub fn run(args: VplsArgs) -> Result<i32> {
             let own = crate::integrators::from_scene_name(&scene.integrator.name, None, &mut Diagnostics::new(false)).ok();
             match own.and_then(|n| crate::integrators::lookup(n).ok()) {
                 Some(i) if i.vpl_gather.is_some() => None,
-                _ => Some("vpl"),
+                _ => Some("bidir"),
             }
         }
     };

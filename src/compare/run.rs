@@ -1031,7 +1031,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
                 }
                 let (mut rs, rg) = (info.vpl_gather.expect("checked in Suite::load"))(&params, &mut Diagnostics::new(false))?;
                 rs.error_points = 0;
-                let l = pipeline::gather(&ctx, &rs, &inputs, rg.as_ref(), &mut RenderStats::default())?;
+                let l = pipeline::gather(&ctx, &inputs, rg.as_ref(), &mut RenderStats::default())?;
                 let mut films = f.fresh_films();
                 pipeline::finish_views(&ctx, &rs, &inputs, l, &mut films, &mut RenderStats::default());
                 Some((f.image(&films), name.clone()))
@@ -1049,7 +1049,7 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
                 cx.bar.message(&format!("{}: {} ({}/{})", where_, r.item.contender.name, rep + 1, reps));
                 let mut st = RenderStats::default();
                 let (t, c) = (Instant::now(), cpu_seconds());
-                let l = pipeline::gather(&ctx, &r.settings, &inputs, r.gather.as_ref(), &mut st)?;
+                let l = pipeline::gather(&ctx, &inputs, r.gather.as_ref(), &mut st)?;
                 times[k].push(t.elapsed().as_secs_f64());
                 cpu[k].push(cpu_seconds() - c);
                 if outs[k].is_none() {

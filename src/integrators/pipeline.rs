@@ -95,7 +95,14 @@ pub struct VplSettings {
     pub direct_vpls: Option<usize>,
     pub strategy: LightStrategy,
     pub error_points: usize,
+    /// The parameters that decide the VPL set ([`GENERATOR_PARAMS`]) that were given (scene
+    /// file or `--set`), not defaulted: a VPL file may decide the others
+    /// ([`VplSettings::adopting`]).
+    pub explicit: Vec<&'static str>,
 }
+
+/// The parameters that decide the VPL set (with the sampler's seed).
+pub const GENERATOR_PARAMS: &[&str] = &["mode", "nvpls", "maxdepth", "lightsamples", "vslk", "vslradius", "lightsamplestrategy", "direct", "directvpls", "seed"];
 
 impl VplSettings {
     /// Reads [`PARAMS`] (errors name `integrator` and the parameter's location).
@@ -121,14 +128,8 @@ impl VplSettings {
         let seed = p.int(&SEED, i32::MIN as i64, i32::MAX as i64)? as u64;
         let strategy = p.light_strategy(LIGHTSAMPLESTRATEGY.default, diags)?;
         let error_points = p.int(&ERRORPOINTS, 0, 1 << 24)? as usize;
-        let eval = if glimit > 0.0 {
-            VplEval::Clamped { glimit }
-        } else if vsl_scale > 0.0 && vsl_k > 0 {
-            VplEval::Vsl
-        } else {
-            VplEval::Point
-        };
-        Ok(VplSettings {
+        let eval = if glimit > 0.0 { VplEval::Clamped { glimit } } else { VplEval::Point };
+        let s = VplSettings {
             vpl: VplParams { mode, count: nvpls, max_depth, light_samples, seed, vsl_k, vsl_scale },
             eval,
             direct,
@@ -136,7 +137,78 @@ impl VplSettings {
             direct_vpls,
             strategy,
             error_points,
-        })
+            explicit: GENERATOR_PARAMS.iter().copied().filter(|n| p.loc(n).is_some()).collect(),
+        };
+        Ok(VplSettings { eval: s.vpl_eval(), ..s })
+    }
+
+    /// How the VPLs are evaluated: `clamp` (glimit) if set, else virtual spherical lights
+    /// where the set has radii (`vslk` and `vslradius` above 0), else point lights.
+    fn vpl_eval(&self) -> VplEval {
+        match self.eval {
+            VplEval::Clamped { glimit } if glimit > 0.0 => self.eval,
+            _ if self.vpl.vsl_scale > 0.0 && self.vpl.vsl_k > 0 => VplEval::Vsl,
+            _ => VplEval::Point,
+        }
+    }
+
+    /// These settings with what decides the VPL set taken from a VPL file's `provenance`
+    /// (`render --vpls`): every generator parameter the render did not give explicitly is the
+    /// file's; one it gave is kept, and if it differs from the file's the render is refused,
+    /// naming each such parameter with both values. The file's emitter VPLs decide `direct`
+    /// (`vpl` with their count; `sampled` where it has none) unless `direct` was given.
+    pub fn adopting(&self, provenance: &crate::vpl::Provenance) -> std::result::Result<VplSettings, Vec<String>> {
+        let file = |k: &str| provenance.generator.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str());
+        let mut s = self.clone();
+        let mut conflicts = Vec::new();
+        let given = |k: &str| self.explicit.contains(&k);
+        let mut take = |k: &'static str, here: String, set: &mut dyn FnMut(&str) -> bool| {
+            let Some(f) = file(k) else { return };
+            if given(k) {
+                if f != here {
+                    conflicts.push(format!("{k} = {f} in the file, {here} here"));
+                }
+            } else if !set(f) {
+                conflicts.push(format!("{k} = {f} in the file is not a valid value"));
+            }
+        };
+        let v = self.vpl.clone();
+        let mode = |m: VplMode| if m == VplMode::Surface { "surface" } else { "lighttrace" };
+        take("mode", mode(v.mode).into(), &mut |f| VplMode::parse(f).map(|m| s.vpl.mode = m).is_some());
+        take("nvpls", v.count.to_string(), &mut |f| f.parse().map(|n| s.vpl.count = n).is_ok());
+        take("maxdepth", v.max_depth.to_string(), &mut |f| f.parse().map(|n| s.vpl.max_depth = n).is_ok());
+        take("lightsamples", v.light_samples.to_string(), &mut |f| f.parse().map(|n| s.vpl.light_samples = n).is_ok());
+        take("vslk", v.vsl_k.to_string(), &mut |f| f.parse().map(|n| s.vpl.vsl_k = n).is_ok());
+        take("vslradius", format!("{:?}", v.vsl_scale), &mut |f| f.parse().map(|x| s.vpl.vsl_scale = x).is_ok());
+        take("lightsamplestrategy", format!("{:?}", self.strategy).to_lowercase(), &mut |f| {
+            let strategy = match f {
+                "power" => LightStrategy::Power,
+                "uniform" => LightStrategy::Uniform,
+                _ => return false,
+            };
+            s.strategy = strategy;
+            true
+        });
+        take("seed", (v.seed as i64).to_string(), &mut |f| f.parse::<i64>().map(|n| s.vpl.seed = n as u64).is_ok());
+        // The emitter VPLs: `direct` and `directvpls`.
+        let emitters = provenance.emitters as usize;
+        let from_file = if emitters > 0 { Direct::Vpl } else { Direct::Sampled };
+        match (given("direct"), self.direct) {
+            (true, Direct::Vpl) if emitters == 0 => conflicts.push("direct = vpl here, but the file has no emitter VPLs".into()),
+            (true, Direct::Sampled | Direct::None) if emitters > 0 => conflicts.push(format!("direct = {} here, but the file holds {emitters} emitter VPLs (direct=vpl)", if self.direct == Direct::None { "none" } else { "sampled" })),
+            // Given as sampled or none without emitter VPLs, or vpl with them: as given.
+            (true, Direct::Sampled | Direct::None | Direct::Vpl) => {}
+            // Not given, or `auto`: the file decides.
+            _ => s.direct = from_file,
+        }
+        if emitters > 0 {
+            match self.direct_vpls {
+                Some(n) if given("directvpls") && n != emitters => conflicts.push(format!("directvpls = {n} here, {emitters} emitter VPLs in the file")),
+                _ => s.direct_vpls = Some(emitters),
+            }
+        }
+        s.eval = s.vpl_eval();
+        if conflicts.is_empty() { Ok(s) } else { Err(conflicts) }
     }
 }
 
@@ -244,8 +316,10 @@ pub struct VplInputs<'a> {
     /// How many of `vpls` stand for emitters (`direct=vpl`): the last ones, until
     /// [`gather_in_place`] puts the set into tree order.
     pub emitter_vpls: usize,
-    /// The direct-light mode decided for this scene ([`VplSettings::for_lights`]).
+    /// The direct-light mode decided for this scene ([`VplSettings::for_lights`]), and how
+    /// the VPLs are evaluated (a VPL file may decide both).
     pub direct: Direct,
+    pub eval: VplEval,
     /// The scene's point and spot lights under `direct=vpl` (every gather evaluates them
     /// with the VPLs), else none.
     pub deltas: Vec<DeltaLight>,
@@ -322,15 +396,23 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
     stats.memory.budget_bytes = if ctx.budget.limit == u64::MAX { 0 } else { ctx.budget.limit };
     ctx.budget.check(&format!("{} camera samples ({} views) as shading points", samples, views.len()), bytes, POINT_KNOBS)?;
     let t = StageTimer::start("preprocess");
-    let lights = SceneLights::new(ctx.scene, ctx.accel, s.strategy);
-    let s = &s.for_lights(&lights);
+    // A VPL file decides the set: its generator parameters replace those not given here.
+    let adopted = match ctx.vpls {
+        Some(shared) => s.adopting(&shared.header.provenance).map_err(|d| crate::diag::Error::new(format!("{}: this VPL set does not fit this render: {}", shared.path, d.join("; "))))?,
+        None => s.clone(),
+    };
+    let sampler_seed = ctx.sampler.seed;
+    let lights = SceneLights::new(ctx.scene, ctx.accel, adopted.strategy);
+    let s = &adopted.for_lights(&lights);
     stats.stages.push(t.finish());
 
     let t = StageTimer::start("vpls");
-    let seed = s.vpl_seed(ctx.sampler.seed);
+    let seed = s.vpl_seed(sampler_seed);
     let (vpls, emitter_vpls) = match ctx.vpls {
         Some(shared) => {
-            let d = shared.header.provenance.differences(shared.scene_hash, &s.generator(ctx.sampler.seed));
+            // What remains to refuse: another scene (and, as a check, any generator parameter
+            // the adoption left different).
+            let d = shared.header.provenance.differences(shared.scene_hash, &s.generator(sampler_seed));
             if !d.is_empty() {
                 return Err(crate::diag::Error::new(format!(
                     "{}: this VPL set was not generated for this render: {}",
@@ -378,16 +460,16 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
     // Point and spot lights join the VPLs under direct=vpl; `finish` leaves them out.
     let deltas = if s.direct == Direct::Vpl { crate::vpl::delta::delta_lights(&lights) } else { Vec::new() };
     stats.counters.set(&DELTA_LIGHTS, deltas.len() as f64);
-    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct, deltas })
+    Ok(VplInputs { lights, vpls, hits, seed, emitter_vpls, direct: s.direct, eval: s.eval, deltas })
 }
 
 /// Runs `gather` on prepared inputs (stage "shade"). The inputs are left as they are, so
 /// several gathers can share them (`compare`): a light tree the gather asks for is built
 /// over a copy of the VPLs.
-pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
+pub fn gather(ctx: &RenderContext, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let t = StageTimer::start("shade");
     let tree = g.light_tree().map(|p| timed_tree_build(stats, || LightTree::build(&inputs.vpls, &inputs.deltas, p)));
-    let l = run_gather(ctx, s, &inputs.hits.points, tree.as_ref().map_or(&inputs.vpls, |t| &t.vpls), tree.as_ref(), &inputs.deltas, inputs.seed, g, stats)?;
+    let l = run_gather(ctx, inputs.eval, &inputs.hits.points, tree.as_ref().map_or(&inputs.vpls, |t| &t.vpls), tree.as_ref(), &inputs.deltas, inputs.seed, g, stats)?;
     stats.stages.push(t.finish());
     Ok(l)
 }
@@ -396,13 +478,13 @@ pub fn gather(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, g: &dyn 
 /// set's own memory ([`LightTree::build_in_place`], the point and spot lights appended as
 /// rows and removed again afterwards), which leaves `inputs.vpls` in tree order, so the set
 /// is held once. VPLs borrowed from a file are copied as by [`gather`].
-pub fn gather_in_place(ctx: &RenderContext, s: &VplSettings, inputs: &mut VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
+pub fn gather_in_place(ctx: &RenderContext, inputs: &mut VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let (Some(p), std::borrow::Cow::Owned(set)) = (g.light_tree(), &mut inputs.vpls) else {
-        return gather(ctx, s, inputs, g, stats);
+        return gather(ctx, inputs, g, stats);
     };
     let t = StageTimer::start("shade");
     let tree = timed_tree_build(stats, || LightTree::build_in_place(set, &inputs.deltas, p));
-    let l = run_gather(ctx, s, &inputs.hits.points, &tree.vpls, Some(&tree), &inputs.deltas, inputs.seed, g, stats);
+    let l = run_gather(ctx, inputs.eval, &inputs.hits.points, &tree.vpls, Some(&tree), &inputs.deltas, inputs.seed, g, stats);
     let rows = tree.delta_rows().to_vec();
     drop(tree);
     set.remove_rows(&rows);
@@ -428,14 +510,14 @@ fn timed_tree_build<'v>(stats: &mut RenderStats, build: impl FnOnce() -> LightTr
     tree
 }
 
-fn run_gather(ctx: &RenderContext, s: &VplSettings, points: &ShadingPoints, vpls: &VplSet, light_tree: Option<&LightTree>, deltas: &[DeltaLight], seed: u64, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
+fn run_gather(ctx: &RenderContext, eval: VplEval, points: &ShadingPoints, vpls: &VplSet, light_tree: Option<&LightTree>, deltas: &[DeltaLight], seed: u64, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let gc = GatherContext {
         accel: ctx.accel,
         vpls,
         light_tree,
         deltas,
         points,
-        eval: s.eval,
+        eval,
         seed,
         threads: ctx.threads,
         progress: ctx.progress,
@@ -457,7 +539,7 @@ pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mu
         let t = std::time::Instant::now();
         let cpu = crate::stats::process_cpu_seconds();
         let term = inputs.term();
-        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, &inputs.deltas, s.eval, &l, s.error_points, term);
+        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, &inputs.deltas, inputs.eval, &l, s.error_points, term);
         stats.error_vs_exact = Some(e);
         stats.counters.set(&ERROR_SECONDS, t.elapsed().as_secs_f64());
         stats.counters.set(&ERROR_CPU_SECONDS, (crate::stats::process_cpu_seconds() - cpu).max(0.0));
@@ -482,7 +564,7 @@ pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mu
 /// The whole pipeline with one gather.
 pub fn render(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, film: &mut Film, stats: &mut RenderStats) -> Result<()> {
     let mut inputs = prepare(ctx, s, film, stats)?;
-    let l = gather_in_place(ctx, s, &mut inputs, g, stats)?;
+    let l = gather_in_place(ctx, &mut inputs, g, stats)?;
     finish(ctx, s, &inputs, l, film, stats);
     Ok(())
 }
@@ -493,7 +575,7 @@ pub fn render_views(ctx: &RenderContext, s: &VplSettings, g: &dyn Gather, camera
     assert_eq!(cameras.len(), films.len(), "one film per view");
     let views: Vec<(&Camera, &Film)> = cameras.iter().zip(films.iter()).collect();
     let mut inputs = prepare_views(ctx, s, &views, stats)?;
-    let l = gather_in_place(ctx, s, &mut inputs, g, stats)?;
+    let l = gather_in_place(ctx, &mut inputs, g, stats)?;
     finish_views(ctx, s, &inputs, l, films, stats);
     Ok(())
 }

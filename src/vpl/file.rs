@@ -47,6 +47,11 @@ pub struct Provenance {
 }
 
 impl Provenance {
+    /// The sampler seed (`--seed`) the set was generated with, if the file records it.
+    pub fn sampler_seed(&self) -> Option<u64> {
+        self.generator.iter().find(|(k, _)| k == "samplerseed").and_then(|(_, v)| v.parse().ok())
+    }
+
     /// What differs between this file's provenance and what a render expects (`want`), one
     /// phrase per difference; empty when the set may be used. The emitter count is not
     /// compared (the generator parameters decide it).

@@ -86,6 +86,7 @@ pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
         direct_vpls: Some(nvpls),
         strategy: LightStrategy::Power,
         error_points: 0,
+        explicit: Vec::new(),
     }
 }
 
@@ -155,7 +156,7 @@ impl Frame {
             .iter()
             .map(|g| {
                 let mut gather_stats = RenderStats::default();
-                let gathered = pipeline::gather(&ctx, s, &inputs, *g, &mut gather_stats).unwrap();
+                let gathered = pipeline::gather(&ctx, &inputs, *g, &mut gather_stats).unwrap();
                 let mut stats = prepare_stats.clone();
                 stats.rays.add(&gather_stats.rays);
                 stats.error_vs_exact = None;
