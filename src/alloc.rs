@@ -82,9 +82,9 @@ pub fn prepare_thread_heap(bytes: usize) {
         // Just below the 32 MiB mmap threshold, so that malloc carves them from the arena's
         // heap rather than mapping them apart (a mapping would be returned on free).
         const BLOCK: usize = 30 << 20;
-        // The first 6 MiB of the arena stay on small pages: a small scene's few MiB would
-        // otherwise fault in whole huge pages, and its peak memory rise above pbrt-v3's (6
-        // is the least that kept the small room's there).
+        // The first MiB of the arena stay on small pages: a small scene's few MiB would
+        // otherwise fault in whole huge pages, and its peak memory rise above pbrt-v3's
+        // (the sizes tried: MEASUREMENTS.md, "Memory and page faults").
         const UNADVISED: usize = 6 << 20;
         let (Ok(layout), Ok(low)) = (Layout::from_size_align(BLOCK, 16), Layout::from_size_align(UNADVISED, 16)) else {
             return;

@@ -496,7 +496,7 @@ impl<'a> SceneLights<'a> {
                     return None;
                 }
                 // Offset like every ray leaving a surface: from the exact surface point a
-                // particle re-hits its own emitter at t ~ 0 (20% of them on the Cornell box).
+                // particle re-hits its own emitter at t ~ 0 (a fifth of them on the Cornell box).
                 LeSample { ray: Ray::new(crate::geometry::offset_ray_origin(pl, t.ng, d), d), n: ns, beta }
             }
             Kind::Point { pos, intensity } => {

@@ -782,9 +782,8 @@ mod tests {
         // origin's side, x = 0, y = 0.1, with its normal +x: half the VPLs (x < 0) are behind
         // it, and clusters beside it straddle its horizon: the adversarial case, where the
         // dead-end budget is often spent and power decides. Drawn by power, half the draws
-        // end behind it; the receiver-aware descent must stay below 60% of that (measured:
-        // 516 of 2,000 against 997 by power; a budget of 64 made it 0, at +51% shade CPU
-        // on the Cornell box with 1 M VPLs).
+        // end behind it; the receiver-aware descent must stay below 60% of that (the counts
+        // measured, and what a larger dead-end budget costs: MEASUREMENTS.md, "Emitter VPLs").
         let v: VplSet = (0..400)
             .map(|i| {
                 let mut r = Rng::new(31, i);

@@ -87,8 +87,8 @@ fn build_rec(pts: &[Vec3], idx: &mut [u32], axis: &mut [u8]) {
 pub fn kth_neighbour_distance(pts: &[Vec3], k: usize) -> Vec<f32> {
     let tree = KdTree::build(pts);
     // Query in tree order, not input order: consecutive queries are then spatial neighbours
-    // and walk the same nodes, which keeps millions of VPLs in cache (about 10x faster at
-    // 5 M VPLs). Each result depends only on its own query, so the order changes nothing.
+    // and walk the same nodes, which keeps millions of VPLs in cache. Each result depends
+    // only on its own query, so the order changes nothing.
     let by_tree: Vec<f32> = tree
         .idx
         .par_iter()
