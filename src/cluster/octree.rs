@@ -323,6 +323,76 @@ fn disjoint_mut<'a, T>(mut data: &'a mut [T], ranges: &[Range<usize>]) -> Vec<&'
     out
 }
 
+/// The nodes, parents and levels over the sorted `keys`, level by level: each node with more
+/// than `leafsize` items split by its next Morton digit (or by count where its items share a
+/// code, their range first re-sorted by a local code).
+fn topology(keys: &mut [(u64, u32)], positions: &[Vec3], leafsize: usize) -> (Vec<Node>, Vec<u32>, Vec<Range<u32>>) {
+    let mut nodes = vec![Node {
+        start: 0,
+        end: keys.len() as u32,
+        first_child: NONE,
+        child_count: 0,
+        depth: 0,
+        level: 0,
+        kind: NodeKind::Spatial,
+    }];
+    let mut parents = vec![NONE];
+    let mut levels: Vec<Range<u32>> = Vec::new();
+    let mut cur = 0..1usize;
+    loop {
+        levels.push(cur.start as u32..cur.end as u32);
+        let depth = levels.len() - 1;
+        assert!(depth < u8::MAX as usize, "Octree: depth overflow");
+
+        // Roots of count-split subtrees: re-sort their ranges spatially once.
+        let roots: Vec<Range<usize>> = nodes[cur.clone()]
+            .par_iter()
+            .filter(|n| {
+                n.kind == NodeKind::Spatial
+                    && n.len() > leafsize
+                    && keys[n.start as usize].0 == keys[n.end as usize - 1].0
+            })
+            .map(|n| n.range())
+            .collect();
+        if !roots.is_empty() {
+            disjoint_mut(keys, &roots)
+                .into_par_iter()
+                .for_each(|s| local_sort(s, positions));
+        }
+
+        let splits: Vec<Split> = nodes[cur.clone()]
+            .par_iter()
+            .map(|n| split_node(n, keys, leafsize))
+            .collect();
+        let next = nodes.len();
+        for (k, s) in splits.iter().enumerate() {
+            if s.count == 0 {
+                continue;
+            }
+            let id = cur.start + k;
+            nodes[id].first_child = nodes.len() as u32;
+            nodes[id].child_count = s.count;
+            for c in 0..s.count as usize {
+                nodes.push(Node {
+                    start: s.bounds[c],
+                    end: s.bounds[c + 1],
+                    first_child: NONE,
+                    child_count: 0,
+                    depth: depth as u8 + 1,
+                    level: s.child_level,
+                    kind: s.kind,
+                });
+                parents.push(id as u32);
+            }
+        }
+        if nodes.len() == next {
+            break;
+        }
+        cur = next..nodes.len();
+    }
+    (nodes, parents, levels)
+}
+
 impl Octree {
     /// Builds the octree with at most `leafsize` items per leaf (panics if `leafsize == 0` or
     /// if there are `u32::MAX` or more positions). Uses the current rayon pool.
@@ -372,72 +442,8 @@ impl Octree {
             .map(|(i, p)| (q.code(*p), i as u32))
             .collect();
         keys.par_sort_unstable();
-        let m = keys.len();
 
-        // Topology, level by level.
-        let mut nodes = vec![Node {
-            start: 0,
-            end: m as u32,
-            first_child: NONE,
-            child_count: 0,
-            depth: 0,
-            level: 0,
-            kind: NodeKind::Spatial,
-        }];
-        let mut parents = vec![NONE];
-        let mut levels: Vec<Range<u32>> = Vec::new();
-        let mut cur = 0..1usize;
-        loop {
-            levels.push(cur.start as u32..cur.end as u32);
-            let depth = levels.len() - 1;
-            assert!(depth < u8::MAX as usize, "Octree: depth overflow");
-
-            // Roots of count-split subtrees: re-sort their ranges spatially once.
-            let roots: Vec<Range<usize>> = nodes[cur.clone()]
-                .par_iter()
-                .filter(|n| {
-                    n.kind == NodeKind::Spatial
-                        && n.len() > leafsize
-                        && keys[n.start as usize].0 == keys[n.end as usize - 1].0
-                })
-                .map(|n| n.range())
-                .collect();
-            if !roots.is_empty() {
-                disjoint_mut(&mut keys, &roots)
-                    .into_par_iter()
-                    .for_each(|s| local_sort(s, positions));
-            }
-
-            let splits: Vec<Split> = nodes[cur.clone()]
-                .par_iter()
-                .map(|n| split_node(n, &keys, leafsize))
-                .collect();
-            let next = nodes.len();
-            for (k, s) in splits.iter().enumerate() {
-                if s.count == 0 {
-                    continue;
-                }
-                let id = cur.start + k;
-                nodes[id].first_child = nodes.len() as u32;
-                nodes[id].child_count = s.count;
-                for c in 0..s.count as usize {
-                    nodes.push(Node {
-                        start: s.bounds[c],
-                        end: s.bounds[c + 1],
-                        first_child: NONE,
-                        child_count: 0,
-                        depth: depth as u8 + 1,
-                        level: s.child_level,
-                        kind: s.kind,
-                    });
-                    parents.push(id as u32);
-                }
-            }
-            if nodes.len() == next {
-                break;
-            }
-            cur = next..nodes.len();
-        }
+        let (nodes, parents, levels) = topology(&mut keys, positions, leafsize);
 
         let order: Vec<u32> = keys.par_iter().map(|k| k.1).collect();
         drop(keys);
@@ -640,6 +646,47 @@ mod tests {
         (t.cube_min + DVec3::new(x as f64, y as f64, z as f64) * side, side)
     }
 
+    /// Node `id`'s cell, box and sphere against its items (tolerances: [`check`]'s).
+    fn check_geometry(t: &Octree, pos: &[Vec3], id: u32) {
+    // Cell check in f64 (cell computed independently from the code prefix).
+    let (cmin, side) = cell(t, id, pos);
+    let (qmin, qsize) = (t.cube_min, t.cube_size);
+    // Tolerance: quantisation and cell corners are both f64; allow 1e-9 of the cube side.
+    let tol = qsize * 1e-9;
+    for &i in t.items(id) {
+        let p = pos[i as usize].as_dvec3();
+        let clamped = p.clamp(qmin, qmin + DVec3::splat(qsize));
+        assert!(
+            (clamped - cmin).min_element() >= -tol
+                && (cmin + DVec3::splat(side) - clamped).min_element() >= -tol,
+            "item {i} outside cell of node {id}"
+        );
+    }
+
+    // Geometry.
+    let items: Vec<Vec3> = t.items(id).iter().map(|&i| pos[i as usize]).collect();
+    let a = t.aabbs()[id as usize];
+    assert_eq!(a, Bounds3::from_points(&items), "box of {id} not tight");
+    let s = t.spheres()[id as usize];
+    assert_eq!(s.center, a.center());
+    assert!(a.contains(s.center));
+    let mut maxd = 0.0f64;
+    for p in &items {
+        let d = (p.as_dvec3() - s.center.as_dvec3()).length();
+        maxd = maxd.max(d);
+        assert!(d <= s.radius as f64, "item at {d} outside sphere r={} (node {id})", s.radius);
+        let d32 = (*p - s.center).length();
+        // (skipped where f32 squares overflow, e.g. the 1e30-scale test)
+        if d32.is_finite() {
+            assert!(d32 <= s.radius * (1.0 + 4.0 * f32::EPSILON), "f32 containment");
+        }
+    }
+    assert!(s.radius as f64 <= maxd * (1.0 + 1.0 / (1u64 << 22) as f64), "radius not tight");
+    if a.min == a.max {
+        assert_eq!(s.radius, 0.0);
+    }
+    }
+
     /// Checks every structural and geometric invariant; returns the stats.
     ///
     /// Tolerances: sphere containment is checked twice — exactly in f64 (the build computes the
@@ -747,43 +794,7 @@ mod tests {
                     assert_eq!(codes[p], c0);
                 }
             }
-            // Cell check in f64 (cell computed independently from the code prefix).
-            let (cmin, side) = cell(t, id as u32, pos);
-            let (qmin, qsize) = (t.cube_min, t.cube_size);
-            // Tolerance: quantisation and cell corners are both f64; allow 1e-9 of the cube side.
-            let tol = qsize * 1e-9;
-            for &i in t.items(id as u32) {
-                let p = pos[i as usize].as_dvec3();
-                let clamped = p.clamp(qmin, qmin + DVec3::splat(qsize));
-                assert!(
-                    (clamped - cmin).min_element() >= -tol
-                        && (cmin + DVec3::splat(side) - clamped).min_element() >= -tol,
-                    "item {i} outside cell of node {id}"
-                );
-            }
-
-            // Geometry.
-            let items: Vec<Vec3> = t.items(id as u32).iter().map(|&i| pos[i as usize]).collect();
-            let a = t.aabbs()[id];
-            assert_eq!(a, Bounds3::from_points(&items), "box of {id} not tight");
-            let s = t.spheres()[id];
-            assert_eq!(s.center, a.center());
-            assert!(a.contains(s.center));
-            let mut maxd = 0.0f64;
-            for p in &items {
-                let d = (p.as_dvec3() - s.center.as_dvec3()).length();
-                maxd = maxd.max(d);
-                assert!(d <= s.radius as f64, "item at {d} outside sphere r={} (node {id})", s.radius);
-                let d32 = (*p - s.center).length();
-                // (skipped where f32 squares overflow, e.g. the 1e30-scale test)
-                if d32.is_finite() {
-                    assert!(d32 <= s.radius * (1.0 + 4.0 * f32::EPSILON), "f32 containment");
-                }
-            }
-            assert!(s.radius as f64 <= maxd * (1.0 + 1.0 / (1u64 << 22) as f64), "radius not tight");
-            if a.min == a.max {
-                assert_eq!(s.radius, 0.0);
-            }
+            check_geometry(t, pos, id as u32);
         }
         assert!(covered.iter().all(|&c| c == 1), "a position is in more than one leaf");
         assert_eq!(st.nodes, nodes.len());
