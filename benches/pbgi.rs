@@ -33,7 +33,7 @@ use bicluster::cluster::light_tree::{LightTree, LightTreeParams};
 use bicluster::film::{Film, Filter};
 use bicluster::geometry::Rgb;
 use bicluster::integrators::bidir::{BidirSettings, Bidirectional};
-use bicluster::cluster::cut::{CutSettings, ShadingCriteria, Visibility};
+use bicluster::cluster::cut::{CutSettings, DirectPairs, ShadingCriteria, Visibility};
 use bicluster::integrators::pbgi::{cut_at_point, LightCuts};
 use bicluster::integrators::pipeline::{relative_errors, Gather, GatherContext};
 use bicluster::lights::{luminance, LightStrategy, SceneLights};
@@ -89,7 +89,7 @@ fn cut_settings() -> CutSettings {
 
 /// Figure 7's shading thresholds over `cut_settings`.
 fn bidir_settings() -> BidirSettings {
-    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde: 1e-4, alpha: 0.1, hybrid: true }, ..cut_settings() }, shading_leafsize: 8 }
+    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde: 1e-4, alpha: 0.1, hybrid: true, direct: DirectPairs::Points }, ..cut_settings() }, shading_leafsize: 8 }
 }
 
 fn setup() -> &'static Setup {
@@ -109,7 +109,7 @@ fn setup() -> &'static Setup {
         let camera = Camera::new(&scene.camera, &scene.film).unwrap();
         let sampler = SamplerSettings { kind: SamplerKind::Sobol, spp: 1, seed: 0 };
         let pts = CameraHits::generate(&scene, &accel, &lights, &camera, &film, &sampler).0.points;
-        let tree = LightTree::build(&v100k, &[], tree_params());
+        let tree = LightTree::build(&v100k, Default::default(), tree_params());
         Setup { accel, v100k, v1m, pts, tree }
     })
 }
@@ -120,7 +120,7 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
     g.sample_size(10);
     for (name, v) in [("light_tree_build_100k", &s.v100k), ("light_tree_build_1m", &s.v1m)] {
         g.throughput(Throughput::Elements(v.len() as u64));
-        g.bench_function(name, |b| b.iter(|| LightTree::build(v, &[], tree_params())));
+        g.bench_function(name, |b| b.iter(|| LightTree::build(v, Default::default(), tree_params())));
     }
     g.throughput(Throughput::Elements(s.pts.len() as u64));
     g.bench_function("shade_64x40_100k", |b| b.iter(|| cuts(&s.tree, &cut_settings(), &s.accel, &s.pts, SEED)));
@@ -147,7 +147,7 @@ fn report() {
     let threads = rayon::current_num_threads();
     let build = |v: &VplSet| {
         let reps = 3;
-        let (_, w, c) = timed(|| (0..reps).for_each(|_| drop(LightTree::build(v, &[], tp))));
+        let (_, w, c) = timed(|| (0..reps).for_each(|_| drop(LightTree::build(v, Default::default(), tp))));
         (v.len() as f64 * reps as f64 / w / 1e6, v.len() as f64 * reps as f64 / c / 1e6)
     };
     for v in [v100k, v1m] {
@@ -157,7 +157,7 @@ fn report() {
 
     // The whole gather as `pbgi` runs it (cuts, statistics; the pipeline builds the tree).
     let progress = Progress::hidden();
-    let t_tree = timed(|| LightTree::build(v100k, &[], tp)).1;
+    let t_tree = timed(|| LightTree::build(v100k, Default::default(), tp)).1;
     let gc = GatherContext { accel, vpls: &tree.vpls, light_tree: Some(tree), deltas: &[], points: pts, eval: VplEval::Vsl, seed, threads, progress: &progress, budget: Default::default() };
     let mut st = RenderStats::default();
     let (_, w, cpu) = timed(|| LightCuts(cut).gather(&gc, &mut st).unwrap());

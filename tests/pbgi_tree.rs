@@ -143,8 +143,8 @@ fn check_tree(t: &LightTree, input: &VplSet) {
 fn octree_invariants_on_generated_vpls() {
     let v = room_vpls(20_000);
     assert!(v.len() > 10_000);
-    check_tree(&LightTree::build(&v, &[], LightTreeParams::default()), &v);
-    check_tree(&LightTree::build(&v, &[], LightTreeParams { leafsize: 1, ..Default::default() }), &v);
+    check_tree(&LightTree::build(&v, Default::default(), LightTreeParams::default()), &v);
+    check_tree(&LightTree::build(&v, Default::default(), LightTreeParams { leafsize: 1, ..Default::default() }), &v);
 }
 
 #[test]
@@ -155,7 +155,7 @@ fn ten_thousand_vpls_at_one_point() {
     let v: VplSet = (0..10_000)
         .map(|_| Vpl { position: p0, normal: within(axis, 0.6, &mut r), power: Rgb::new(r.f(), r.f(), r.f()) * 1e-3, radius: 0.0, area: 1e-4 * (0.5 + r.f()) })
         .collect();
-    let t = LightTree::build(&v, &[], LightTreeParams::default());
+    let t = LightTree::build(&v, Default::default(), LightTreeParams::default());
     check_tree(&t, &v);
     // Count splits: 1250 leaves of 8, depth ceil(log8(1250)) = 4 (+1 at most, octree docs).
     let st = t.octree.stats();
@@ -196,7 +196,7 @@ fn ten_thousand_vpls_at_one_point() {
 #[test]
 fn thread_count_does_not_change_the_tree() {
     let v = room_vpls(30_000);
-    let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, &[], LightTreeParams::default()));
+    let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, Default::default(), LightTreeParams::default()));
     let a = build(1);
     for n in [2, 3] {
         let b = build(n);
@@ -230,7 +230,7 @@ fn huge_thresholds_give_the_root_alone_and_its_closed_form() {
             area: 1e-4 * (0.5 + r.f()),
         })
         .collect();
-    let t = LightTree::build(&v, &[], LightTreeParams::default());
+    let t = LightTree::build(&v, Default::default(), LightTreeParams::default());
     let root = t.root().unwrap();
     let sphere = t.sphere(root);
     assert!(sphere.radius < 0.2);
@@ -357,7 +357,7 @@ fn disc_of_vpls_projected_area() {
     dirs.extend((0..300).map(|_| unit(&mut rr)));
     let sum_tol = 2.0 * n as f64 * U + 1e-6;
     for exact_lobes in [true, false] {
-        let t = LightTree::build(&v, &[], LightTreeParams { exact_lobes, ..Default::default() });
+        let t = LightTree::build(&v, Default::default(), LightTreeParams { exact_lobes, ..Default::default() });
         let root = t.root().unwrap();
         let cone = t.cone(root);
         assert!(cone.theta < 1e-3, "one normal: cone {cone:?}");
@@ -392,7 +392,7 @@ fn disc_of_vpls_projected_area() {
 
     // Normals jittered within 0.3 rad: the cone has a band around the horizon where hybrid
     // lobes fall back to the SH; outside it they are exact against Σ a_s ⟨n_s, ω⟩⁺.
-    let t = LightTree::build(&bumpy_set, &[], LightTreeParams::default());
+    let t = LightTree::build(&bumpy_set, Default::default(), LightTreeParams::default());
     let root = t.root().unwrap();
     let cone = t.cone(root);
     let (mut n_band, mut n_out) = (0, 0);

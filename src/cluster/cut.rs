@@ -68,12 +68,28 @@ pub struct ShadingCriteria {
     /// The horizon rule: terminate only light above every normal of the cone (its cosine
     /// sum is then exact); otherwise the paper's SH of the incoming light (`shading=sh`).
     pub hybrid: bool,
+    /// What a shading cluster does with a light node that holds direct light.
+    pub direct: DirectPairs,
+}
+
+/// How a shading cluster receives a light node holding direct light (emitter VPLs, point
+/// and spot lights), whose shadows are sharp: one visibility ray shared by the cluster's
+/// points draws a shadow edge through it as the cluster's square outline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DirectPairs {
+    /// As any pair: one shared visibility ray (the paper's).
+    Shared,
+    /// Handed to the cluster's points, each of which cuts it as `pbgi` does.
+    Points,
+    /// Terminated where `n` probe rays from points spread over the cluster agree (all see
+    /// the light sample, or none does), handed to the points where they disagree.
+    Probes(u32),
 }
 
 impl ShadingCriteria {
     /// For a cut whose receivers are points only (`pbgi`): no shading cluster would ever
     /// terminate a pair (ε̃E = 0).
-    pub const POINTS_ONLY: ShadingCriteria = ShadingCriteria { epsetilde: 0.0, alpha: 0.0, hybrid: true };
+    pub const POINTS_ONLY: ShadingCriteria = ShadingCriteria { epsetilde: 0.0, alpha: 0.0, hybrid: true, direct: DirectPairs::Points };
 }
 
 /// The cut's criteria and the light tree they cut.
@@ -214,7 +230,10 @@ pub fn classify(tree: &LightTree, n: u32, r: &Receiver, cut: &CutSettings) -> Fa
         let w = to / dc2.sqrt();
         omega_l = tree.area(n, w) / dc2;
         if omega_l < cut.epsl && omega_tl < cut.epsltilde && omega_te < sc.epsetilde && theta_ok {
-            return if !sc.hybrid || r.cone.all_above(-w) {
+            return if sc.direct == DirectPairs::Points && tree.has_direct(n) {
+                // Direct light's shadows are for the points to draw.
+                Fate::RefineReceiver
+            } else if !sc.hybrid || r.cone.all_above(-w) {
                 Fate::Terminate { dir: -w, e: tree.intensity(n, w) * dc2.recip() }
             } else if r.cone.all_below(-w) {
                 // Below the horizon of every normal: it adds exactly nothing.
@@ -254,6 +273,23 @@ pub fn visible(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, at:
     };
     *rays += 1;
     !accel.occluded(&shadow_ray(at.p, at.ng, y, ny))
+}
+
+/// The visibility of light node `n` from several points at once (`Probes`): from each point
+/// one shadow ray to a light sample of its own (drawn toward it, as [`visible`] draws);
+/// `Some(v)` where they all agree, `None` where some see the light and some do not (a shadow
+/// edge or a penumbra among them).
+pub fn agreed_visibility(tree: &LightTree, vis: Visibility, accel: &dyn Accel, n: u32, from: &[SurfacePoint], rng: &mut Rng, rays: &mut u32) -> Option<bool> {
+    let mut seen = None;
+    for at in from {
+        let v = visible(tree, vis, accel, n, at, rng, rays);
+        match seen {
+            None => seen = Some(v),
+            Some(s) if s != v => return None,
+            _ => {}
+        }
+    }
+    seen
 }
 
 /// What one point's cut cost.

@@ -64,6 +64,16 @@ impl Default for LightTreeParams {
     }
 }
 
+/// The direct lights among a light tree's rows: the last `emitters` VPLs of the set stand for
+/// emitters (`direct=vpl`), and the point and spot lights `deltas` join as rows. A node that
+/// holds any of them is marked ([`LightTree::has_direct`]): its light casts the scene's sharp
+/// shadows.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DirectLights<'a> {
+    pub emitters: usize,
+    pub deltas: &'a [DeltaLight],
+}
+
 pub struct LightTree<'v> {
     pub params: LightTreeParams,
     pub octree: Octree,
@@ -118,6 +128,8 @@ const SINGLE: u8 = 1;
 const DELTA: u8 = 2;
 /// The node holds a spot light: never a cluster.
 const SPOT: u8 = 4;
+/// The node holds direct light (an emitter VPL, a point or spot light).
+const DIRECT: u8 = 8;
 
 /// A node's sums that an accepted cluster and the power draws read.
 #[derive(Clone, Copy, Debug, Default)]
@@ -173,13 +185,17 @@ struct LightBounds {
     iso: Rgb,
     deltas: u32,
     spots: u32,
+    /// Members that are direct light (emitter VPLs, point and spot lights).
+    direct: u32,
 }
 
 impl LightBounds {
-    /// The bounds of the tree-order rows `r` (point and spot lights among them by `delta_at`).
-    fn of_rows<'a>(v: &VplSet, r: Range<usize>, delta_at: impl Fn(usize) -> Option<&'a DeltaLight>) -> LightBounds {
+    /// The bounds of the tree-order rows `r` (point and spot lights among them by `delta_at`,
+    /// emitter VPLs by `emitter`).
+    fn of_rows<'a>(v: &VplSet, r: Range<usize>, delta_at: impl Fn(usize) -> Option<&'a DeltaLight>, emitter: impl Fn(usize) -> bool) -> LightBounds {
         let mut b = LightBounds::default();
         for s in r.clone() {
+            b.direct += emitter(s) as u32;
             let y = luminance(v.power[s]).max(0.0) as f64;
             b.power += v.power[s];
             b.weight += y;
@@ -188,6 +204,7 @@ impl LightBounds {
             if let Some(d) = delta_at(s) {
                 // Flux and position only: no area, no Lambertian lobe.
                 b.deltas += 1;
+                b.direct += 1;
                 match d.spot {
                     None => b.iso += d.intensity,
                     Some(_) => b.spots += 1,
@@ -219,7 +236,7 @@ impl LightBounds {
                 b.lobes[c] += p.lobes[c];
             }
             b.iso += p.iso;
-            (b.vpls, b.deltas, b.spots) = (b.vpls + p.vpls, b.deltas + p.deltas, b.spots + p.spots);
+            (b.vpls, b.deltas, b.spots, b.direct) = (b.vpls + p.vpls, b.deltas + p.deltas, b.spots + p.spots, b.direct + p.direct);
             // A child of lights only has no normals to bound.
             if p.vpls > 0 {
                 cones[n_cones] = (p.cone, p.vpls as f32);
@@ -240,7 +257,8 @@ impl LightTree<'static> {
     /// Builds the tree over a tree-order copy of `vpls` and the point and spot lights
     /// `deltas` (see the module notes), whose rows are appended to the copy (non-finite
     /// positions are left out, see `Octree`).
-    pub fn build(vpls: &VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree<'static> {
+    pub fn build(vpls: &VplSet, direct: DirectLights, params: LightTreeParams) -> LightTree<'static> {
+        let deltas = direct.deltas;
         let with_rows;
         let all = if deltas.is_empty() {
             vpls
@@ -252,8 +270,9 @@ impl LightTree<'static> {
         };
         let octree = Octree::build(&all.position, params.leafsize);
         let (delta_rows, deltas) = delta_rows(&octree, vpls.len(), deltas);
-        let vpls = all.gather(octree.order());
-        LightTree::from_ordered(params, octree, Cow::Owned(vpls), delta_rows, deltas)
+        let first_emitter = vpls.len() - direct.emitters.min(vpls.len());
+        let ordered = all.gather(octree.order());
+        LightTree::from_ordered(params, octree, Cow::Owned(ordered), delta_rows, deltas, first_emitter..vpls.len())
     }
 }
 
@@ -280,21 +299,24 @@ impl<'v> LightTree<'v> {
     /// node data are allocated; the tree borrows it, so a large set is held once. The same
     /// tree, bit for bit, as `build` of the original. [`LightTree::delta_rows`] says which rows
     /// to remove ([`VplSet::remove_rows`]) once the tree is dropped.
-    pub fn build_in_place(vpls: &'v mut VplSet, deltas: &[DeltaLight], params: LightTreeParams) -> LightTree<'v> {
+    pub fn build_in_place(vpls: &'v mut VplSet, direct: DirectLights, params: LightTreeParams) -> LightTree<'v> {
         let nv = vpls.len();
-        append_delta_rows(vpls, deltas);
+        append_delta_rows(vpls, direct.deltas);
         let octree = Octree::build(&vpls.position, params.leafsize);
-        let (delta_rows, deltas) = delta_rows(&octree, nv, deltas);
+        let (delta_rows, deltas) = delta_rows(&octree, nv, direct.deltas);
         *vpls = vpls.gather(octree.order());
-        LightTree::from_ordered(params, octree, Cow::Borrowed(&*vpls), delta_rows, deltas)
+        LightTree::from_ordered(params, octree, Cow::Borrowed(&*vpls), delta_rows, deltas, nv - direct.emitters.min(nv)..nv)
     }
 
     /// The node data over `vpls`, already in `octree`'s order (with the point and spot
-    /// lights at tree-order rows `delta_rows`).
-    fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>, delta_rows: Vec<u32>, deltas: Vec<DeltaLight>) -> LightTree<'v> {
+    /// lights at tree-order rows `delta_rows`, and the emitter VPLs those whose index before
+    /// the reordering lies in `emitters`).
+    fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>, delta_rows: Vec<u32>, deltas: Vec<DeltaLight>, emitters: Range<usize>) -> LightTree<'v> {
         assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
         let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas };
-        let bounds = t.octree.fold_up_values(|id| LightBounds::of_rows(&t.vpls, t.octree.node(id).range(), |s| t.delta_at(s)), |_, ch| LightBounds::union(ch));
+        let order = t.octree.order();
+        let emitter = |s: usize| emitters.contains(&(order[s] as usize));
+        let bounds = t.octree.fold_up_values(|id| LightBounds::of_rows(&t.vpls, t.octree.node(id).range(), |s| t.delta_at(s), emitter), |_, ch| LightBounds::union(ch));
         t.sh = t.sh_sums();
         let nodes: Vec<LightNode> = (0..t.octree.num_nodes()).into_par_iter().with_min_len(256).map(|i| t.node_record(i, &bounds[i])).collect();
         t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes }).collect();
@@ -351,7 +373,7 @@ impl<'v> LightTree<'v> {
                 *y = luminance(Rgb::new(r[k], g[k], bl[k]));
             }
         }
-        let flags = (if node.len() == 1 { SINGLE } else { 0 }) | (if b.deltas > 0 { DELTA } else { 0 }) | (if b.spots > 0 { SPOT } else { 0 });
+        let flags = (if node.len() == 1 { SINGLE } else { 0 }) | (if b.deltas > 0 { DELTA } else { 0 }) | (if b.spots > 0 { SPOT } else { 0 }) | (if b.direct > 0 { DIRECT } else { 0 });
         LightNode {
             sphere,
             cone: b.cone,
@@ -423,6 +445,12 @@ impl<'v> LightTree<'v> {
     #[inline]
     pub fn has_spot(&self, n: u32) -> bool {
         self.nodes[n as usize].flags & SPOT != 0
+    }
+    /// True if node `n` holds direct light: an emitter VPL, a point or a spot light
+    /// ([`DirectLights`]).
+    #[inline]
+    pub fn has_direct(&self, n: u32) -> bool {
+        self.nodes[n as usize].flags & DIRECT != 0
     }
     /// True if node `n` holds a single row.
     #[inline]
@@ -749,7 +777,7 @@ mod tests {
     #[test]
     fn node_sums_equal_the_vpl_sets() {
         let v = random_vpls(5000, 1);
-        let t = LightTree::build(&v, &[], LightTreeParams::default());
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams::default());
         let root = t.root().unwrap();
         let tp = v.total_power();
         let p = t.power(root);
@@ -791,7 +819,7 @@ mod tests {
                 Vpl { position: p, normal: Vec3::Y, power: Rgb::ONE, radius: 0.0, area: 0.01 }
             })
             .collect();
-        let t = LightTree::build(&v, &[], LightTreeParams::default());
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams::default());
         let root = t.root().unwrap();
         let (x, nx) = (Vec3::new(0.0, 0.1, 0.0), Vec3::X);
         let behind = (0..2000).filter(|&k| t.vpls.position[t.sample_vpl_toward(root, x, nx, &mut Rng::new(32, k))].x <= 0.0).count();
@@ -821,7 +849,7 @@ mod tests {
                 Vpl { position: p, normal: m, power: Rgb::ONE, radius: 0.0, area: 1.0 }
             })
             .collect();
-        let t = LightTree::build(&v, &[], LightTreeParams::default());
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams::default());
         let nodes = t.octree.num_nodes() as u32;
         let mut r = Rng::new(42, 0);
         let mut culled = 0;
@@ -862,7 +890,7 @@ mod tests {
     #[test]
     fn intensity_of_a_single_vpl_is_its_truncated_lobe() {
         let v: VplSet = [Vpl { position: Vec3::ZERO, normal: Vec3::Z, power: Rgb::new(3.0, 2.0, 1.0), radius: 0.0, area: 2.0 }].into_iter().collect();
-        let t = LightTree::build(&v, &[], LightTreeParams { sh_order: 4, ..Default::default() });
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams { sh_order: 4, ..Default::default() });
         let (a, i) = t.area_and_intensity(0, Vec3::Z);
         // Order 4 at the axis: the truncated clamped-cosine series is 0.969 (sh tests), so
         // both are within 4% of the exact a·1 and Φ/π·1.
@@ -885,7 +913,7 @@ mod tests {
         ];
         for exact_lobes in [true, false] {
             let p = LightTreeParams { exact_lobes, ..Default::default() };
-            let (plain, t) = (LightTree::build(&v, &[], p), LightTree::build(&v, &deltas, p));
+            let (plain, t) = (LightTree::build(&v, DirectLights::default(), p), LightTree::build(&v, DirectLights { emitters: 0, deltas: &deltas }, p));
             let root = t.root().unwrap();
             assert_eq!(t.vpls.len(), 303);
             assert!(t.has_spot(root) && t.has_delta(root) && t.iso(root) == Rgb::splat(2.5));
@@ -917,7 +945,7 @@ mod tests {
         let mut v = random_vpls(2, 2);
         v.position = vec![Vec3::ZERO, Vec3::splat(100.0)];
         v.power = vec![Rgb::ONE, Rgb::splat(3.0)];
-        let t = LightTree::build(&v, &[], LightTreeParams { leafsize: 1, ..Default::default() });
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams { leafsize: 1, ..Default::default() });
         let hi = t.vpls.power.iter().position(|p| p.x == 3.0).unwrap();
         let n = 20_000;
         let hits = (0..n).filter(|&i| t.sample_vpl(0, &mut Rng::new(5, i)) == hi).count();
@@ -930,7 +958,7 @@ mod tests {
     #[test]
     fn thread_count_does_not_change_the_tree() {
         let v = random_vpls(20_000, 3);
-        let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, &[], LightTreeParams::default()));
+        let build = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| LightTree::build(&v, DirectLights::default(), LightTreeParams::default()));
         let (a, b) = (build(1), build(3));
         assert_eq!(a.sh, b.sh);
         assert!((0..a.octree.num_nodes() as u32).all(|id| a.power(id) == b.power(id)));
@@ -942,13 +970,13 @@ mod tests {
     fn coincident_vpls_and_tiny_sets() {
         let mut v = random_vpls(10_000, 4);
         v.position.iter_mut().for_each(|p| *p = Vec3::splat(1.0));
-        let t = LightTree::build(&v, &[], LightTreeParams::default());
+        let t = LightTree::build(&v, DirectLights::default(), LightTreeParams::default());
         assert!(t.octree.stats().depth <= 6);
         assert!((0..t.octree.num_nodes() as u32).all(|id| t.power(id).is_finite()));
         assert!((0..t.octree.num_nodes() as u32).all(|id| (t.centroid(id) - Vec3::splat(1.0)).length() < 1e-5));
-        let empty = LightTree::build(&VplSet::default(), &[], LightTreeParams::default());
+        let empty = LightTree::build(&VplSet::default(), DirectLights::default(), LightTreeParams::default());
         assert!(empty.root().is_none());
-        let one = LightTree::build(&random_vpls(1, 5), &[], LightTreeParams::default());
+        let one = LightTree::build(&random_vpls(1, 5), DirectLights::default(), LightTreeParams::default());
         assert_eq!(one.octree.num_nodes(), 1);
     }
 }

@@ -30,7 +30,7 @@ use super::pbgi;
 use super::pipeline::{self, Gather, GatherContext, VplSettings};
 use super::{IntegratorInfo, ParamDoc, Params, RenderContext};
 use crate::cluster::cone::Cone;
-use crate::cluster::cut::{self, CutSettings, Fate, Receiver, ShadingCriteria, Visibility};
+use crate::cluster::cut::{self, CutSettings, DirectPairs, Fate, Receiver, ShadingCriteria, Visibility};
 use crate::cluster::light_tree::LightTree;
 use crate::cluster::shading_tree::ShadingTree;
 use crate::diag::{Diagnostics, Result};
@@ -46,9 +46,10 @@ pub const EPSETILDE: ParamDoc = ParamDoc { name: "epsetilde", ty: "float", defau
 pub const ALPHA: ParamDoc = ParamDoc { name: "alpha", ty: "float", default: "0.1", doc: "largest normal-cone half-angle (radians) of a shading cluster" };
 /// Its default is `leafsize`'s value.
 pub const SHADINGLEAFSIZE: ParamDoc = ParamDoc { name: "shadingleafsize", ty: "integer", default: "leafsize", doc: "most points in a shading-tree leaf" };
+pub const DIRECTPAIRS: ParamDoc = ParamDoc { name: "directpairs", ty: "string", default: "points", doc: "a shading cluster and a light node holding direct light (emitter VPLs, point and spot lights): points (each point cuts it, as pbgi: no shared shadow ray across a shadow edge), probes (shared where 4 probe rays from the cluster agree), shared (one shadow ray a pair, the paper's)" };
 pub const SHADING: ParamDoc = ParamDoc { name: "shading", ty: "string", default: "hybrid", doc: "shading clusters' incoming light: hybrid (exact vector above every horizon, SH near it) or sh (SH only, as the paper)" };
 
-pub static PARAMS: &[ParamDoc] = &[EPSETILDE, ALPHA, SHADINGLEAFSIZE, SHADING];
+pub static PARAMS: &[ParamDoc] = &[EPSETILDE, ALPHA, SHADINGLEAFSIZE, SHADING, DIRECTPAIRS];
 
 pub static INFO: IntegratorInfo = IntegratorInfo {
     name: "bidir",
@@ -85,7 +86,8 @@ impl BidirSettings {
         let epsetilde = p.float(&EPSETILDE, 0.0, f32::MAX)?;
         let alpha = p.float(&ALPHA, 0.0, PI)?;
         let hybrid = p.option(&SHADING, &[("hybrid", true), ("sh", false)])?;
-        let cut = pbgi::cut_settings(p, ShadingCriteria { epsetilde, alpha, hybrid })?;
+        let direct = p.option(&DIRECTPAIRS, &[("points", DirectPairs::Points), ("probes", DirectPairs::Probes(PROBES)), ("shared", DirectPairs::Shared)])?;
+        let cut = pbgi::cut_settings(p, ShadingCriteria { epsetilde, alpha, hybrid, direct })?;
         let shading_leafsize = p.int_in(SHADINGLEAFSIZE.name, cut.tree.leafsize as i64, 1, 1 << 16)? as usize;
         Ok(BidirSettings { cut, shading_leafsize })
     }
@@ -115,6 +117,9 @@ pub struct Bidirectional(pub BidirSettings);
 /// Per shading point: the result in camera order and the output in tree order (12 + 12)
 /// and the cut size (4).
 const ACCUMULATOR_BYTES_PER_POINT: u64 = 28;
+
+/// Probe rays of `directpairs=probes`.
+const PROBES: u32 = 8;
 
 /// Most levels counted per tree in the statistics.
 const LEVELS: usize = 32;
@@ -215,6 +220,26 @@ impl Traversal<'_> {
         v
     }
 
+    /// `directpairs=probes`: the agreed visibility of the terminated pair (`l`, `e`) from
+    /// `k` points of `e` spread over its tree-order range (one drawn in each of `k` equal
+    /// strata: the range is in Morton order, so the strata are spread in space), or `None`
+    /// where they disagree.
+    fn probed(&self, l: u32, e: u32, r: &Receiver, k: u32, rays: &mut u64) -> Option<bool> {
+        let range = self.st.octree.node(e).range();
+        let mut rng = cut::visibility_rng(r, l);
+        let k = (k as usize).min(range.len()).max(1);
+        let mut from = [crate::geometry::SurfacePoint { p: Vec3::ZERO, n: Vec3::Z, ng: Vec3::Z }; 16];
+        for (j, f) in from.iter_mut().take(k).enumerate() {
+            let lo = range.start + j * range.len() / k;
+            let hi = range.start + (j + 1) * range.len() / k;
+            *f = self.st.surface((lo + (rng.f32() * (hi - lo) as f32) as usize).min(hi - 1));
+        }
+        let mut n = 0;
+        let v = cut::agreed_visibility(self.lt, self.cut.visibility, self.g.accel, l, &from[..k], &mut rng, &mut n);
+        *rays += n as u64;
+        v
+    }
+
     /// Processes shading node `e` with the light nodes `work` paired with it, then its
     /// subtree; writes the reflected radiance of its points (tree order) into `out`.
     fn node(&self, e: u32, work: Vec<u32>, mut inc: Incoming, out: &mut [Rgb], cut_sizes: &mut [u32]) -> Counts {
@@ -228,11 +253,21 @@ impl Traversal<'_> {
             while let Some(l) = stack.pop() {
                 match cut::classify(self.lt, l, &r, &self.cut) {
                     Fate::Terminate { dir, e: w } => {
+                        let visible = match self.cut.shading.direct {
+                            DirectPairs::Probes(k) if self.lt.has_direct(l) && w.max_element() > 0.0 => match self.probed(l, e, &r, k, &mut counts.rays) {
+                                Some(v) => v,
+                                None => {
+                                    down.push(l);
+                                    continue;
+                                }
+                            },
+                            _ => w.max_element() > 0.0 && self.visible(l, e, &r, &mut counts.rays),
+                        };
                         counts.pairs += 1;
                         inc.pairs += 1;
                         counts.by_light_level[(self.lt.depth(l) as usize).min(LEVELS - 1)] += 1;
                         counts.by_shading_level[(node.depth as usize).min(LEVELS - 1)] += 1;
-                        if w.max_element() > 0.0 && self.visible(l, e, &r, &mut counts.rays) {
+                        if visible {
                             inc.add(dir, w, r.cone, self.order, self.cut.shading.hybrid);
                         }
                     }

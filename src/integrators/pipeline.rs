@@ -16,7 +16,7 @@
 
 use super::{Params, ParamDoc, RenderContext};
 use crate::accel::Accel;
-use crate::cluster::light_tree::{LightTree, LightTreeParams};
+use crate::cluster::light_tree::{DirectLights, LightTree, LightTreeParams};
 use crate::camera::Camera;
 use crate::diag::{Diagnostics, Result};
 use crate::film::Film;
@@ -326,6 +326,11 @@ pub struct VplInputs<'a> {
 }
 
 impl VplInputs<'_> {
+    /// The direct lights among the VPLs, for the light tree.
+    pub fn direct_lights(&self) -> DirectLights<'_> {
+        DirectLights { emitters: self.emitter_vpls, deltas: &self.deltas }
+    }
+
     /// Which term a gather returns (and `errorpoints` measures): "indirect+direct" where
     /// emitter VPLs or point and spot lights are gathered with the VPLs.
     pub fn term(&self) -> &'static str {
@@ -468,7 +473,7 @@ pub fn prepare_views<'a>(ctx: &RenderContext<'a>, s: &VplSettings, views: &[(&Ca
 /// over a copy of the VPLs.
 pub fn gather(ctx: &RenderContext, inputs: &VplInputs, g: &dyn Gather, stats: &mut RenderStats) -> Result<Vec<Rgb>> {
     let t = StageTimer::start("shade");
-    let tree = g.light_tree().map(|p| timed_tree_build(stats, || LightTree::build(&inputs.vpls, &inputs.deltas, p)));
+    let tree = g.light_tree().map(|p| timed_tree_build(stats, || LightTree::build(&inputs.vpls, inputs.direct_lights(), p)));
     let l = run_gather(ctx, inputs.eval, &inputs.hits.points, tree.as_ref().map_or(&inputs.vpls, |t| &t.vpls), tree.as_ref(), &inputs.deltas, inputs.seed, g, stats)?;
     stats.stages.push(t.finish());
     Ok(l)
@@ -483,7 +488,8 @@ pub fn gather_in_place(ctx: &RenderContext, inputs: &mut VplInputs, g: &dyn Gath
         return gather(ctx, inputs, g, stats);
     };
     let t = StageTimer::start("shade");
-    let tree = timed_tree_build(stats, || LightTree::build_in_place(set, &inputs.deltas, p));
+    let direct = DirectLights { emitters: inputs.emitter_vpls, deltas: &inputs.deltas };
+    let tree = timed_tree_build(stats, || LightTree::build_in_place(set, direct, p));
     let l = run_gather(ctx, inputs.eval, &inputs.hits.points, &tree.vpls, Some(&tree), &inputs.deltas, inputs.seed, g, stats);
     let rows = tree.delta_rows().to_vec();
     drop(tree);

@@ -14,7 +14,7 @@ use bicluster::camera::Camera;
 use bicluster::cluster::light_tree::LightTreeParams;
 use bicluster::film::{Film, Filter, Image};
 use bicluster::geometry::{Rgb, Vec3};
-use bicluster::cluster::cut::{CutSettings, ShadingCriteria, Visibility};
+use bicluster::cluster::cut::{CutSettings, DirectPairs, ShadingCriteria, Visibility};
 use bicluster::integrators::bidir::BidirSettings;
 use bicluster::integrators::pipeline::{self, Direct, Gather, VplInputs, VplSettings};
 use bicluster::integrators::{Integrator, RenderContext};
@@ -96,7 +96,7 @@ pub fn cut(epsl: f32, epsltilde: f32, visibility: Visibility) -> CutSettings {
 
 /// `bidir` over the light cut `cut` with the shading criteria ε̃E, α (the horizon rule on).
 pub fn bidir_with(cut: CutSettings, epsetilde: f32, alpha: f32, shading_leafsize: usize) -> BidirSettings {
-    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde, alpha, hybrid: true }, ..cut }, shading_leafsize }
+    BidirSettings { cut: CutSettings { shading: ShadingCriteria { epsetilde, alpha, hybrid: true, direct: DirectPairs::Points }, ..cut }, shading_leafsize }
 }
 
 pub fn defaults() -> CutSettings {
