@@ -7,6 +7,10 @@
 //! /proc it is unlimited.
 
 use crate::diag::{Error, Result};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// `--max-memory` for the readers ([`MemoryBudget::process`]); 0 = not given.
+static PROCESS_LIMIT: AtomicU64 = AtomicU64::new(0);
 
 /// A limit on the process's resident memory, and where it came from (for the message).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +38,25 @@ impl MemoryBudget {
 
     pub fn flag(limit: u64) -> Self {
         MemoryBudget { limit, from_flag: true }
+    }
+
+    /// The budget of this process's file readers (textures, PLY meshes, VPL files, images
+    /// and tiles read by `diff` and `merge`): what [`MemoryBudget::set_process`] set
+    /// (`render --max-memory`), else the machine's memory. Readers given a budget
+    /// explicitly (the byte-level ones) do not consult it.
+    pub fn process() -> Self {
+        match PROCESS_LIMIT.load(Ordering::Relaxed) {
+            0 => MemoryBudget::machine(),
+            l => MemoryBudget::flag(l),
+        }
+    }
+
+    /// Sets [`MemoryBudget::process`] (the command line does, from `--max-memory`, before it
+    /// reads any file).
+    pub fn set_process(self) {
+        if self.from_flag {
+            PROCESS_LIMIT.store(self.limit.max(1), Ordering::Relaxed);
+        }
     }
 
     /// Refuses an allocation of `bytes` for `what` if the resident set now plus `bytes`

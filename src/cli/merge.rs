@@ -12,7 +12,6 @@
 use super::render::meta;
 use crate::diag::{Error, Result};
 use crate::film::grid::FrameGrid;
-use crate::film::image::read_exr_metadata;
 use crate::film::{Bounds2i, Image, ImageMetadata};
 use std::path::{Path, PathBuf};
 
@@ -63,18 +62,27 @@ fn at(path: &Path, msg: impl std::fmt::Display) -> Error {
 }
 
 /// Reads a tile and its attributes; an unreadable (truncated, half-written) file or one
-/// without the attributes is an error naming it.
+/// without the attributes is an error naming it. The file's size, its header's data window
+/// and its pixel window are checked against the process's memory budget and each other
+/// before its pixels are decoded.
 pub fn read_tile(path: &Path) -> Result<Tile> {
     if !path.exists() {
         return Err(at(path, "no such tile (not rendered yet, or a wrong name)"));
     }
     // A glob such as tile-*.exr also matches a tile still being written (outfile's name).
-    if path.file_name().is_some_and(|n| n.to_string_lossy().contains(".partial-")) {
+    if crate::outfile::is_temporary(path) {
         return Err(at(path, "a tile being written, or left by an interrupted render (a temporary file): not merged"));
     }
-    let unreadable = |e: Error| at(path, format!("cannot read the tile: truncated, half-written or not an EXR ({})", e.message));
-    let metadata = read_exr_metadata(path).map_err(unreadable)?;
-    let image = Image::read(path).map_err(unreadable)?;
+    let budget = crate::memory::MemoryBudget::process();
+    let bytes = crate::imageio::read_bytes(path, &budget).map_err(|m| at(path, format!("cannot read the tile: {m}")))?;
+    parse_tile(&bytes, path, &budget)
+}
+
+/// [`read_tile`] of a tile's bytes (`path` names it in messages and in the [`Tile`]).
+pub fn parse_tile(bytes: &[u8], path: &Path, budget: &crate::memory::MemoryBudget) -> Result<Tile> {
+    let unreadable = |m: String| at(path, format!("cannot read the tile: truncated, half-written or not an EXR ({m})"));
+    let exr = crate::imageio::exr_meta(bytes, budget).map_err(unreadable)?;
+    let metadata = crate::imageio::exr_text_attributes(&exr);
     let get = |k: &str| metadata.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
     let need = |k: &str| get(k).ok_or_else(|| at(path, format!("no {k} in its header: not a tile bicluster render wrote")));
     let w = need(meta::PIXEL_WINDOW)?;
@@ -83,11 +91,11 @@ pub fn read_tile(path: &Path) -> Result<Tile> {
         return Err(at(path, format!("{} \"{w}\" is not a pixel window x0 x1 y0 y1", meta::PIXEL_WINDOW)));
     }
     let window = Bounds2i::new([v[0], v[2]], [v[1], v[3]]);
-    if (image.width, image.height) != (window.width() as usize, window.height() as usize) {
-        return Err(at(
-            path,
-            format!("the image is {}x{} but its pixel window {w} is {}x{}", image.width, image.height, window.width(), window.height()),
-        ));
+    // The window must be the image's size: compared with the header's data window before
+    // any pixel is decoded.
+    let size = exr.headers.first().map(|h| (h.layer_size.width(), h.layer_size.height())).unwrap_or_default();
+    if size != (window.width() as usize, window.height() as usize) {
+        return Err(at(path, format!("the image is {}x{} but its pixel window {w} is {}x{}", size.0, size.1, window.width(), window.height())));
     }
     for (k, _) in SAME_FRAME.iter().filter(|(k, _)| *k != meta::VPL_SET) {
         need(k)?;
@@ -96,6 +104,10 @@ pub fn read_tile(path: &Path) -> Result<Tile> {
         None => None,
         Some(t) => Some(crate::film::grid::parse_tile(&t).map_err(|e| at(path, format!("{}: {e}", meta::TILE)))?),
     };
+    let image = Image::decode(bytes, crate::film::image::ImageFormat::Exr, budget).map_err(unreadable)?;
+    if (image.width, image.height) != size {
+        return Err(at(path, format!("the image is {}x{} but its pixel window {w} is {}x{}", image.width, image.height, window.width(), window.height())));
+    }
     Ok(Tile { path: path.to_path_buf(), metadata, window, index, image })
 }
 
@@ -174,6 +186,7 @@ pub fn merge(tiles: &[Tile]) -> Result<(Image, ImageMetadata)> {
     }
 
     // Assemble.
+    crate::memory::MemoryBudget::process().check(&format!("the {w}x{h} frame"), frame.area() * 12, "fewer, smaller tiles")?;
     let mut image = Image::new(w as usize, h as usize);
     for t in tiles {
         let (x0, y0) = (t.window.min[0] as usize, t.window.min[1] as usize);
@@ -215,6 +228,8 @@ fn uncovered_pixel(tiles: &[Tile], frame: Bounds2i) -> Option<[i32; 2]> {
 }
 
 pub fn run(args: MergeArgs) -> Result<i32> {
+    crate::film::image::ImageFormat::from_path(&args.out)?;
+    crate::outfile::check_writable(&args.out)?;
     let tiles: Vec<Tile> = args.tiles.iter().map(|p| read_tile(p)).collect::<Result<_>>()?;
     let (image, md) = merge(&tiles)?;
     let existed = args.out.exists();

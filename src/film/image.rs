@@ -129,13 +129,33 @@ impl Image {
         exr::prelude::Image::from_layer(layer).write().to_file(path).map_err(|e| crate::diag::Error::new(e.to_string()))
     }
 
-    /// Reads a PFM, EXR or PNG image (as linear RGB; see [`read_png`]).
+    /// Reads a PFM, EXR or PNG image (as linear RGB; see [`read_png`]); its size and its
+    /// header's claims are checked against the process's memory budget first.
     pub fn read(path: &Path) -> Result<Image> {
-        match ImageFormat::from_path(path)? {
-            ImageFormat::Pfm => read_pfm(path),
-            ImageFormat::Exr => read_exr(path),
-            ImageFormat::Png => read_png(path),
-        }
+        Self::read_as(path, ImageFormat::from_path(path)?)
+    }
+
+    /// [`Image::read`] in `format`, whatever the extension.
+    pub fn read_as(path: &Path, format: ImageFormat) -> Result<Image> {
+        let budget = crate::memory::MemoryBudget::process();
+        let bytes = crate::imageio::read_bytes(path, &budget).map_err(|m| Error::new(format!("{}: {}", path.display(), m)))?;
+        Self::decode(&bytes, format, &budget).map_err(|m| Error::new(format!("{}: {}", path.display(), m)))
+    }
+
+    /// [`Image::read`] of a file's bytes (the path only names it in messages).
+    pub fn decode(bytes: &[u8], format: ImageFormat, budget: &crate::memory::MemoryBudget) -> std::result::Result<Image, String> {
+        let im = match format {
+            ImageFormat::Pfm => crate::imageio::decode_pfm(bytes, budget)?,
+            ImageFormat::Exr => crate::imageio::decode_exr(bytes, budget).map_err(|m| format!("cannot read EXR: {m}"))?,
+            ImageFormat::Png => {
+                let mut im = crate::imageio::decode_raster(bytes, "png", budget).map_err(|m| format!("cannot read PNG: {m}"))?;
+                for p in &mut im.pixels {
+                    *p = Rgb::new(srgb_to_linear(p.x), srgb_to_linear(p.y), srgb_to_linear(p.z));
+                }
+                im
+            }
+        };
+        Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
     }
 }
 
@@ -145,46 +165,20 @@ pub use crate::imageio::{linear_to_srgb, srgb_to_linear};
 /// grey or colour, alpha dropped; each channel divided by its maximum (255 or 65535) and
 /// decoded with the sRGB curve ([`srgb_to_linear`]) to linear RGB.
 pub fn read_png(path: &Path) -> Result<Image> {
-    let bad = |e: &dyn std::fmt::Display| Error::new(format!("{}: cannot read PNG: {}", path.display(), e));
-    let img = image::ImageReader::open(path)
-        .map_err(|e| bad(&e))?
-        .with_guessed_format()
-        .map_err(|e| bad(&e))?
-        .decode()
-        .map_err(|e| bad(&e))?;
-    let rgb = img.to_rgb32f();
-    let (w, h) = rgb.dimensions();
-    let pixels = rgb.pixels().map(|p| Rgb::new(srgb_to_linear(p.0[0]), srgb_to_linear(p.0[1]), srgb_to_linear(p.0[2]))).collect();
-    Ok(Image { width: w as usize, height: h as usize, pixels })
+    Image::read_as(path, ImageFormat::Png)
 }
-
 
 /// Reads a PFM (`PF` colour or `Pf` grey, either endianness), flipping rows to top first.
 pub fn read_pfm(path: &Path) -> Result<Image> {
-    let im = crate::imageio::read_pfm(path).map_err(|m| Error::new(format!("{}: {}", path.display(), m)))?;
-    Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
-}
-
-/// Reads the first RGB(A) layer of an EXR file.
-fn read_exr(path: &Path) -> Result<Image> {
-    let im = crate::imageio::read_exr(path).map_err(|m| Error::new(format!("{}: cannot read EXR: {}", path.display(), m)))?;
-    Ok(Image { width: im.width, height: im.height, pixels: im.pixels })
+    Image::read_as(path, ImageFormat::Pfm)
 }
 
 /// Reads the text attributes of an EXR file's first layer (for checking metadata).
 pub fn read_exr_metadata(path: &Path) -> Result<ImageMetadata> {
-    use exr::meta::attribute::AttributeValue;
-    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| Error::new(e.to_string()))?;
-    let mut out = Vec::new();
-    if let Some(h) = meta.headers.first() {
-        for (k, v) in &h.own_attributes.other {
-            if let AttributeValue::Text(t) = v {
-                out.push((k.to_string(), t.to_string()));
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
+    let budget = crate::memory::MemoryBudget::process();
+    let at = |m: String| Error::new(format!("{}: {}", path.display(), m));
+    let bytes = crate::imageio::read_bytes(path, &budget).map_err(at)?;
+    Ok(crate::imageio::exr_text_attributes(&crate::imageio::exr_meta(&bytes, &budget).map_err(at)?))
 }
 
 #[cfg(test)]

@@ -1,4 +1,5 @@
-//! Textures: image loading (PNG, TGA, EXR, PFM, HDR, JPEG, BMP) and evaluation of the texture
+//! Textures: image loading (PNG, TGA, EXR, PFM, HDR, JPEG, BMP, through
+//! [`crate::imageio`]) and evaluation of the texture
 //! expression trees in [`super::Texture`], plus their creation from `Texture` directives.
 //!
 //! Simplifications against pbrt-v3, all deliberate: image maps are looked up bilinearly at
@@ -10,6 +11,7 @@
 use super::{ParamSet, TexRef, Texture, UvMapping, WrapMode};
 use crate::diag::{Diagnostics, Error, FileLoc, Result};
 use crate::geometry::{Rgb, Vec2, Vec3};
+use crate::memory::MemoryBudget;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -31,37 +33,32 @@ pub fn luminance(c: Rgb) -> f32 {
     0.212671 * c.x + 0.715160 * c.y + 0.072169 * c.z
 }
 
-/// Largest image we accept (so that a corrupt header cannot ask for unbounded memory).
-const MAX_TEXELS: u64 = 1 << 28;
-
 impl TexImage {
     /// Reads an image as linear values as pbrt-v3's ReadImage does (8-bit formats divided by
-    /// 255, floats as stored), without any gamma decoding; see [`TexImage::load`].
+    /// 255, floats as stored), without any gamma decoding; see [`TexImage::load`]. The
+    /// file's size and its header's claims are checked against the process's memory budget
+    /// ([`MemoryBudget::process`]) before anything is allocated.
     pub fn read(path: &Path) -> std::result::Result<TexImage, String> {
+        let budget = MemoryBudget::process();
+        let bytes = crate::imageio::read_bytes(path, &budget)?;
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-        let img = match ext.as_str() {
-            "pfm" => read_pfm(path)?,
-            "exr" => read_exr(path)?,
-            _ => {
-                let dynimg = image::ImageReader::open(path)
-                    .map_err(|e| e.to_string())?
-                    .with_guessed_format()
-                    .map_err(|e| e.to_string())?
-                    .decode()
-                    .map_err(|e| e.to_string())?;
-                let rgb = dynimg.to_rgb32f();
-                let (w, h) = rgb.dimensions();
-                let texels = rgb.pixels().map(|p| Rgb::new(p.0[0], p.0[1], p.0[2])).collect();
-                TexImage { width: w, height: h, texels }
-            }
-        };
-        if img.width == 0 || img.height == 0 || img.texels.len() != img.width as usize * img.height as usize {
+        Self::decode(&bytes, &ext, &budget)
+    }
+
+    /// [`TexImage::read`] of a file's bytes, the format chosen by `ext` (lower case, no dot:
+    /// pfm, exr, else the content's magic or the extension: png, tga, jpg, hdr, bmp).
+    pub fn decode(bytes: &[u8], ext: &str, budget: &MemoryBudget) -> std::result::Result<TexImage, String> {
+        let im = crate::imageio::decode(bytes, ext, budget)?;
+        if im.width == 0 || im.height == 0 || im.pixels.len() != im.width * im.height {
             return Err("empty or malformed image".into());
         }
-        if img.texels.iter().any(|t| !t.is_finite()) {
+        if im.width > u32::MAX as usize || im.height > u32::MAX as usize {
+            return Err(format!("size {}x{} out of range", im.width, im.height));
+        }
+        if im.pixels.iter().any(|t| !t.is_finite()) {
             return Err("image has non-finite texels".into());
         }
-        Ok(img)
+        Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
     }
 
     /// Reads an image and applies pbrt-v3's imagemap conversion: sRGB decoding when `gamma`,
@@ -130,19 +127,6 @@ impl TexImage {
             + (1.0 - ds) * dt * self.texel(x, y + 1, wrap)
             + ds * dt * self.texel(x + 1, y + 1, wrap)
     }
-}
-
-fn read_pfm(path: &Path) -> std::result::Result<TexImage, String> {
-    let im = crate::imageio::read_pfm(path)?;
-    if im.width as u64 * im.height as u64 > MAX_TEXELS || im.width > u32::MAX as usize || im.height > u32::MAX as usize {
-        return Err(format!("PFM size {}x{} out of range", im.width, im.height));
-    }
-    Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
-}
-
-fn read_exr(path: &Path) -> std::result::Result<TexImage, String> {
-    let im = crate::imageio::read_exr(path)?;
-    Ok(TexImage { width: im.width as u32, height: im.height as u32, texels: im.pixels })
 }
 
 // ---------------------------------------------------------------------------------------------

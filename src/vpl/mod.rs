@@ -21,6 +21,7 @@ use crate::accel::Accel;
 use crate::diag::{Error, Result};
 use crate::geometry::{Rgb, Vec3};
 use crate::lights::SceneLights;
+use crate::memory::MemoryBudget;
 use crate::scene::Scene;
 use std::io::{Read, Write};
 use std::path::Path;
@@ -192,11 +193,19 @@ impl VplSet {
     /// Reads a VPL file written by [`VplSet::write_to`]: a wrong magic or format, a header
     /// whose checksum fails, a count beyond [`MAX_VPLS`], a truncated body, trailing bytes,
     /// a body whose checksum fails and non-finite values are errors. Never allocates more
-    /// than the bytes actually there (a lying count cannot make it).
+    /// than the bytes actually there (a lying count cannot make it), and checks the count
+    /// against the process's memory budget ([`MemoryBudget::process`]) first.
     pub fn read_from(r: &mut impl Read) -> Result<(FileHeader, VplSet)> {
+        Self::read_within(r, &MemoryBudget::process())
+    }
+
+    /// [`VplSet::read_from`] with the count checked against `budget`.
+    pub fn read_within(r: &mut impl Read, budget: &MemoryBudget) -> Result<(FileHeader, VplSet)> {
         let header = FileHeader::read(r)?;
         let n = header.count as usize;
         let size = n * VPL_BYTES;
+        // The body is read, then copied into the set's columns: twice its size at the peak.
+        budget.check(&format!("the header's {n} VPLs"), 2 * size as u64, "a VPL file of fewer VPLs (bicluster vpls --set nvpls=N)")?;
         let mut body = Vec::new();
         // Read at most the expected size + 1 byte, so a lying header cannot make us allocate more.
         r.take((size + 1) as u64).read_to_end(&mut body).map_err(|e| Error::new(format!("VPL file: {e}")))?;
@@ -247,7 +256,7 @@ impl VplSet {
     /// Reads a VPL file (see [`VplSet::read_from`]); errors name the file.
     pub fn load(path: &Path) -> Result<(FileHeader, VplSet)> {
         let f = std::fs::File::open(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
-        Self::read_from(&mut std::io::BufReader::new(f)).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
+        Self::read_within(&mut std::io::BufReader::new(f), &MemoryBudget::process()).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
     }
 }
 

@@ -53,16 +53,21 @@ pub fn create_shape(name: &str, params: &ParamSet, ctx: &ShapeContext, diags: &m
 /// and benchmarks that assemble scenes by hand).
 pub fn load_ply_mesh(path: &std::path::Path) -> Result<ShapeMesh> {
     let data = ply::read_ply(path).map_err(|m| crate::diag::Error::new(format!("PLY file \"{}\": {}", path.display(), m)))?;
-    let ctx = ShapeContext {
-        object_to_world: Mat4::IDENTITY,
-        reverse_orientation: false,
-        search_dirs: Vec::new(),
-        loc: FileLoc::new(path.display().to_string().into(), 1, 1),
-    };
+    Ok(ply_world_mesh(data, &path.display().to_string()))
+}
+
+/// [`load_ply_mesh`] of a PLY file's bytes, with its counts checked against `budget`
+/// (`name` only locates the mesh). What a scene's `plymesh` reads, for the fuzz target.
+pub fn ply_mesh_from_bytes(bytes: &[u8], name: &str, budget: &crate::memory::MemoryBudget) -> std::result::Result<ShapeMesh, String> {
+    Ok(ply_world_mesh(ply::parse_ply(bytes, budget)?, name))
+}
+
+fn ply_world_mesh(data: ply::PlyData, name: &str) -> ShapeMesh {
+    let ctx = ShapeContext { object_to_world: Mat4::IDENTITY, reverse_orientation: false, search_dirs: Vec::new(), loc: FileLoc::new(name.into(), 1, 1) };
     let read = data.mesh.indices.len() as u64;
     let mut sm = data.mesh.into_world(&ctx);
     sm.triangles_read = read;
-    Ok(sm)
+    sm
 }
 
 /// A scene holding only `meshes` (materials, lights and camera at neutral defaults): for

@@ -10,6 +10,7 @@
 use super::object::{ObjectMesh, ShapeContext};
 use crate::diag::{Diagnostics, Error, Result};
 use crate::geometry::{Vec2, Vec3};
+use crate::memory::MemoryBudget;
 use crate::scene::ParamSet;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{Encoding, ElementDef, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType};
@@ -53,7 +54,7 @@ pub fn resolve(name: &str, dirs: &[PathBuf]) -> Option<PathBuf> {
 
 /// A PLY file read.
 #[derive(Clone, Debug, Default)]
-pub(super) struct PlyData {
+pub struct PlyData {
     /// The mesh in the file's own space: triangles (quads split), indices checked against
     /// the vertex count.
     pub mesh: ObjectMesh,
@@ -219,20 +220,28 @@ fn has(e: &ElementDef, name: &str) -> bool {
     e.properties.contains_key(name)
 }
 
-/// Reads a PLY file. Errors are plain messages; the caller adds the location and file name.
+/// Reads a PLY file, its size and its header's counts checked against the process's memory
+/// budget ([`MemoryBudget::process`]). Errors are plain messages; the caller adds the
+/// location and file name.
 pub(super) fn read_ply(path: &Path) -> std::result::Result<PlyData, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {}", e))?;
-    parse_ply(&bytes)
+    let budget = MemoryBudget::process();
+    let bytes = crate::imageio::read_bytes(path, &budget).map_err(|e| format!("cannot read: {}", e))?;
+    parse_ply(&bytes, &budget)
 }
 
 /// Parses PLY bytes (see [`read_ply`]).
-fn parse_ply(bytes: &[u8]) -> std::result::Result<PlyData, String> {
-    parse_ply_with(bytes, true)
+pub(super) fn parse_ply(bytes: &[u8], budget: &MemoryBudget) -> std::result::Result<PlyData, String> {
+    parse_ply_with(bytes, true, budget)
 }
+
+/// Bytes a vertex and a face take while a PLY is read and turned into a mesh: the element
+/// records, then the mesh's columns (position, normal, uv; up to two triangles a face).
+const VERTEX_BYTES: u64 = (std::mem::size_of::<PlyVertex>() + 12 + 12 + 8) as u64;
+const FACE_BYTES: u64 = (std::mem::size_of::<PlyFace>() + 2 * 12) as u64;
 
 /// `fast`: decode binary payloads with [`binary::decode`] (false: always with ply-rs-bw;
 /// the tests compare the two).
-fn parse_ply_with(bytes: &[u8], fast: bool) -> std::result::Result<PlyData, String> {
+fn parse_ply_with(bytes: &[u8], fast: bool, budget: &MemoryBudget) -> std::result::Result<PlyData, String> {
     let mut reader = Reader::new(Cursor::new(bytes));
     let header = Parser::<Skip>::new().read_header(&mut reader).map_err(|e| format!("bad header: {}", e))?;
     let enc = header.encoding;
@@ -267,6 +276,10 @@ fn parse_ply_with(bytes: &[u8], fast: bool) -> std::result::Result<PlyData, Stri
             need, remaining
         ));
     }
+    let count = |name: &str| header.elements.get(name).map_or(0, |e| e.count as u64);
+    let (nv, nf) = (count("vertex"), count("face"));
+    let mesh_bytes = nv.saturating_mul(VERTEX_BYTES).saturating_add(nf.saturating_mul(FACE_BYTES));
+    budget.check(&format!("the header's {nv} vertices and {nf} faces"), mesh_bytes, "a smaller mesh").map_err(|e| e.message)?;
 
     // Binary payloads are decoded by hand (ply-rs-bw's per-property name dispatch and one
     // Vec per face list dominated plymesh loading). Anything the fast path does not accept
@@ -583,8 +596,8 @@ mod tests {
     /// The fast binary decoder must give exactly (bit for bit) what ply-rs-bw gives, errors
     /// included: compare the two paths on one file.
     fn same(bytes: &[u8], what: &str) {
-        let fast = parse_ply_with(bytes, true);
-        let slow = parse_ply_with(bytes, false);
+        let fast = parse_ply_with(bytes, true, &MemoryBudget::unlimited());
+        let slow = parse_ply_with(bytes, false, &MemoryBudget::unlimited());
         match (fast, slow) {
             (Ok(a), Ok(b)) => {
                 let bits3 = |v: &[Vec3]| v.iter().flat_map(|q| q.to_array().map(f32::to_bits)).collect::<Vec<_>>();
@@ -713,7 +726,7 @@ mod tests {
             let mut r = Reader::new(Cursor::new(&b[..]));
             let header = Parser::<Skip>::new().read_header(&mut r).unwrap();
             assert!(binary::decode(&b[r.get_ref().position() as usize..], &header).is_some(), "{}", what);
-            let d = parse_ply_with(&b, true).unwrap();
+            let d = parse_ply_with(&b, true, &MemoryBudget::unlimited()).unwrap();
             assert_eq!((d.mesh.p.len(), d.mesh.indices.len(), d.skipped_faces), (5, 3, 1), "{}", what);
             assert!(d.mesh.n.is_some() && d.mesh.uv.is_some(), "{}", what);
             // Every truncation is an error, the same one as ply-rs-bw's.
@@ -740,7 +753,7 @@ mod tests {
                 b.extend_from_slice(&i.to_le_bytes());
             }
             same(&b, &format!("count {} indices {:?}", count, idx));
-            assert!(parse_ply(&b).is_err());
+            assert!(parse_ply(&b, &MemoryBudget::unlimited()).is_err());
         }
     }
 }
