@@ -365,7 +365,7 @@ fn merge_refuses_what_is_not_one_frame() {
     assert!(merge(&[all[0], all[1], all[2], &plain]).contains("no bicluster.pixelWindow"));
     assert!(merge(&[all[0], all[1], all[2], &d.join("nope.exr")]).contains("no such tile"));
     // A temporary file (a tile still being written) that a glob picked up.
-    let partial = d.join("t3.partial-12345.exr");
+    let partial = d.join(".t3.tmp-12345-0.exr");
     std::fs::copy(&t[3], &partial).unwrap();
     assert!(merge(&[all[0], all[1], all[2], &partial]).contains("a tile being written"));
     std::fs::remove_file(&partial).unwrap();

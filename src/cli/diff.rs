@@ -181,6 +181,7 @@ fn diff(args: &DiffArgs) -> Result<i32> {
         if ImageFormat::from_path(h)? != ImageFormat::Png {
             return Err(Error::new(format!("--heatmap {}: the heatmap is written as PNG (use a .png name)", h.display())));
         }
+        crate::outfile::check_writable(h)?;
     }
     if !(args.ppd.is_finite() && args.ppd > 0.0) {
         return Err(Error::new(format!("--ppd {}: must be a positive number", args.ppd)));
@@ -215,7 +216,7 @@ fn diff(args: &DiffArgs) -> Result<i32> {
     let d = metrics::difference(&a, &b, &FlipSettings { ppd: args.ppd, tonemap }).map_err(|e| Error::new(e.to_string()))?;
     let m = &d.metrics;
     if let Some(h) = &args.heatmap {
-        d.write_heatmap(h)?;
+        crate::outfile::write_atomically(h, |tmp| d.write_heatmap(tmp))?;
         eprintln!("wrote {}", h.display());
     }
     let results: Vec<GateResult> = gates.iter().map(|g| g.check(m)).collect();

@@ -44,6 +44,9 @@ pub struct VplsArgs {
 }
 
 pub fn run(args: VplsArgs) -> Result<i32> {
+    // The output before the scene is read: generating a million VPLs to fail at the end
+    // would waste the work.
+    crate::outfile::check_writable(&args.out)?;
     let mut diags = Diagnostics::new(args.strict);
     let mut scene = crate::scene::load_scene(&args.scene, &crate::scene::LoadOptions { strict: args.strict })?;
     for w in crate::diag::group_repeats(&scene.warnings) {

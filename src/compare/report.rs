@@ -8,7 +8,8 @@
 //! equal-time against a path tracer), then every record, then the renders.
 
 use super::plot::{Plot, Series};
-use super::run::{fit_line, Record, Results, RunInfo};
+use super::records::{Record, Results, RunInfo};
+use super::run::fit_line;
 use super::suite::Suite;
 use crate::diag::{Error, Result};
 use base64::Engine;
@@ -530,7 +531,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
             opt(t_reach.map(|x| x / v.cpu_total()), |x| format!("{}×", err(x))),
         ]);
         for (metric, label) in [("relmse", "relMSE"), ("flip", "FLIP")] {
-            let val = |e: &super::run::ImageError| if metric == "relmse" { e.relmse } else { e.flip };
+            let val = |e: &super::records::ImageError| if metric == "relmse" { e.relmse } else { e.flip };
             let mut p = Plot::new(format!("{}, {} {} spp: {} against CPU time", f.0, vpl, f.3, label), "CPU seconds", format!("{} vs reference", label));
             p.x_log = true;
             p.y_log = true;
@@ -853,16 +854,16 @@ pub fn write(suite: &Suite, res: &Results, out: &Path) -> Result<()> {
         if let Block::Plot(name, p) = bl {
             let svg = p.svg()?;
             let sp = plots.join(format!("{}.svg", name));
-            std::fs::write(&sp, &svg).map_err(|e| io(&sp, e))?;
+            crate::outfile::write_bytes(&sp, svg.as_bytes())?;
             let pp = plots.join(format!("{}.png", name));
-            std::fs::write(&pp, p.png()?).map_err(|e| io(&pp, e))?;
+            crate::outfile::write_bytes(&pp, &p.png()?)?;
             svgs.insert(name.clone(), svg);
         }
     }
     let md = out.join("report.md");
-    std::fs::write(&md, markdown(&blocks)).map_err(|e| io(&md, e))?;
+    crate::outfile::write_bytes(&md, markdown(&blocks).as_bytes())?;
     let h = out.join("report.html");
-    std::fs::write(&h, html(&blocks, out, &svgs)?).map_err(|e| io(&h, e))?;
+    crate::outfile::write_bytes(&h, html(&blocks, out, &svgs)?.as_bytes())?;
     // Images no record refers to any more (an earlier run's) are removed.
     let keep: Vec<String> =
         res.records.iter().flat_map(|r| [r.render_png.clone(), r.heatmap_png.clone(), r.reference_png.clone()]).flatten().collect();
