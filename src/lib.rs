@@ -7,6 +7,7 @@ pub mod parallel;
 pub mod textfile;
 pub mod diag;
 pub mod outfile;
+pub mod interrupt;
 pub mod parse;
 pub mod scene;
 pub mod geometry;

@@ -213,6 +213,18 @@ impl CameraHits {
         rows
     }
 
+    /// The camera samples of the raster rows above `row` (a single view): what an
+    /// interrupted gather that finished every point before the first of row `row` splats
+    /// whole. Points and others are in camera order, so the points kept are a prefix.
+    pub fn rows_before(&self, row: f32) -> CameraHits {
+        let above = |p: Vec2| p.y.floor() < row;
+        let k = self.points.p_film.iter().take_while(|p| above(**p)).count();
+        let points = self.points.gather(&(0..k as u32).collect::<Vec<_>>());
+        let others: Vec<FilmSample> = self.others.iter().filter(|o| above(o.p_film)).copied().collect();
+        let views = vec![ViewRange { points: 0..points.len(), others: 0..others.len() }];
+        CameraHits { camera_samples: (points.len() + others.len()) as u64, points, others, views }
+    }
+
     /// Adds every camera sample to the film: the others with their radiance, shading point i
     /// with `emitted[i] + reflected[i]`. `reflected` has one entry per shading point.
     /// For a single view (use [`splat_views`](Self::splat_views) for several).

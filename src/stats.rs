@@ -260,6 +260,24 @@ pub struct RenderStats {
     pub peak_rss_bytes: u64,
     /// The large allocations (what they hold and their bytes) and the per-record sizes.
     pub memory: MemoryStats,
+    /// Set by an integrator that stopped at a signal with part of its work in the film
+    /// (`crate::interrupt`): what the film holds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialRender>,
+}
+
+/// What an interrupted render finished.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PartialRender {
+    /// Camera samples finished over those of the whole render.
+    pub fraction: f64,
+    /// Samples per pixel that every pixel has.
+    pub spp: u32,
+    /// Samples per pixel that the most advanced pixels have (the rest have `spp`).
+    pub spp_max: u32,
+    /// How the work was ordered: "sample passes" (every pixel gains samples pass after
+    /// pass) or "rows" (finished rows have every sample, the rest none).
+    pub order: &'static str,
 }
 
 /// `--stats` memory: the render's large allocations, in the order they were made, with the

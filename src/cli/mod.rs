@@ -43,6 +43,7 @@ const SUBCOMMANDS: &[&str] = &["render", "info", "integrators", "diff", "compare
 
 /// Runs the command line; returns the process exit code. Errors print to stderr.
 pub fn main() -> i32 {
+    crate::interrupt::install();
     let mut args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     // pbrt-v3 habit: `bicluster scene.pbrt [flags]` renders.
     if let Some(first) = args.get(1).and_then(|a| a.to_str()) {
@@ -67,11 +68,13 @@ pub fn main() -> i32 {
         Command::Vpls(a) => vpls::run(a),
         Command::Merge(a) => merge::run(a),
     };
+    // A command that stopped at a signal said what it kept; the status is the signal's.
+    let stopped = crate::interrupt::requested().map(crate::interrupt::exit_code);
     match result {
-        Ok(code) => code,
+        Ok(code) => stopped.unwrap_or(code),
         Err(e) => {
             eprintln!("{}", e);
-            1
+            stopped.unwrap_or(1)
         }
     }
 }

@@ -103,6 +103,8 @@ pub struct Rendered {
     pub metadata: ImageMetadata,
     /// The Film's filename (the default output).
     pub film_filename: String,
+    /// A render stopped by a signal: what `image` holds (None: it is complete).
+    pub partial: Option<crate::stats::PartialRender>,
 }
 
 fn parse_crop(v: &[String]) -> Result<[f32; 4]> {
@@ -263,6 +265,15 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     }
     let render_seconds = start.elapsed().as_secs_f64();
     progress.finish();
+    // Stopped by a signal: a per-sample or exact-sum render of one view keeps what it
+    // finished (`stats.partial`); anything else has nothing whole to keep.
+    let partial = match crate::interrupt::requested() {
+        None => None,
+        Some(sig) => match stats.partial {
+            Some(p) if cameras.len() == 1 => Some(p),
+            _ => return Err(crate::interrupt::stopped(sig, "nothing written (only a single-view path, direct or vpl render keeps a partial image)")),
+        },
+    };
     // "render" excludes the integrator's own preprocess stage.
     let mut timing = t.finish();
     timing.seconds = (render_seconds - stats.stage_seconds("preprocess")).max(0.0);
@@ -307,7 +318,13 @@ pub fn render_scene(scene: &mut Scene, accel: &dyn Accel, args: &RenderArgs, dia
     if let Some((sv, _)) = &shared {
         metadata.push((meta::VPL_FILE.into(), sv.path.clone()));
     }
-    Ok(Rendered { image, views, multiview, stats, metadata, film_filename: scene.film.filename.clone() })
+    if let Some(p) = &partial {
+        metadata.push((meta::PARTIAL_FRACTION.into(), format!("{:.6}", p.fraction)));
+        metadata.push((meta::PARTIAL_SPP.into(), p.spp.to_string()));
+        metadata.push((meta::PARTIAL_SPP_MAX.into(), p.spp_max.to_string()));
+        metadata.push((meta::PARTIAL_ORDER.into(), p.order.to_string()));
+    }
+    Ok(Rendered { image, views, multiview, stats, metadata, film_filename: scene.film.filename.clone(), partial })
 }
 
 /// `--views`, `--baseline` and `--convergence` applied to the scene's camera.
@@ -463,6 +480,16 @@ pub mod meta {
     pub const SPP: &str = "bicluster.spp";
     pub const SEED: &str = "bicluster.seed";
     pub const RENDER_TIME: &str = "bicluster.renderTime";
+    /// A render stopped by a signal (`NAME.partial.EXT`): the camera samples finished over
+    /// all of them, "0.437500".
+    pub const PARTIAL_FRACTION: &str = "bicluster.partial.fraction";
+    /// ... the samples per pixel every pixel has ...
+    pub const PARTIAL_SPP: &str = "bicluster.partial.spp";
+    /// ... the samples per pixel the most advanced pixels have ...
+    pub const PARTIAL_SPP_MAX: &str = "bicluster.partial.sppMax";
+    /// ... and the order of the work: "sample passes" (path, direct) or "rows" (vpl: the
+    /// finished rows have every sample, the rest none).
+    pub const PARTIAL_ORDER: &str = "bicluster.partial.order";
 }
 
 fn format_values(v: &crate::parse::ParamValues) -> String {
@@ -484,26 +511,59 @@ fn announce(path: &Path, existed: bool, quiet: bool) {
     }
 }
 
+/// Writes `path` whole or not at all ([`crate::outfile`]) and says so.
 fn write_file(path: &Path, quiet: bool, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let existed = path.exists();
-    write(path)?;
+    crate::outfile::write_atomically(path, write)?;
     announce(path, existed, quiet);
+    Ok(())
+}
+
+/// The name a stopped render's image goes to: `NAME.partial.EXT` beside `NAME.EXT`.
+pub fn partial_image_path(outfile: &Path) -> PathBuf {
+    let stem = outfile.file_stem().map_or("pbrt".into(), |s| s.to_string_lossy().into_owned());
+    let ext = outfile.extension().map_or("exr".into(), |e| e.to_string_lossy().into_owned());
+    outfile.with_file_name(format!("{stem}.partial.{ext}"))
+}
+
+/// The checks of an output image before the work: a known extension, and a directory in
+/// which the file (and the PNG beside it) can be written.
+fn check_output(outfile: &Path, png: bool) -> Result<()> {
+    crate::film::image::ImageFormat::from_path(outfile)?;
+    crate::outfile::check_writable(outfile)?;
+    if png {
+        crate::outfile::check_writable(&outfile.with_extension("png"))?;
+    }
     Ok(())
 }
 
 pub fn run(args: RenderArgs) -> Result<i32> {
     let scene_path = args.scene.clone();
+    // The readers' budget (textures, PLY meshes, the VPL file) before any is read.
+    if let Some(m) = &args.max_memory {
+        crate::memory::MemoryBudget::flag(crate::memory::parse_bytes(m).map_err(|e| Error::new(format!("--max-memory {e}")))?).set_process();
+    }
+    // Output checked before the scene is read: an hour's render must not fail at the end.
+    if let Some(o) = &args.outfile {
+        check_output(o, args.png)?;
+    }
+    if let Some(sp) = &args.stats {
+        crate::outfile::check_writable(sp)?;
+    }
     let mut diags = Diagnostics::new(args.strict);
     let mut scene = crate::scene::load_scene(&scene_path, &crate::scene::LoadOptions { strict: args.strict })?;
     // Repeats of one kind once, with their count (10,000 unsupported curves: one line).
     for w in crate::diag::group_repeats(&scene.warnings) {
         eprintln!("{}", w);
     }
+    let outfile = args.outfile.clone().unwrap_or_else(|| PathBuf::from(if scene.film.filename.is_empty() { "pbrt.exr" } else { &scene.film.filename }));
+    if args.outfile.is_none() {
+        check_output(&outfile, args.png)?;
+    }
     let t = StageTimer::start("bvh");
     let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
     scene.timings.push(t.finish());
 
-    let out = args.outfile.clone();
     let rendered = render_scene(&mut scene, &accel, &args, &mut diags)?;
     for w in diags.grouped() {
         eprintln!("{}", w);
@@ -512,13 +572,25 @@ pub fn run(args: RenderArgs) -> Result<i32> {
         crate::scene::Projection::Perspective { fov_deg } => Some(fov_deg),
         _ => None,
     };
-    let Rendered { image, views, multiview, mut stats, metadata, film_filename } = rendered;
+    let Rendered { image, views, multiview, mut stats, metadata, partial, .. } = rendered;
 
     let t = StageTimer::start("output");
-    let outfile = out.unwrap_or_else(|| PathBuf::from(if film_filename.is_empty() { "pbrt.exr" } else { &film_filename }));
     let format = crate::film::image::ImageFormat::from_path(&outfile)?;
+    if let Some(p) = partial {
+        // Stopped by a signal: what was finished, under a name of its own (the previous
+        // complete image, if any, stays).
+        let path = partial_image_path(&outfile);
+        write_file(&path, true, |tmp| image.write(tmp, &metadata))?;
+        let sig = crate::interrupt::requested().unwrap_or(crate::interrupt::SIGINT);
+        let what = if p.order == "rows" {
+            format!("{:.1}% of the camera samples: the rows above, at {} spp", 100.0 * p.fraction, p.spp_max)
+        } else {
+            format!("{:.1}% of the camera samples: every pixel at {} spp or more, up to {}", 100.0 * p.fraction, p.spp, p.spp_max)
+        };
+        return Err(crate::interrupt::stopped(sig, &format!("wrote {} ({what})", path.display())));
+    }
     // Written under a temporary name and renamed: `merge` never sees half a tile.
-    write_file(&outfile, args.quiet, |p| crate::outfile::write_atomically(p, |tmp| image.write(tmp, &metadata)))?;
+    write_file(&outfile, args.quiet, |p| image.write(p, &metadata))?;
     if (args.png || multiview.is_some()) && format != crate::film::image::ImageFormat::Png {
         let png = outfile.with_extension("png");
         write_file(&png, args.quiet, |p| image.write_png(p))?;
@@ -528,17 +600,16 @@ pub fn run(args: RenderArgs) -> Result<i32> {
             let (row, col) = (v as u32 / mv.cols, v as u32 % mv.cols);
             let mut md = metadata.clone();
             md.push((meta::VIEW.into(), format!("{row} {col}")));
-            write_file(&view_path(&outfile, row, col), args.quiet, |p| crate::outfile::write_atomically(p, |tmp| im.write(tmp, &md)))?;
+            write_file(&view_path(&outfile, row, col), args.quiet, |p| im.write(p, &md))?;
         }
         if mv.kind == crate::scene::MultiViewKind::LightField {
             let dir = lightfield_dir(&outfile);
-            std::fs::create_dir_all(&dir).map_err(|e| Error::new(format!("{}: {}", dir.display(), e)))?;
+            crate::outfile::create_dir(&dir)?;
             for (v, im) in views.iter().enumerate() {
-                im.write_png(&dir.join(format!("input_Cam{v:03}.png")))?;
+                crate::outfile::write_atomically(&dir.join(format!("input_Cam{v:03}.png")), |p| im.write_png(p))?;
             }
-            let cfg = dir.join("parameters.cfg");
             let text = hci_parameters(&mv, views[0].width, views[0].height, fov);
-            std::fs::write(&cfg, text).map_err(|e| Error::new(format!("{}: {}", cfg.display(), e)))?;
+            crate::outfile::write_bytes(&dir.join("parameters.cfg"), text.as_bytes())?;
             if !args.quiet {
                 eprintln!("wrote {} ({} sub-aperture images and parameters.cfg)", dir.display(), views.len());
             }
@@ -548,7 +619,7 @@ pub fn run(args: RenderArgs) -> Result<i32> {
     stats.peak_rss_bytes = crate::stats::peak_rss_bytes();
     if let Some(sp) = &args.stats {
         let json = stats.to_json();
-        write_file(sp, args.quiet, |p| std::fs::write(p, json).map_err(|e| Error::new(format!("{}: {}", p.display(), e))))?;
+        write_file(sp, args.quiet, |p| std::fs::write(p, json).map_err(|e| Error::new(format!("{}: cannot write: {}", sp.display(), e))))?;
     }
     if !args.quiet {
         eprintln!("{}", stats.summary());

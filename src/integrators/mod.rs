@@ -205,43 +205,82 @@ pub const TILE_SIZE: i32 = 16;
 /// the camera ray and adds `li(ray, sampler, counts)` through the filter. Tiles run in
 /// parallel and are merged in row-major order, so the image is identical for any thread
 /// count. Tiles are processed in batches to bound memory.
+///
+/// The samples are taken in passes over the whole frame ([`sample_passes`]: 1, 1, 2, 4, ...
+/// samples a pixel), so that a render stopped by a signal ([`crate::interrupt`]: checked
+/// every tile row) has every pixel at the samples of its finished passes; it then records
+/// what it finished in `stats.partial` and returns early.
 pub fn render_camera_samples<F>(ctx: &RenderContext, film: &mut Film, stats: &mut RenderStats, li: F)
 where
     F: Fn(&Ray, &mut Sampler, &mut RayCounts) -> Rgb + Sync,
 {
+    let _stoppable = crate::interrupt::cooperate();
+    let stop = || crate::interrupt::requested().is_some();
     // Tiles anchored at the frame's sample bounds: a crop window's tiles are the frame's,
     // clipped, so its pixels are the frame's bit for bit.
     let tiles = film.sample_bounds().tiles(TILE_SIZE, film.frame_sample_bounds().min);
     let spp = ctx.sampler.spp;
     let filter = film.filter.clone();
-    let render_tile = |(tb, mut tile): (&Bounds2i, FilmTile)| -> (FilmTile, RayCounts) {
+    let render_tile = |tb: &Bounds2i, mut tile: FilmTile, pass: std::ops::Range<u32>| -> Option<(FilmTile, RayCounts)> {
         let mut sampler = Sampler::new(&ctx.sampler);
         let mut counts = RayCounts::default();
         for y in tb.min[1]..tb.max[1] {
+            if stop() {
+                return None;
+            }
             for x in tb.min[0]..tb.max[0] {
-                for i in 0..spp {
+                for i in pass.clone() {
                     let (p_film, ray) = ctx.camera.pixel_sample_ray(&mut sampler, x, y, i);
                     counts.camera += 1;
                     let l = li(&ray, &mut sampler, &mut counts);
                     tile.add_sample(&filter, p_film, l, 1.0);
                 }
             }
-            ctx.progress.inc(tb.width() as u64 * spp as u64);
+            ctx.progress.inc(tb.width() as u64 * pass.len() as u64);
         }
-        (tile, counts)
+        Some((tile, counts))
     };
     // Enough tiles per batch to keep every worker busy, few enough to bound memory.
     let batch = (ctx.threads.max(1) * 16).max(64);
-    let mut results: Vec<(FilmTile, RayCounts)> = Vec::new();
-    for chunk in tiles.chunks(batch) {
-        let fresh: Vec<FilmTile> = chunk.iter().map(|tb| film.tile(*tb)).collect();
-        chunk.par_iter().zip(fresh.into_par_iter()).map(render_tile).collect_into_vec(&mut results);
-        for (tile, counts) in results.drain(..) {
-            film.merge_tile(tile);
-            stats.rays.add(&counts);
+    let mut results: Vec<Option<(FilmTile, RayCounts)>> = Vec::new();
+    let area: u64 = tiles.iter().map(|t| t.area()).sum();
+    let (mut done, mut spp_all, mut spp_max) = (0u64, 0u32, 0u32);
+    'passes: for pass in sample_passes(spp) {
+        for chunk in tiles.chunks(batch) {
+            let fresh: Vec<FilmTile> = chunk.iter().map(|tb| film.tile(*tb)).collect();
+            chunk.par_iter().zip(fresh.into_par_iter()).map(|(tb, t)| render_tile(tb, t, pass.clone())).collect_into_vec(&mut results);
+            for (tb, r) in chunk.iter().zip(results.drain(..)) {
+                let Some((tile, counts)) = r else { continue };
+                film.merge_tile(tile);
+                stats.rays.add(&counts);
+                done += tb.area() * pass.len() as u64;
+                spp_max = pass.end;
+            }
+            if stop() {
+                break 'passes;
+            }
         }
+        spp_all = pass.end;
     }
-    stats.camera_samples += tiles.iter().map(|t| t.area()).sum::<u64>() * spp as u64;
+    stats.camera_samples += done;
+    if spp_all < spp {
+        let fraction = done as f64 / (area * spp as u64).max(1) as f64;
+        stats.partial = Some(crate::stats::PartialRender { fraction, spp: spp_all, spp_max: spp_max.max(spp_all), order: "sample passes" });
+    }
+}
+
+/// The sample-index ranges of the passes of [`render_camera_samples`]: 0..1, 1..2, 2..4,
+/// 4..8, ... up to `spp` (each pass as many samples as all before it: a stopped render has
+/// at least half of the samples it took in every pixel).
+pub fn sample_passes(spp: u32) -> Vec<std::ops::Range<u32>> {
+    let mut v = Vec::new();
+    let mut a = 0;
+    while a < spp {
+        let b = (a * 2).max(1).min(spp);
+        v.push(a..b);
+        a = b;
+    }
+    v
 }
 
 /// An integrator's parameter look-ups: typed, range-checked, and every error or warning at
@@ -325,6 +364,14 @@ mod tests {
         let e = from_scene_name("nope", None, &mut d).unwrap_err();
         assert!(e.message.contains("path") && e.message.contains("direct"));
         assert!(lookup("nope").unwrap_err().message.contains("available: path, direct"));
+    }
+
+    #[test]
+    fn passes_double_and_cover_every_sample() {
+        assert_eq!(sample_passes(1), vec![0..1]);
+        assert_eq!(sample_passes(16), vec![0..1, 1..2, 2..4, 4..8, 8..16]);
+        assert_eq!(sample_passes(5), vec![0..1, 1..2, 2..4, 4..5]);
+        assert!(sample_passes(0).is_empty());
     }
 
     #[test]
