@@ -49,7 +49,7 @@ pub fn run(args: CompareArgs) -> Result<i32> {
     }
     let opts = Options { out: out.clone(), fresh: args.fresh, quiet: args.quiet, command };
     if args.report_only {
-        let res = compare::run::read_results(&out)?.ok_or_else(|| crate::diag::Error::new(format!("{}: no results.json to report", out.display())))?;
+        let res = compare::records::read_results(&out)?.ok_or_else(|| crate::diag::Error::new(format!("{}: no results.json to report", out.display())))?;
         compare::report::write(&suite, &res, &out)?;
     } else {
         let res = compare::run_and_report(&suite, &opts)?;

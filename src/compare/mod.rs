@@ -8,11 +8,13 @@
 //! - [`report`]: the analyses and the two reports; [`plot`]: SVG plots and their PNGs.
 
 pub mod plot;
+pub mod records;
 pub mod report;
 pub mod run;
 pub mod suite;
 
-pub use run::{Options, Record, Results};
+pub use records::{Record, Results};
+pub use run::Options;
 pub use suite::Suite;
 
 /// Runs `suite` into `opts.out` and writes its reports.
@@ -21,7 +23,7 @@ pub fn run_and_report(suite: &Suite, opts: &Options) -> crate::diag::Result<Resu
     // Whatever finished is reported, also when a later item failed.
     let partial = match &res {
         Ok(r) => r.clone(),
-        Err(_) => run::load_results(&opts.out).unwrap_or_default(),
+        Err(_) => records::load_results(&opts.out).unwrap_or_default(),
     };
     if !partial.records.is_empty() {
         report::write(suite, &partial, &opts.out)?;

@@ -18,7 +18,9 @@
 //! A finished record is kept (`--resume`, the default) when its key (scene, resolution, spp,
 //! contender) and its configuration hash (files, parameters, settings) are unchanged.
 
+use super::records::{config_hash, cpu_model, git_commit, median, read_loadavg, read_results, save_results, utc, EarlierRun, ExactError, ImageError, Record, Results, RunInfo};
 use super::suite::{CameraOverride, Contender, Images, Scene as SceneSpec, Suite};
+use crate::stats::process_cpu_seconds as cpu_seconds;
 use crate::accel::Accel;
 use crate::camera::Camera;
 use crate::diag::{Diagnostics, Error, Result};
@@ -31,128 +33,8 @@ use crate::sampling::{SamplerKind, SamplerSettings};
 use crate::scene::{ParamSet, Scene};
 use crate::stats::{Progress, RenderStats};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// Error figures against the exact VPL sum (`pipeline::error_vs_exact`'s, storable).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct ExactError {
-    pub points: u64,
-    pub rel_rmse: f64,
-    pub mean_rel: f64,
-    pub max_rel: f64,
-    pub term: String,
-}
-
-/// Image metrics against a reference image (`metrics::difference`).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct ImageError {
-    /// What the reference is: a file name, or "vpl" for the `[reference]` render.
-    pub reference: String,
-    pub relmse: f64,
-    pub rmse: f64,
-    pub flip: f64,
-    /// Largest |mean(a) − mean(b)| / mean(b) over the channels, signed (the energy change).
-    pub rel_mean_diff: f64,
-}
-
-/// One contender's result on one scene, resolution and spp.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Record {
-    pub key: String,
-    pub config: String,
-    pub scene: String,
-    pub width: u32,
-    pub height: u32,
-    pub spp: u32,
-    pub crop: Option<[f32; 4]>,
-    pub contender: String,
-    pub integrator: String,
-    /// Every `--set` string in order (suite, scene, contender).
-    pub parameters: Vec<String>,
-    pub swept: Option<(String, String)>,
-    /// The match_time target ("bidir 2 spp"), for equal-time contenders.
-    pub matched: Option<String>,
-    /// The generation group (contenders sharing VPLs and shading points).
-    pub group: String,
-    pub shading_points: u64,
-    pub camera_samples: u64,
-    pub vpls: u64,
-    pub repetitions: u32,
-    /// Group setup (`prepare`: VPLs, shading points), shared by the group; 0 for non-VPL.
-    pub setup_seconds: f64,
-    /// The gather's time (non-VPL contenders: the whole render), one per repetition.
-    pub gather_seconds: Vec<f64>,
-    /// CPU time of the process (every thread) over each gather: on a machine shared with
-    /// other work it varies less than the wall time.
-    #[serde(default)]
-    pub gather_cpu_seconds: Vec<f64>,
-    #[serde(default)]
-    pub gather_cpu_median: f64,
-    pub gather_median: f64,
-    pub gather_min: f64,
-    pub gather_max: f64,
-    /// Direct light and splatting (`finish`), once.
-    pub finish_seconds: f64,
-    /// setup + median gather + finish: the render's time without scene loading.
-    pub total_seconds: f64,
-    /// Process CPU seconds of the setup and of the finish (0 in results written before
-    /// they were measured: see [`Record::cpu_total`]).
-    #[serde(default)]
-    pub setup_cpu_seconds: f64,
-    #[serde(default)]
-    pub finish_cpu_seconds: f64,
-    pub shadow_rays: u64,
-    pub counters: serde_json::Value,
-    pub error_vs_exact: Option<ExactError>,
-    pub image_error: Option<ImageError>,
-    /// Files beside results.json.
-    pub render_png: Option<String>,
-    pub heatmap_png: Option<String>,
-    /// What the heatmap compares against (the reference, or another contender).
-    pub heatmap_against: Option<String>,
-    /// The reference image shown beside the renders, when there is one.
-    pub reference_png: Option<String>,
-}
-
-/// The machine and run a results file comes from.
-#[derive(Clone, Debug, Serialize, Deserialize, Default)]
-pub struct RunInfo {
-    pub bicluster_version: String,
-    pub git_commit: String,
-    pub cpu: String,
-    pub cores: usize,
-    pub threads: usize,
-    pub started_utc: String,
-    pub load_average_start: String,
-    pub load_average_end: String,
-    pub command: String,
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize, Default)]
-pub struct Results {
-    pub suite: String,
-    pub title: String,
-    pub quick: bool,
-    pub run: RunInfo,
-    /// Seconds of work in this invocation (resumed records keep theirs).
-    pub wall_seconds: f64,
-    /// The earlier invocations of a resumed suite whose records this one kept (oldest first):
-    /// the report must not pass their records off as this run's.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub earlier_runs: Vec<EarlierRun>,
-    pub records: Vec<Record>,
-}
-
-/// An earlier invocation of a resumed suite.
-#[derive(Clone, Debug, Serialize, Deserialize, Default)]
-pub struct EarlierRun {
-    pub run: RunInfo,
-    pub wall_seconds: f64,
-    /// Records in its results when it ended.
-    pub records: usize,
-}
 
 pub struct Options {
     pub out: PathBuf,
@@ -169,16 +51,6 @@ pub fn generation_key(s: &VplSettings) -> String {
     format!("{:?} emitters={} {:?} {:?}", s.vpl, emitters, s.strategy, s.eval)
 }
 
-/// FNV-1a, 64 bits, as hex: the configuration hash of a record.
-fn hash(s: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{:016x}", h)
-}
-
 fn slug(s: &str) -> String {
     let mut o = String::new();
     for c in s.chars() {
@@ -189,171 +61,6 @@ fn slug(s: &str) -> String {
         }
     }
     o.trim_matches('_').to_string()
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n == 0 {
-        0.0
-    } else if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
-}
-
-impl Record {
-    /// The render's process CPU seconds without scene loading: setup + median gather +
-    /// finish. What the trade-off and equal-time analyses compare, because on a machine
-    /// shared with other work the wall time varies by 2x or more from run to run while the
-    /// CPU time does not. Records from before setup and finish had CPU times use their wall
-    /// seconds there (a shared group setup, small beside the gather).
-    pub fn cpu_total(&self) -> f64 {
-        let gather = if self.gather_cpu_median > 0.0 { self.gather_cpu_median } else { self.gather_median };
-        let setup = if self.setup_cpu_seconds > 0.0 { self.setup_cpu_seconds } else { self.setup_seconds };
-        let finish = if self.finish_cpu_seconds > 0.0 { self.finish_cpu_seconds } else { self.finish_seconds };
-        setup + gather + finish
-    }
-}
-
-/// User and system CPU seconds of this process so far (all threads); NaN where unknown.
-fn cpu_seconds() -> f64 {
-    #[cfg(target_os = "linux")]
-    {
-        // SAFETY: getrusage fills the struct it is given; a zeroed rusage is a valid value.
-        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
-            let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
-            return t(u.ru_utime) + t(u.ru_stime);
-        }
-    }
-    f64::NAN
-}
-
-fn read_loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
-}
-
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
-        .unwrap_or_default()
-}
-
-fn git_commit(dir: &Path) -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short", "HEAD"])
-        .current_dir(dir)
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_default()
-}
-
-/// UTC date and time of the Unix time `t` (seconds), "YYYY-MM-DD HH:MM".
-pub fn utc(t: u64) -> String {
-    let (days, secs) = ((t / 86400) as i64, t % 86400);
-    // Civil from days (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    format!("{:04}-{:02}-{:02} {:02}:{:02}", y, m, d, secs / 3600, secs % 3600 / 60)
-}
-
-/// Reads `results.json` of an earlier run, if any.
-pub fn load_results(out: &Path) -> Option<Results> {
-    read_results(out).ok().flatten()
-}
-
-/// Reads `results.json` of an earlier run: `None` when there is none, an error when it
-/// cannot be read (it is not overwritten then: it may hold hours of work).
-pub fn read_results(out: &Path) -> Result<Option<Results>> {
-    let p = out.join("results.json");
-    let text = match std::fs::read_to_string(&p) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(Error::new(format!("{}: {}", p.display(), e))),
-    };
-    serde_json::from_str(&text).map(Some).map_err(|e| Error::new(format!("{}: {} (move it away, or run with --fresh to start over)", p.display(), e)))
-}
-
-/// Writes results.json (atomically) and results.csv.
-pub fn save_results(out: &Path, r: &Results) -> Result<()> {
-    let io = |p: &Path, e: std::io::Error| Error::new(format!("{}: {}", p.display(), e));
-    let json = serde_json::to_string_pretty(r).map_err(|e| Error::new(e.to_string()))?;
-    let tmp = out.join("results.json.tmp");
-    std::fs::write(&tmp, json).map_err(|e| io(&tmp, e))?;
-    let dst = out.join("results.json");
-    std::fs::rename(&tmp, &dst).map_err(|e| io(&dst, e))?;
-    let csv = out.join("results.csv");
-    std::fs::write(&csv, csv_text(r)).map_err(|e| io(&csv, e))?;
-    Ok(())
-}
-
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
-pub const CSV_COLUMNS: &[&str] = &[
-    "scene", "width", "height", "spp", "contender", "integrator", "parameters", "shading_points", "vpls", "repetitions",
-    "setup_seconds", "gather_median", "gather_min", "gather_max", "gather_cpu_median", "finish_seconds", "total_seconds", "total_cpu_seconds", "shadow_rays",
-    "rel_rmse", "mean_rel", "max_rel", "error_points", "image_reference", "relmse", "flip", "rel_mean_diff",
-];
-
-/// results.csv: one row a record (errors empty where not measured).
-pub fn csv_text(r: &Results) -> String {
-    let mut s = CSV_COLUMNS.join(",") + "\n";
-    let opt = |v: Option<f64>| v.map(|x| format!("{}", x)).unwrap_or_default();
-    for x in &r.records {
-        let e = x.error_vs_exact.as_ref();
-        let i = x.image_error.as_ref();
-        let row = [
-            csv_field(&x.scene),
-            x.width.to_string(),
-            x.height.to_string(),
-            x.spp.to_string(),
-            csv_field(&x.contender),
-            x.integrator.clone(),
-            csv_field(&x.parameters.join(" ")),
-            x.shading_points.to_string(),
-            x.vpls.to_string(),
-            x.repetitions.to_string(),
-            format!("{}", x.setup_seconds),
-            format!("{}", x.gather_median),
-            format!("{}", x.gather_min),
-            format!("{}", x.gather_max),
-            format!("{}", x.gather_cpu_median),
-            format!("{}", x.finish_seconds),
-            format!("{}", x.total_seconds),
-            format!("{}", x.cpu_total()),
-            x.shadow_rays.to_string(),
-            opt(e.map(|e| e.rel_rmse)),
-            opt(e.map(|e| e.mean_rel)),
-            opt(e.map(|e| e.max_rel)),
-            e.map(|e| e.points.to_string()).unwrap_or_default(),
-            i.map(|i| csv_field(&i.reference)).unwrap_or_default(),
-            opt(i.map(|i| i.relmse)),
-            opt(i.map(|i| i.flip)),
-            opt(i.map(|i| i.rel_mean_diff)),
-        ];
-        s += &row.join(",");
-        s += "\n";
-    }
-    s
 }
 
 /// A loaded scene with its accelerator.
@@ -421,8 +128,8 @@ impl Bar {
 fn cost_gather(points: u64) -> u64 {
     points.max(1)
 }
-/// The exact sum at `k` points over `vpls` VPLs costs about as many clustered points as
-/// k · vpls / 4500 (measured on the Cornell box at 100 k VPLs: 18.8 ms against 0.84 ms).
+/// The exact sum at `k` points over `vpls` VPLs, in clustered points: one exact point costs
+/// about as much as vpls / 4500 clustered ones (MEASUREMENTS.md, "compare suites").
 fn cost_exact(k: u64, vpls: u64) -> u64 {
     (k * vpls / 4500).max(1)
 }
@@ -453,7 +160,7 @@ impl<'s> Item<'s> {
             None => format!("{}|{}x{}|{}spp|{}", sc.name, res.0, res.1, spp, c.name),
         };
         let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
-        let config = hash(&format!(
+        let config = config_hash(&format!(
             "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}{}",
             env!("CARGO_PKG_VERSION"),
             sc.file.display(),
@@ -558,7 +265,7 @@ fn write_heatmap(d: &metrics::Difference, max: usize, path: &Path) -> Result<()>
     let (w, h) = (d.metrics.width, d.metrics.height);
     let f = w.max(h).div_ceil(max).max(1);
     if f == 1 {
-        return d.write_heatmap(path);
+        return crate::outfile::write_atomically(path, |tmp| d.write_heatmap(tmp));
     }
     let (ow, oh) = ((w / f).max(1), (h / f).max(1));
     let lut = metrics::magma();
@@ -575,7 +282,7 @@ fn write_heatmap(d: &metrics::Difference, max: usize, path: &Path) -> Result<()>
             buf.extend(lut[((m.clamp(0.0, 1.0) * 255.0).round() as usize).min(255)]);
         }
     }
-    image::save_buffer(path, &buf, ow as u32, oh as u32, image::ColorType::Rgb8).map_err(|e| Error::new(format!("{}: {}", path.display(), e)))
+    crate::outfile::write_atomically(path, |tmp| image::save_buffer(tmp, &buf, ow as u32, oh as u32, image::ColorType::Rgb8).map_err(|e| Error::new(format!("{}: {}", path.display(), e))))
 }
 
 fn shows(suite: &Suite, res: (u32, u32)) -> bool {
@@ -673,7 +380,7 @@ impl Ctx<'_> {
                 let (p, rel) = self.img_path(&slug(&format!("{}-{}x{}-{}spp-reference", sc.name, res.0, res.1, item.spp)));
                 let p = p.with_extension("png");
                 if !p.exists() {
-                    display_copy(r, self.suite.image_max).write_png(&p)?;
+                    crate::outfile::write_atomically(&p, |tmp| display_copy(r, self.suite.image_max).write_png(tmp))?;
                 }
                 reference_png = Some(rel + ".png");
             }
@@ -690,7 +397,7 @@ impl Ctx<'_> {
         let mut render_png = None;
         if show {
             let (p, rel) = self.img_path(&format!("{}.png", stem));
-            display_copy(&o.image, self.suite.image_max).write_png(&p)?;
+            crate::outfile::write_atomically(&p, |tmp| display_copy(&o.image, self.suite.image_max).write_png(tmp))?;
             render_png = Some(rel);
         }
         let gm = median(&o.gathers);
@@ -747,7 +454,6 @@ impl Ctx<'_> {
 /// Runs `suite`, writing into `opts.out`; returns the results (every record, resumed ones
 /// included).
 pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
-    let io = |p: &Path, e: std::io::Error| Error::new(format!("{}: {}", p.display(), e));
     let img = opts.out.join("img");
     if opts.fresh {
         for f in ["results.json", "results.csv"] {
@@ -755,7 +461,8 @@ pub fn run(suite: &Suite, opts: &Options) -> Result<Results> {
         }
         let _ = std::fs::remove_dir_all(&img);
     }
-    std::fs::create_dir_all(&img).map_err(|e| io(&img, e))?;
+    // The output folder before any scene is read: a suite must not fail at its first write.
+    crate::outfile::create_dir(&img)?;
     let start = Instant::now();
     let earlier = if opts.fresh { None } else { read_results(&opts.out)? };
     let threads = if suite.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { suite.threads };
@@ -952,6 +659,28 @@ struct VplRun<'i, 's> {
     gather: Box<dyn Gather>,
 }
 
+/// What every work unit of one scene, resolution and spp shares.
+struct Block<'f, 'a> {
+    sc: &'f SceneSpec,
+    f: &'f Frame<'a>,
+    ctx: RenderContext<'f>,
+    res: (u32, u32),
+    spp: u32,
+    /// The scene's reference image at the render's size, and its name.
+    scene_ref: Option<(Image, String)>,
+    /// "scene WxH N spp", for the bar and the group names.
+    at: String,
+}
+
+/// A signal stops the suite between two measurements: the groups finished so far are in
+/// results.json, the one in progress is not recorded.
+fn check_stop() -> Result<()> {
+    match crate::interrupt::requested() {
+        Some(sig) => Err(crate::interrupt::stopped(sig, "stopped; results.json holds the finished groups (run the suite again to resume)")),
+        None => Ok(()),
+    }
+}
+
 /// Runs the items of one scene, resolution and spp: the VPL groups, then the others.
 fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp: u32, todo: Vec<Item>, threads: usize) -> Result<()> {
     let mut diags = Diagnostics::new(false);
@@ -960,189 +689,195 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
         cx.bar.println(&format!("{}", w));
     }
     let hidden = Progress::hidden();
-    let ctx = f.ctx(&hidden);
     let scene_ref = match &sc.reference {
-        Some(p) => {
-            let im = reference_image(p, &f.film, res)?;
-            Some((im, p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()))
-        }
+        Some(p) => Some((reference_image(p, &f.film, res)?, p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())),
         None => None,
     };
-    let where_ = format!("{} {}x{} {} spp", sc.name, res.0, res.1, spp);
+    let b = Block { sc, f: &f, ctx: f.ctx(&hidden), res, spp, scene_ref, at: format!("{} {}x{} {} spp", sc.name, res.0, res.1, spp) };
 
     // Split into VPL groups (by generation key, first-appearance order) and the rest.
     let mut groups: Vec<(String, Vec<VplRun>)> = Vec::new();
     let mut others: Vec<&Item> = Vec::new();
     for item in &todo {
-        match item.contender.integrator.vpl_gather {
-            Some(make) => {
-                let mut d = Diagnostics::new(false);
-                let params = item.params.clone();
-                let (settings, gather) = make(&params, &mut d)?;
-                params.report_unused(&format!("contender \"{}\"", item.contender.name), &mut d)?;
-                for w in d.grouped() {
-                    cx.bar.println(&format!("{}", w));
-                }
-                let key = generation_key(&settings);
-                let run = VplRun { item, settings, gather };
-                match groups.iter_mut().find(|g| g.0 == key) {
-                    Some(g) => g.1.push(run),
-                    None => groups.push((key, vec![run])),
-                }
-            }
-            None => others.push(item),
+        let Some(make) = item.contender.integrator.vpl_gather else {
+            others.push(item);
+            continue;
+        };
+        let mut d = Diagnostics::new(false);
+        let params = item.params.clone();
+        let (settings, gather) = make(&params, &mut d)?;
+        params.report_unused(&format!("contender \"{}\"", item.contender.name), &mut d)?;
+        for w in d.grouped() {
+            cx.bar.println(&format!("{}", w));
+        }
+        let key = generation_key(&settings);
+        let run = VplRun { item, settings, gather };
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.1.push(run),
+            None => groups.push((key, vec![run])),
         }
     }
-
     for (gi, (_, runs)) in groups.iter().enumerate() {
-        let group = format!("{} g{}", where_, gi);
-        cx.bar.message(&format!("{}: VPLs", where_));
-        let s0 = &runs[0].settings;
-        let mut prep_stats = RenderStats::default();
-        let (t, c) = (Instant::now(), cpu_seconds());
-        let inputs = pipeline::prepare_views(&ctx, s0, &f.views(), &mut prep_stats)?;
-        let (setup, setup_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
-        let n = inputs.hits.points.len();
-        let vpls = inputs.vpls.len() as u64;
-
-        // The exact sum at the error points, once for the group.
-        let exact = if sc.errorpoints > 0 {
-            cx.bar.message(&format!("{}: exact sum at {} points", where_, sc.errorpoints.min(n)));
-            let idx = pipeline::error_point_indices(n, sc.errorpoints);
-            let ex: Vec<f64> = idx
-                .par_iter()
-                .map(|&i| luminance(crate::vpl::brute::shade_point(ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, &inputs.deltas, s0.eval).0) as f64)
-                .collect();
-            cx.bar.inc(cost_exact(sc.errorpoints as u64, vpls) / 2);
-            Some((idx, ex))
-        } else {
-            None
-        };
-        let term = inputs.term();
-
-        // The [reference] render on the same inputs.
-        let vpl_ref = match &cx.suite.reference {
-            Some((name, set)) => {
-                cx.bar.message(&format!("{}: reference ({})", where_, name));
-                let info = integrators::lookup(name)?;
-                let mut params = runs[0].item.params.clone();
-                for s in set {
-                    integrators::apply_set(info, &mut params, s)?;
-                }
-                let (mut rs, rg) = (info.vpl_gather.expect("checked in Suite::load"))(&params, &mut Diagnostics::new(false))?;
-                rs.error_points = 0;
-                let l = pipeline::gather(&ctx, &rs, &inputs, rg.as_ref(), &mut RenderStats::default())?;
-                let mut films = f.fresh_films();
-                pipeline::finish_views(&ctx, &rs, &inputs, l, &mut films, &mut RenderStats::default());
-                Some((f.image(&films), name.clone()))
-            }
-            None => None,
-        };
-
-        // Gathers, interleaved.
-        let reps = sc.repetitions as usize;
-        let mut outs: Vec<Option<(Vec<crate::geometry::Rgb>, RenderStats)>> = (0..runs.len()).map(|_| None).collect();
-        let mut times: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
-        let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
-        for rep in 0..reps {
-            for (k, r) in runs.iter().enumerate() {
-                cx.bar.message(&format!("{}: {} ({}/{})", where_, r.item.contender.name, rep + 1, reps));
-                let mut st = RenderStats::default();
-                let (t, c) = (Instant::now(), cpu_seconds());
-                let l = pipeline::gather(&ctx, &r.settings, &inputs, r.gather.as_ref(), &mut st)?;
-                times[k].push(t.elapsed().as_secs_f64());
-                cpu[k].push(cpu_seconds() - c);
-                if outs[k].is_none() {
-                    outs[k] = Some((l, st));
-                }
-                cx.bar.inc(cost_gather(n as u64));
-            }
-        }
-
-        // Finish, measure, write.
-        let mut first_image: Option<(Image, String)> = None;
-        let mut recs = Vec::new();
-        for (k, r) in runs.iter().enumerate() {
-            let (l, mut st) = outs[k].take().expect("every contender gathered");
-            let exact_error = exact.as_ref().map(|(idx, ex)| {
-                let ap: Vec<f64> = idx.iter().map(|&i| luminance(l[i as usize]) as f64).collect();
-                let e = pipeline::relative_errors(&ap, ex, term);
-                ExactError { points: e.points, rel_rmse: e.rel_rmse, mean_rel: e.mean_rel, max_rel: e.max_rel, term: term.to_string() }
-            });
-            let mut s = r.settings.clone();
-            s.error_points = 0;
-            let mut films = f.fresh_films();
-            let (t, c) = (Instant::now(), cpu_seconds());
-            pipeline::finish_views(&ctx, &s, &inputs, l, &mut films, &mut st);
-            let (finish, finish_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
-            for (stat, v) in prep_stats.counters.iter() {
-                if st.counters.get(stat).is_none() {
-                    if let crate::stats::StatValue::Number(x) = v {
-                        st.counters.set(stat, *x);
-                    }
-                }
-            }
-            st.rays.shadow += prep_stats.rays.shadow;
-            st.camera_samples = inputs.hits.camera_samples;
-            let image = f.image(&films);
-            let o = Outcome { image, stats: st, setup, setup_cpu, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, finish_cpu, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
-            let reference = scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
-            let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
-            let img = o.image.clone();
-            let rec = cx.record(sc, res, r.item, o, reference, against)?;
-            if first_image.is_none() {
-                first_image = Some((img, r.item.contender.name.clone()));
-            }
-            cx.bar.println(&summary_line(&rec));
-            recs.push(rec);
-        }
-        cx.store(recs)?;
-    }
-
-    // The other integrators: whole renders, interleaved.
-    if !others.is_empty() && f.cameras.len() > 1 {
-        return Err(Error::new(format!("{}: contender \"{}\": multi-view cameras are for the VPL integrators in suites", sc.name, others[0].contender.name)));
+        run_vpl_group(cx, &b, gi, runs)?;
     }
     if !others.is_empty() {
-        let reps = sc.repetitions as usize;
-        let mut made = Vec::new();
-        for it in &others {
-            let mut d = Diagnostics::new(false);
-            let mut params = it.params.clone();
-            let ig = (it.contender.integrator.create)(&mut params, &mut d)?;
-            params.report_unused(&format!("contender \"{}\"", it.contender.name), &mut d)?;
-            made.push(ig);
-        }
-        let mut times: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
-        let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
-        let mut outs: Vec<Option<(Image, RenderStats)>> = (0..others.len()).map(|_| None).collect();
-        for rep in 0..reps {
-            for (k, it) in others.iter().enumerate() {
-                cx.bar.message(&format!("{}: {} ({}/{})", where_, it.contender.name, rep + 1, reps));
-                let mut film = f.fresh_film();
-                let mut st = RenderStats::default();
-                let (t, c) = (Instant::now(), cpu_seconds());
-                made[k].render(&ctx, &mut film, &mut st)?;
-                times[k].push(t.elapsed().as_secs_f64());
-                cpu[k].push(cpu_seconds() - c);
-                if outs[k].is_none() {
-                    outs[k] = Some((film.image(), st));
-                }
-                cx.bar.inc(cost_path(f.film.sample_bounds().area() * spp as u64));
-            }
-        }
-        let mut recs = Vec::new();
-        for (k, it) in others.iter().enumerate() {
-            let (image, st) = outs[k].take().expect("rendered");
-            let o = Outcome { image, stats: st, setup: 0.0, setup_cpu: 0.0, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish: 0.0, finish_cpu: 0.0, exact_error: None, group: format!("{} {}", where_, it.contender.name), vpls: 0, shading_points: 0 };
-            let reference = scene_ref.as_ref().map(|(i, w)| (i, w.as_str()));
-            let rec = cx.record(sc, res, it, o, reference, None)?;
-            cx.bar.println(&summary_line(&rec));
-            recs.push(rec);
-        }
-        cx.store(recs)?;
+        run_whole_renders(cx, &b, &others)?;
     }
     Ok(())
+}
+
+/// The exact sum at the error points of a group's inputs (once for the group): the point
+/// indices and the luminance there.
+fn exact_at_error_points(b: &Block, inputs: &VplInputs, s: &VplSettings) -> (Vec<u32>, Vec<f64>) {
+    let idx = pipeline::error_point_indices(inputs.hits.points.len(), b.sc.errorpoints);
+    let ex: Vec<f64> = idx
+        .par_iter()
+        .map(|&i| luminance(crate::vpl::brute::shade_point(b.ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, &inputs.deltas, s.eval).0) as f64)
+        .collect();
+    (idx, ex)
+}
+
+/// The suite's `[reference]` render on a group's inputs, and its name.
+fn reference_render(cx: &Ctx, b: &Block, inputs: &VplInputs, first: &Item) -> Result<Option<(Image, String)>> {
+    let Some((name, set)) = &cx.suite.reference else { return Ok(None) };
+    cx.bar.message(&format!("{}: reference ({})", b.at, name));
+    let info = integrators::lookup(name)?;
+    let mut params = first.params.clone();
+    for s in set {
+        integrators::apply_set(info, &mut params, s)?;
+    }
+    let (mut rs, rg) = (info.vpl_gather.expect("checked in Suite::load"))(&params, &mut Diagnostics::new(false))?;
+    rs.error_points = 0;
+    let l = pipeline::gather(&b.ctx, &rs, inputs, rg.as_ref(), &mut RenderStats::default())?;
+    check_stop()?;
+    let mut films = b.f.fresh_films();
+    pipeline::finish_views(&b.ctx, &rs, inputs, l, &mut films, &mut RenderStats::default());
+    Ok(Some((b.f.image(&films), name.clone())))
+}
+
+/// One VPL group: `prepare` once (the setup), the exact sum and the reference on its inputs,
+/// every contender's gather `repetitions` times interleaved, then each one's finish from its
+/// first gather, measured and recorded; the group is stored at once.
+fn run_vpl_group(cx: &mut Ctx, b: &Block, gi: usize, runs: &[VplRun]) -> Result<()> {
+    let group = format!("{} g{}", b.at, gi);
+    cx.bar.message(&format!("{}: VPLs", b.at));
+    let s0 = &runs[0].settings;
+    let mut prep_stats = RenderStats::default();
+    let (t, c) = (Instant::now(), cpu_seconds());
+    let inputs = pipeline::prepare_views(&b.ctx, s0, &b.f.views(), &mut prep_stats)?;
+    let (setup, setup_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
+    let n = inputs.hits.points.len();
+    let vpls = inputs.vpls.len() as u64;
+    let exact = (b.sc.errorpoints > 0).then(|| {
+        cx.bar.message(&format!("{}: exact sum at {} points", b.at, b.sc.errorpoints.min(n)));
+        let e = exact_at_error_points(b, &inputs, s0);
+        cx.bar.inc(cost_exact(b.sc.errorpoints as u64, vpls) / 2);
+        e
+    });
+    let term = inputs.term();
+    let vpl_ref = reference_render(cx, b, &inputs, runs[0].item)?;
+
+    // Gathers, interleaved.
+    let reps = b.sc.repetitions as usize;
+    let mut outs: Vec<Option<(Vec<crate::geometry::Rgb>, RenderStats)>> = (0..runs.len()).map(|_| None).collect();
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
+    let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); runs.len()];
+    for rep in 0..reps {
+        for (k, r) in runs.iter().enumerate() {
+            cx.bar.message(&format!("{}: {} ({}/{})", b.at, r.item.contender.name, rep + 1, reps));
+            let mut st = RenderStats::default();
+            let (t, c) = (Instant::now(), cpu_seconds());
+            let l = pipeline::gather(&b.ctx, &r.settings, &inputs, r.gather.as_ref(), &mut st)?;
+            check_stop()?;
+            times[k].push(t.elapsed().as_secs_f64());
+            cpu[k].push(cpu_seconds() - c);
+            if outs[k].is_none() {
+                outs[k] = Some((l, st));
+            }
+            cx.bar.inc(cost_gather(n as u64));
+        }
+    }
+
+    // Finish, measure, write.
+    let mut first_image: Option<(Image, String)> = None;
+    let mut recs = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let (l, mut st) = outs[k].take().expect("every contender gathered");
+        let exact_error = exact.as_ref().map(|(idx, ex)| {
+            let ap: Vec<f64> = idx.iter().map(|&i| luminance(l[i as usize]) as f64).collect();
+            let e = pipeline::relative_errors(&ap, ex, term);
+            ExactError { points: e.points, rel_rmse: e.rel_rmse, mean_rel: e.mean_rel, max_rel: e.max_rel, term: term.to_string() }
+        });
+        let s = VplSettings { error_points: 0, ..r.settings.clone() };
+        let mut films = b.f.fresh_films();
+        let (t, c) = (Instant::now(), cpu_seconds());
+        pipeline::finish_views(&b.ctx, &s, &inputs, l, &mut films, &mut st);
+        let (finish, finish_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
+        for (stat, v) in prep_stats.counters.iter() {
+            if let (None, crate::stats::StatValue::Number(x)) = (st.counters.get(stat), v) {
+                st.counters.set(stat, *x);
+            }
+        }
+        st.rays.shadow += prep_stats.rays.shadow;
+        st.camera_samples = inputs.hits.camera_samples;
+        let image = b.f.image(&films);
+        let o = Outcome { image, stats: st, setup, setup_cpu, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish, finish_cpu, exact_error, group: group.clone(), vpls, shading_points: n as u64 };
+        let reference = b.scene_ref.as_ref().or(vpl_ref.as_ref()).map(|(i, w)| (i, w.as_str()));
+        let against = first_image.as_ref().map(|(i, w)| (i, w.as_str()));
+        let img = o.image.clone();
+        let rec = cx.record(b.sc, b.res, r.item, o, reference, against)?;
+        if first_image.is_none() {
+            first_image = Some((img, r.item.contender.name.clone()));
+        }
+        cx.bar.println(&summary_line(&rec));
+        recs.push(rec);
+    }
+    cx.store(recs)
+}
+
+/// The contenders that are no VPL gather (path, direct): whole renders, interleaved.
+fn run_whole_renders(cx: &mut Ctx, b: &Block, others: &[&Item]) -> Result<()> {
+    if b.f.cameras.len() > 1 {
+        return Err(Error::new(format!("{}: contender \"{}\": multi-view cameras are for the VPL integrators in suites", b.sc.name, others[0].contender.name)));
+    }
+    let reps = b.sc.repetitions as usize;
+    let mut made = Vec::new();
+    for it in others {
+        let mut d = Diagnostics::new(false);
+        let params = it.params.clone();
+        let ig = (it.contender.integrator.create)(&params, &mut d)?;
+        params.report_unused(&format!("contender \"{}\"", it.contender.name), &mut d)?;
+        made.push(ig);
+    }
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
+    let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); others.len()];
+    let mut outs: Vec<Option<(Image, RenderStats)>> = (0..others.len()).map(|_| None).collect();
+    for rep in 0..reps {
+        for (k, it) in others.iter().enumerate() {
+            cx.bar.message(&format!("{}: {} ({}/{})", b.at, it.contender.name, rep + 1, reps));
+            let mut film = b.f.fresh_film();
+            let mut st = RenderStats::default();
+            let (t, c) = (Instant::now(), cpu_seconds());
+            made[k].render(&b.ctx, &mut film, &mut st)?;
+            check_stop()?;
+            times[k].push(t.elapsed().as_secs_f64());
+            cpu[k].push(cpu_seconds() - c);
+            if outs[k].is_none() {
+                outs[k] = Some((film.image(), st));
+            }
+            cx.bar.inc(cost_path(b.f.film.sample_bounds().area() * b.spp as u64));
+        }
+    }
+    let mut recs = Vec::new();
+    for (k, it) in others.iter().enumerate() {
+        let (image, st) = outs[k].take().expect("rendered");
+        let o = Outcome { image, stats: st, setup: 0.0, setup_cpu: 0.0, gathers: times[k].clone(), gathers_cpu: cpu[k].clone(), finish: 0.0, finish_cpu: 0.0, exact_error: None, group: format!("{} {}", b.at, it.contender.name), vpls: 0, shading_points: 0 };
+        let reference = b.scene_ref.as_ref().map(|(i, w)| (i, w.as_str()));
+        let rec = cx.record(b.sc, b.res, it, o, reference, None)?;
+        cx.bar.println(&summary_line(&rec));
+        recs.push(rec);
+    }
+    cx.store(recs)
 }
 
 fn summary_line(r: &Record) -> String {
@@ -1158,9 +893,6 @@ fn summary_line(r: &Record) -> String {
     }
     s
 }
-
-#[allow(dead_code)]
-fn _assert_inputs_send(_: &VplInputs) {}
 
 #[cfg(test)]
 mod tests {
