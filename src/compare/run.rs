@@ -159,26 +159,32 @@ impl<'s> Item<'s> {
             Some(m) => format!("{}|{}x{}|{}|match {}", sc.name, res.0, res.1, c.name, m),
             None => format!("{}|{}x{}|{}spp|{}", sc.name, res.0, res.1, spp, c.name),
         };
-        let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
-        let config = config_hash(&format!(
-            "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}{}",
-            env!("CARGO_PKG_VERSION"),
-            sc.file.display(),
-            sc.crop,
-            sc.seed,
-            sc.repetitions,
-            sc.errorpoints,
-            c.integrator.name,
-            parameters,
-            reference,
-            sc.reference,
-            suite.threads,
-            key,
-            // Camera overrides change the frame; none hashes as before (reports resume).
-            if sc.camera.is_empty() { String::new() } else { format!("|{:?}", sc.camera) }
-        ));
+        let config = config_hash(&config_text(suite, sc, c.integrator.name, &parameters, &key));
         Ok(Item { contender: c, spp, key, config, params, parameters, matched })
     }
+}
+
+/// What a record's configuration hash covers: the program version, the scene file, crop,
+/// seed, repetitions, error points, integrator, parameters, references, threads, the
+/// record's key, and camera overrides (none hashes as before they existed, so reports resume).
+pub fn config_text(suite: &Suite, sc: &SceneSpec, integrator: &str, parameters: &[String], key: &str) -> String {
+    let reference = suite.reference.as_ref().map(|r| format!("{:?}", r)).unwrap_or_default();
+    format!(
+        "{}|{}|{:?}|{}|{}|{}|{}|{:?}|{}|{:?}|{}|{}{}",
+        env!("CARGO_PKG_VERSION"),
+        sc.file.display(),
+        sc.crop,
+        sc.seed,
+        sc.repetitions,
+        sc.errorpoints,
+        integrator,
+        parameters,
+        reference,
+        sc.reference,
+        suite.threads,
+        key,
+        if sc.camera.is_empty() { String::new() } else { format!("|{:?}", sc.camera) }
+    )
 }
 
 /// The render set-up of one scene at one resolution and spp.
