@@ -39,7 +39,7 @@ use bicluster::lights::{luminance, LightStrategy, SceneLights};
 use bicluster::sampling::{SamplerKind, SamplerSettings};
 use bicluster::scene::{load_scene, LoadOptions};
 use bicluster::shading_points::{CameraHits, ShadingPoints};
-use bicluster::stats::{Progress, RenderStats};
+use bicluster::stats::{process_cpu_seconds, Progress, RenderStats};
 use bicluster::vpl::vsl::{self, VplEval};
 use bicluster::vpl::{generate, VplMode, VplParams, VplSet};
 use criterion::measurement::Measurement;
@@ -47,10 +47,6 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rayon::prelude::*;
 use std::sync::OnceLock;
 use std::time::Instant;
-
-fn process_cpu_seconds() -> f64 {
-    PROCESS_CPU.now_seconds()
-}
 
 /// Wall and process CPU seconds of `f`, and its result.
 fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {

@@ -89,8 +89,10 @@ pub fn decode_raster(bytes: &[u8], ext: &str, budget: &MemoryBudget) -> Result<R
         reader.set_format(f);
     }
     let mut reader = reader.with_guessed_format().map_err(|e| e.to_string())?;
+    // The decoder's own limit is a backstop behind check_claim (which names the claim): it
+    // must let the header be read, so it is never below 16 MiB.
     let mut limits = image::Limits::default();
-    limits.max_alloc = Some(budget.limit.saturating_sub(crate::memory::current_rss_bytes()));
+    limits.max_alloc = Some(budget.limit.saturating_sub(crate::memory::current_rss_bytes()).max(16 << 20));
     reader.limits(limits);
     let decoder = reader.into_decoder().map_err(|e| e.to_string())?;
     let (w, h) = decoder.dimensions();

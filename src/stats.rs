@@ -13,8 +13,11 @@ pub fn peak_rss_bytes() -> u64 {
 }
 
 /// CPU time of this process so far (user + system, every thread), in seconds (Linux
-/// `getrusage`; 0 elsewhere). Beside wall time because the machines are shared: a stage's
-/// CPU time barely moves when another process takes a core, its wall time doubles.
+/// `getrusage`; 0 where it cannot be read, so that a difference of two reads is 0 and the
+/// callers' "no CPU time: use the wall time" fallbacks apply, and a JSON record never holds
+/// NaN). Beside wall time because the machines are shared: a stage's CPU time barely moves
+/// when another process takes a core, its wall time doubles. The one CPU-time helper: the
+/// stages, `compare` and the benchmarks all read this.
 pub fn process_cpu_seconds() -> f64 {
     #[cfg(target_os = "linux")]
     {

@@ -374,3 +374,34 @@ fn merge_refuses_what_is_not_one_frame() {
     ok(&["merge", "--quiet", "--out", s(&out), s(&t[2]), s(&t[0]), s(&t[3]), s(&t[1])]);
     assert!(out.exists());
 }
+
+/// Tiles and their merge are the same bytes at 1, 2 and 3 threads: the merged pixels bit for
+/// bit, and every header attribute but the times.
+#[test]
+fn tiles_and_merges_are_the_same_at_1_2_and_3_threads() {
+    let scene = bundled("cornell-sphere.pbrt");
+    for (integrator, sets) in [("path", &["--set", "maxdepth=2"][..]), ("vpl", VPL_SET), ("bidir", VPL_SET)] {
+        let mut frames = Vec::new();
+        for threads in ["1", "2", "3"] {
+            let dir = tempfile::tempdir().unwrap();
+            let mut tiles = Vec::new();
+            for i in 0..3 {
+                let t = dir.path().join(format!("t{i}.exr"));
+                let tile = format!("{i}/3");
+                let mut a = vec![s(&scene), "--integrator", integrator, "--resolution", "40x30", "--spp", "2", "--quiet", "--nthreads", threads, "--tile", &tile, "--outfile", s(&t)];
+                a.extend_from_slice(sets);
+                ok(&a);
+                tiles.push(t);
+            }
+            let out = dir.path().join("frame.exr");
+            let mut a = vec!["merge", "--quiet", "--out", s(&out)];
+            a.extend(tiles.iter().map(|t| s(t)));
+            ok(&a);
+            let im = Image::read(&out).unwrap();
+            let bits: Vec<u32> = im.pixels.iter().flat_map(|p| p.to_array()).map(f32::to_bits).collect();
+            let md: Vec<(String, String)> = read_exr_metadata(&out).unwrap().into_iter().filter(|(k, _)| !k.to_lowercase().contains("time")).collect();
+            frames.push((bits, md));
+        }
+        assert!(frames[1] == frames[0] && frames[2] == frames[0], "{integrator}: the merged frame differs between 1, 2 and 3 threads");
+    }
+}

@@ -21,9 +21,6 @@ impl CpuTime {
         assert_eq!(r, 0, "clock_gettime({})", self.0);
         ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
     }
-    pub fn now_seconds(&self) -> f64 {
-        self.now_ns() as f64 * 1e-9
-    }
 }
 
 static WALL: WallTime = WallTime;

@@ -85,6 +85,9 @@ pub fn parse_tile(bytes: &[u8], path: &Path, budget: &crate::memory::MemoryBudge
     let metadata = crate::imageio::exr_text_attributes(&exr);
     let get = |k: &str| metadata.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
     let need = |k: &str| get(k).ok_or_else(|| at(path, format!("no {k} in its header: not a tile bicluster render wrote")));
+    if let Some(f) = get(meta::PARTIAL_FRACTION) {
+        return Err(at(path, format!("the partial image of an interrupted render ({f} of its samples): not a finished tile")));
+    }
     let w = need(meta::PIXEL_WINDOW)?;
     let v: Vec<i32> = w.split_whitespace().filter_map(|x| x.parse().ok()).collect();
     if v.len() != 4 || v[0] >= v[1] || v[2] >= v[3] || v[0] < 0 || v[2] < 0 {

@@ -71,7 +71,20 @@ pub fn main() -> i32 {
     // A command that stopped at a signal said what it kept; the status is the signal's.
     let stopped = crate::interrupt::requested().map(crate::interrupt::exit_code);
     match result {
-        Ok(code) => stopped.unwrap_or(code),
+        Ok(code) => match crate::interrupt::requested() {
+            // The signal came while a file was written (it waits for the rename): the
+            // command's files are whole and complete.
+            Some(sig) => {
+                eprintln!("bicluster: interrupted by {} while writing its files: they are complete", crate::interrupt::name(sig));
+                crate::interrupt::exit_code(sig)
+            }
+            None => code,
+        },
+        // A stop is no error: its one line says what was kept.
+        Err(e) if stopped.is_some() && e.loc.is_none() => {
+            eprintln!("{}", e.message);
+            stopped.unwrap_or(1)
+        }
         Err(e) => {
             eprintln!("{}", e);
             stopped.unwrap_or(1)

@@ -583,9 +583,9 @@ pub fn run(args: RenderArgs) -> Result<i32> {
         write_file(&path, true, |tmp| image.write(tmp, &metadata))?;
         let sig = crate::interrupt::requested().unwrap_or(crate::interrupt::SIGINT);
         let what = if p.order == "rows" {
-            format!("{:.1}% of the camera samples: the rows above, at {} spp", 100.0 * p.fraction, p.spp_max)
+            format!("{:.2}% of the camera samples: the rows above, at {} spp", 100.0 * p.fraction, p.spp_max)
         } else {
-            format!("{:.1}% of the camera samples: every pixel at {} spp or more, up to {}", 100.0 * p.fraction, p.spp, p.spp_max)
+            format!("{:.2}% of the camera samples: every pixel at {} spp or more, up to {}", 100.0 * p.fraction, p.spp, p.spp_max)
         };
         return Err(crate::interrupt::stopped(sig, &format!("wrote {} ({what})", path.display())));
     }
