@@ -570,12 +570,13 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                 let l = load(&mut loaded, sc, cx.bar)?;
                 let items: Vec<Item> = contenders.iter().map(|c| Item::new(suite, sc, &l.scene, c, res, spp, None)).collect::<Result<_>>()?;
                 let n = items.len();
+                let keys = group_keys(&items)?;
                 let todo: Vec<Item> = items.into_iter().filter(|i| !cx.done(i)).collect();
                 cx.kept += n - todo.len();
                 if todo.is_empty() {
                     continue;
                 }
-                run_block(cx, sc, l, res, spp, todo, threads)?;
+                run_block(cx, sc, l, res, spp, todo, &keys, threads)?;
             }
             // Equal-time contenders, after what they match.
             for c in suite.contenders.iter().filter(|c| c.match_time.is_some()) {
@@ -617,7 +618,8 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                         }
                     };
                     let item = Item::new(suite, sc, &l.scene, c, res, spp, Some(label))?;
-                    run_block(cx, sc, l, res, spp, vec![item], threads)?;
+                    let keys = group_keys(std::slice::from_ref(&item))?;
+                    run_block(cx, sc, l, res, spp, vec![item], &keys, threads)?;
                 }
             }
         }
@@ -687,8 +689,25 @@ fn check_stop() -> Result<()> {
     }
 }
 
+/// The generation keys of the VPL contenders among `items`, distinct, in order: a group is
+/// named by its key's place here, whichever of its items are left to do (a resumed suite
+/// names its groups as an uninterrupted one does).
+fn group_keys(items: &[Item]) -> Result<Vec<String>> {
+    let mut keys: Vec<String> = Vec::new();
+    for item in items {
+        if let Some(make) = item.contender.integrator.vpl_gather {
+            let key = generation_key(&make(&item.params, &mut Diagnostics::new(false))?.0);
+            if !keys.contains(&key) {
+                keys.push(key);
+            }
+        }
+    }
+    Ok(keys)
+}
+
 /// Runs the items of one scene, resolution and spp: the VPL groups, then the others.
-fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp: u32, todo: Vec<Item>, threads: usize) -> Result<()> {
+/// `keys`: the generation keys of every VPL item of the block ([`group_keys`]).
+fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp: u32, todo: Vec<Item>, keys: &[String], threads: usize) -> Result<()> {
     let mut diags = Diagnostics::new(false);
     let f = frame(l, sc, res, spp, threads, &mut diags)?;
     for w in diags.grouped() {
@@ -723,8 +742,8 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
             None => groups.push((key, vec![run])),
         }
     }
-    for (gi, (_, runs)) in groups.iter().enumerate() {
-        run_vpl_group(cx, &b, gi, runs)?;
+    for (key, runs) in &groups {
+        run_vpl_group(cx, &b, keys.iter().position(|k| k == key).unwrap_or(0), runs)?;
     }
     if !others.is_empty() {
         run_whole_renders(cx, &b, &others)?;
