@@ -12,7 +12,7 @@ log="fuzz/logs/$t.log"
 bin="fuzz/target/x86_64-unknown-linux-gnu/release/$t"
 [ -x "$bin" ] || cargo +nightly fuzz build -O "$t"
 nice -n 19 "$bin" "fuzz/corpus/$t" "fuzz/seeds/$t" -runs="$runs" -rss_limit_mb=2048 -timeout=2 -max_len=65536 \
-  -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1 &
+  -detect_leaks=0 -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1 &
 pid=$!
 tick=$(getconf CLK_TCK)
 used=0

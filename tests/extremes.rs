@@ -97,9 +97,11 @@ fn a_scene_scaled_by_1e_minus_7_or_1e7_renders_the_same_image() {
             assert!(im.pixels.iter().all(|p| p.is_finite()), "{integrator} at scale {s:e}: Inf or NaN");
             let (mean, max) = relative(&im, 1.0, &one);
             eprintln!("{integrator} scene x{s:e}: relative difference mean {mean:.2e}, max {max:.2e}");
-            // Not bit for bit: positions are rounded at another scale, so a ray that grazes an
-            // edge may hit on one side at one scale and miss at the other, and a path that
-            // differs by one bounce changes its pixel; the mean over the image stays small.
+            // Not bit for bit: positions and areas round differently at another scale, so a
+            // ray grazing an edge may hit at one scale and miss at the other, and a VPL sample
+            // near a boundary of the area CDF lands on the neighbouring triangle (a few of
+            // the 2000 VPLs move: VPL noise, about half a percent of the mean here; the figures
+            // are in MEASUREMENTS.md). A unit error (a factor of the scale) would be 100% or more.
             assert!(mean < 0.02, "{integrator} at scale {s:e}: mean relative difference {mean}");
         }
     }

@@ -369,16 +369,20 @@ fn an_interrupted_suite_resumes_to_the_uninterrupted_results() {
     let (clean, stopped) = (dir.path().join("clean"), dir.path().join("stopped"));
     let o = bin().arg("compare").arg(&suite).arg("--quiet").arg("--out").arg(&clean).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    // Stopped once after some groups finished, then resumed (the stop may also land after
-    // the end on a fast machine: then the resume has nothing to do).
-    let mut c = bin();
-    c.arg("compare").arg(&suite).arg("--quiet").arg("--out").arg(&stopped);
-    let o = interrupt_after(c, Duration::from_millis(1500), libc::SIGINT);
-    assert!(matches!(o.status.code(), Some(130) | Some(0)), "{}", stderr(&o));
-    let left: Vec<String> = files(&stopped).into_iter().filter(|f| f.contains(".tmp-")).collect();
-    assert!(left.is_empty(), "temporary files left: {left:?}");
-    if o.status.code() == Some(130) {
-        assert!(stderr(&o).contains("interrupted by SIGINT"), "{}", stderr(&o));
+    // Stopped three times, each run resuming the last (a stop may also land after the end
+    // on a fast machine: then the next runs have nothing to do). A kept record is read back
+    // and written again at every resume, and a group whose predecessor is kept must keep
+    // its name: both once differed (the interrupt soak found them).
+    for wait in [800, 1200, 1600] {
+        let mut c = bin();
+        c.arg("compare").arg(&suite).arg("--quiet").arg("--out").arg(&stopped);
+        let o = interrupt_after(c, Duration::from_millis(wait), libc::SIGINT);
+        assert!(matches!(o.status.code(), Some(130) | Some(0)), "{}", stderr(&o));
+        let left: Vec<String> = files(&stopped).into_iter().filter(|f| f.contains(".tmp-")).collect();
+        assert!(left.is_empty(), "temporary files left: {left:?}");
+        if o.status.code() == Some(130) {
+            assert!(stderr(&o).contains("interrupted by SIGINT"), "{}", stderr(&o));
+        }
     }
     let o = bin().arg("compare").arg(&suite).arg("--quiet").arg("--out").arg(&stopped).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
