@@ -391,8 +391,9 @@ fn an_interrupted_suite_resumes_to_the_uninterrupted_results() {
 }
 
 // ---------------------------------------------------------------------------------------
-// Fuzz findings (tests/data/fuzz/TARGET/*: each input once made a reader panic, hang or
-// over-allocate; now each is an error or a small result).
+// Fuzz findings (tests/data/fuzz/TARGET/*: every input a fuzz run reported, a panic, a
+// timeout or a memory limit, replayed: each must be an error or a small result; what each
+// was is in MEASUREMENTS.md, "Reliability").
 
 #[test]
 fn fuzz_findings_are_errors() {
@@ -426,6 +427,14 @@ fn fuzz_findings_are_errors() {
                                 assert!(e.loc.is_some(), "{name}: {e}");
                             }
                         }
+                    }
+                }
+                "parse_str" => {
+                    let text = String::from_utf8_lossy(&data);
+                    let mut d = bicluster::diag::Diagnostics::new(false);
+                    let opts = bicluster::parse::ParseOptions::default();
+                    if let Err(e) = bicluster::parse::parse_str(&text, "fuzz.pbrt", Path::new("/nonexistent"), &opts, &mut d) {
+                        assert!(e.loc.is_some(), "{name}: {e}");
                     }
                 }
                 other => panic!("unknown fuzz target folder {other}"),
