@@ -9,9 +9,13 @@ cd "$(dirname "$0")/.."
 t="$1"; cpu_max="${2:-3600}"; runs="${3:-5000000}"
 mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t" fuzz/logs
 log="fuzz/logs/$t.log"
+# Image decoders may expand their input up to imageio::MAX_EXPANSION times (a 64 KiB JPEG
+# can ask for 128 MB of pixels, seconds of honest work under AddressSanitizer): their inputs
+# are kept to 8 KiB so that -timeout=2 finds hangs, not large images.
+case "$t" in texture|tile|diff_image) max_len=8192 ;; *) max_len=65536 ;; esac
 bin="fuzz/target/x86_64-unknown-linux-gnu/release/$t"
 [ -x "$bin" ] || cargo +nightly fuzz build -O "$t"
-nice -n 19 "$bin" "fuzz/corpus/$t" "fuzz/seeds/$t" -runs="$runs" -rss_limit_mb=2048 -timeout=2 -max_len=65536 \
+nice -n 19 "$bin" "fuzz/corpus/$t" "fuzz/seeds/$t" -runs="$runs" -rss_limit_mb=2048 -timeout=2 -max_len="$max_len" \
   -detect_leaks=0 -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1 &
 pid=$!
 tick=$(getconf CLK_TCK)

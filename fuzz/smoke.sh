@@ -23,7 +23,7 @@ for t in $targets; do
   [ -d "$seeds" ] || seeds="tests/data/parse"
   # A failure stops here with the crashing input named by libFuzzer (artifact in fuzz/artifacts/).
   cargo +nightly fuzz run -O "$t" "$work/$t" "$seeds" -- \
-    -max_total_time="$secs" -rss_limit_mb=2048 -timeout=2 -max_len=65536 -detect_leaks=0 -print_final_stats=1 2>"$work/$t.log" ||
+    -max_total_time="$secs" -rss_limit_mb=2048 -timeout=2 -max_len=8192 -detect_leaks=0 -print_final_stats=1 2>"$work/$t.log" ||
     { tail -40 "$work/$t.log"; echo "fuzz smoke: target $t failed"; exit 1; }
   echo "fuzz smoke: $t: $(grep -o 'stat::number_of_executed_units: *[0-9]*' "$work/$t.log" | grep -o '[0-9]*$') executions in ${secs} s, no finding"
 done
