@@ -10,7 +10,7 @@ t="$1"; cpu_max="${2:-3600}"; runs="${3:-5000000}"
 mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t" fuzz/logs
 log="fuzz/logs/$t.log"
 # Image decoders may expand their input up to imageio::MAX_EXPANSION times (a 64 KiB JPEG
-# can ask for 128 MB of pixels, seconds of honest work under AddressSanitizer): their inputs
+# can ask for 70 MB of pixels, seconds of honest work under AddressSanitizer): their inputs
 # are kept to 8 KiB so that -timeout=2 finds hangs, not large images.
 case "$t" in texture|tile|diff_image) max_len=8192 ;; *) max_len=65536 ;; esac
 bin="fuzz/target/x86_64-unknown-linux-gnu/release/$t"

@@ -25,10 +25,11 @@ pub struct RgbPixels {
 pub const MAX_PIXELS: u64 = 1 << 28;
 
 /// How many bytes of pixels (as the file stores them) one byte of a compressed file may
-/// claim. Deflate, the most expansive codec these formats use, reaches about 1032; a header
-/// claiming more than this is corrupt (or hostile) and is refused before its pixels are
-/// allocated.
-pub const MAX_EXPANSION: u64 = 2048;
+/// claim. Deflate (PNG, EXR's ZIP), the most expansive codec of these formats' real files,
+/// reaches about 1032 (JPEG about 512 with custom Huffman tables, RLE far less); a header
+/// claiming more than this is corrupt or hostile and is refused before its pixels are
+/// allocated, which also bounds the decoding work a small file can ask for.
+pub const MAX_EXPANSION: u64 = 1100;
 
 /// The memory a decoded image of `pixels` takes while it is converted: the decoder's buffer
 /// (`stored_bpp` bytes a pixel), a float RGB copy and the final pixels (12 bytes a pixel each).

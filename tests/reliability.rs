@@ -117,6 +117,11 @@ fn image_sizes_are_checked_in_every_format() {
     assert!(TexImage::decode(&bytes, "exr", &none).is_ok());
     let e = TexImage::decode(&bytes, "exr", &tiny()).unwrap_err();
     assert!(e.contains("32x16") && e.contains("--max-memory"), "{e}");
+    // JPEG: 12x65285 pixels from 1166 bytes (2017x) took the texture fuzzer past its timeout
+    // on the loaded machine; such a claim is now refused as corrupt (over 1100x).
+    let jpeg = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/texture/timeout-jpeg-12x65285-in-1166-bytes")).unwrap();
+    let e = TexImage::decode(&jpeg[1..], "jpg", &none).unwrap_err();
+    assert!(e.contains("12x65285") && e.contains("corrupt or truncated"), "{e}");
     // HDR: a 20000² claim with no pixels.
     let e = TexImage::decode(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 20000 +X 20000\n", "hdr", &none).unwrap_err();
     assert!(e.contains("20000x20000"), "{e}");
