@@ -7,18 +7,16 @@
 //! Triangle tests are watertight (Woop et al. 2013, the test pbrt-v3 uses), so shadow rays
 //! do not leak through shared edges.
 
+use super::bvh8::{traverse, Bvh8, SlabRay, Visit};
 use super::policy::BuildQuality;
-use super::{blend, Accel, Hit, TriangleData};
-use crate::geometry::{Ray, Vec2, Vec3};
-use crate::scene::textures::{eval_float, TexCoord};
-use crate::scene::{Mesh, Scene, TexRef, Texture};
-use glam::{UVec2, Vec3A};
+use super::triangles::{gather, valid, Triangles};
+use super::{Accel, Hit, Structure, TriangleData};
+use crate::geometry::{Ray, Vec3};
+use crate::scene::Scene;
 use obvhs::aabb::Aabb;
-use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
-use rayon::prelude::*;
-use std::sync::Arc;
 use obvhs::BvhBuildParams;
+use rayon::prelude::*;
 
 /// Builds the tree over the triangles' `boxes` (non-empty) with `builder` (`Auto` resolved
 /// first).
@@ -36,25 +34,10 @@ fn build_tree(builder: BuildQuality, boxes: &[Aabb]) -> CwBvh {
     }
 }
 
-/// Which mesh triangle a BVH primitive is.
-#[derive(Clone, Copy, Debug)]
-struct PrimRef {
-    mesh: u32,
-    tri: u32,
-}
-
-/// pbrt-v3's parameterisation of a triangle without `uv`.
-const DEFAULT_UV: [Vec2; 3] = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0)];
-
 pub struct CwBvhAccel {
-    bvh: CwBvh,
-    /// Vertices in BVH order.
-    tris: Vec<[Vec3; 3]>,
-    prims: Vec<PrimRef>,
-    /// The scene's meshes (shared, not copied): shading normals, uv, material, alpha.
-    meshes: Arc<Vec<Mesh>>,
-    float_textures: Vec<Texture<f32>>,
-    any_alpha: bool,
+    bvh: Bvh8,
+    /// The triangles in BVH leaf order.
+    tris: Triangles,
     /// The builder used (never `Auto`).
     builder: BuildQuality,
 }
@@ -69,21 +52,7 @@ struct PreparedRay {
     sx: f32,
     sy: f32,
     sz: f32,
-    o_a: Vec3A,
-    inv_d: Vec3A,
-    neg: [bool; 3],
-}
-
-/// Reciprocal that stays finite and keeps the sign convention of obvhs' octant code
-/// (`d < 0` is negative, so -0 counts as positive).
-#[inline(always)]
-fn safe_recip(x: f32) -> f32 {
-    const TINY: f32 = 1e-30;
-    if x.abs() < TINY {
-        if x < 0.0 { -1.0 / TINY } else { 1.0 / TINY }
-    } else {
-        1.0 / x
-    }
+    slab: SlabRay,
 }
 
 impl PreparedRay {
@@ -102,9 +71,7 @@ impl PreparedRay {
             sx: -r.d[kx] / dz,
             sy: -r.d[ky] / dz,
             sz: 1.0 / dz,
-            o_a: Vec3A::from(r.o),
-            inv_d: Vec3A::new(safe_recip(r.d.x), safe_recip(r.d.y), safe_recip(r.d.z)),
-            neg: [r.d.x < 0.0, r.d.y < 0.0, r.d.z < 0.0],
+            slab: SlabRay::new(r.o, r.d),
         }
     }
 }
@@ -155,133 +122,6 @@ fn intersect_tri(r: &PreparedRay, v: &[Vec3; 3], tmax: f32) -> Option<TriHit> {
     Some(TriHit { t, b: [e0 * inv, e1 * inv, e2 * inv] })
 }
 
-/// Near and far planes of a slab for a ray going in the negative (`neg`) direction or not.
-#[inline(always)]
-fn pick<'a>(lo: &'a [u8; 8], hi: &'a [u8; 8], neg: bool) -> (&'a [u8; 8], &'a [u8; 8]) {
-    if neg { (hi, lo) } else { (lo, hi) }
-}
-
-/// Which children of `node` the ray enters within `(0, tmax)`: obvhs' hit-mask layout
-/// (inner children in the top byte, leaf primitive bits below). The slab exit distance is
-/// widened by a few ulps so that rounding never culls a box the ray grazes.
-#[inline(always)]
-fn node_hits(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> u32 {
-    let ext = node.compute_extent();
-    let adj_inv = ext * r.inv_d;
-    let adj_o = (Vec3A::from(node.p) - r.o_a) * r.inv_d;
-    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let (xn, xf) = pick(&node.child_min_x, &node.child_max_x, r.neg[0]);
-    let (yn, yf) = pick(&node.child_min_y, &node.child_max_y, r.neg[1]);
-    let (zn, zf) = pick(&node.child_min_z, &node.child_max_z, r.neg[2]);
-    let hits = slab_mask(
-        [xn, xf, yn, yf, zn, zf],
-        [adj_inv.x, adj_inv.y, adj_inv.z],
-        [adj_o.x, adj_o.y, adj_o.z],
-        tmax,
-    );
-    let mut mask = 0u32;
-    for c in 0..8 {
-        if hits & (1 << c) != 0 {
-            let bits = ((child_bits8 >> (c * 8)) as u32) & 0xff;
-            let idx = ((bit_index8 >> (c * 8)) as u32) & 0xff;
-            mask |= bits << idx;
-        }
-    }
-    mask
-}
-
-const WIDEN: f32 = 1.0 + 8.0 * f32::EPSILON;
-
-/// Bit c set when child c's quantised box [near, far] planes give an entry <= exit.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
-    use std::arch::x86_64::*;
-    // SAFETY: SSE2 is part of the x86_64 baseline; all loads are from fixed-size arrays.
-    unsafe {
-        #[inline(always)]
-        unsafe fn load4(v: &[u8; 8], i: usize) -> __m128 {
-            let w = u32::from_le_bytes([v[4 * i], v[4 * i + 1], v[4 * i + 2], v[4 * i + 3]]);
-            let b = _mm_cvtsi32_si128(w as i32);
-            let z = _mm_setzero_si128();
-            _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(b, z), z))
-        }
-        let mut out = 0u32;
-        let zero = _mm_setzero_ps();
-        let tm = _mm_set1_ps(tmax);
-        let widen = _mm_set1_ps(WIDEN);
-        for i in 0..2 {
-            let mut t0 = zero;
-            let mut t1 = tm;
-            for a in 0..3 {
-                let s = _mm_set1_ps(inv[a]);
-                let b = _mm_set1_ps(o[a]);
-                let n = _mm_add_ps(_mm_mul_ps(load4(q[2 * a], i), s), b);
-                let f = _mm_add_ps(_mm_mul_ps(load4(q[2 * a + 1], i), s), b);
-                t0 = _mm_max_ps(t0, n);
-                t1 = _mm_min_ps(t1, _mm_mul_ps(f, widen));
-            }
-            out |= (_mm_movemask_ps(_mm_cmple_ps(t0, t1)) as u32) << (4 * i);
-        }
-        out
-    }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-#[inline(always)]
-fn slab_mask(q: [&[u8; 8]; 6], inv: [f32; 3], o: [f32; 3], tmax: f32) -> u32 {
-    let mut out = 0;
-    for c in 0..8 {
-        let mut t0 = 0.0f32;
-        let mut t1 = tmax;
-        for a in 0..3 {
-            t0 = t0.max(q[2 * a][c] as f32 * inv[a] + o[a]);
-            t1 = t1.min((q[2 * a + 1][c] as f32 * inv[a] + o[a]) * WIDEN);
-        }
-        if t0 <= t1 {
-            out |= 1 << c;
-        }
-    }
-    out
-}
-
-/// The box of every valid triangle of the scene, in mesh order, and where it came from: the
-/// builders' input. Each mesh's part is written on a parallel task, in place
-/// ([`crate::parallel::par_concat`]), which is quicker than collecting and unzipping them
-/// where a scene has many meshes.
-fn gather(scene: &Scene) -> (Vec<Aabb>, Vec<PrimRef>) {
-    use crate::parallel::par_concat;
-    let (parts, len) = (scene.meshes.len(), |mi: usize| scene.meshes[mi].indices.len());
-    let boxes = par_concat(parts, len, |mi| {
-        scene.meshes[mi].indices.iter().map(move |&idx| {
-            let v = vertices(&scene.meshes[mi], idx).map(Vec3A::from);
-            obvhs::triangle::Triangle { v0: v[0], v1: v[1], v2: v[2] }.aabb()
-        })
-    });
-    // Defensive: shapes drop degenerates already, but a NaN box would poison the build. Such
-    // triangles are marked by `tri == u32::MAX` and removed below.
-    let refs = par_concat(parts, len, |mi| {
-        let m = &scene.meshes[mi];
-        m.indices.iter().enumerate().map(move |(ti, &idx)| {
-            let v = vertices(m, idx);
-            let cr = (v[1] - v[0]).cross(v[2] - v[0]);
-            let ok = cr.is_finite() && cr != Vec3::ZERO;
-            PrimRef { mesh: mi as u32, tri: if ok { ti as u32 } else { u32::MAX } }
-        })
-    });
-    if refs.par_iter().any(|r| r.tri == u32::MAX) {
-        return boxes.into_iter().zip(refs).filter(|(_, r)| r.tri != u32::MAX).unzip();
-    }
-    (boxes, refs)
-}
-
-/// The vertices of triangle `idx` of `m` (NaN for an index out of range, which marks the
-/// triangle invalid).
-#[inline]
-fn vertices(m: &Mesh, idx: [u32; 3]) -> [Vec3; 3] {
-    idx.map(|i| m.p.get(i as usize).copied().unwrap_or(Vec3::NAN))
-}
-
 impl CwBvhAccel {
     /// Builds with the default, [`BuildQuality::Auto`].
     pub fn build(scene: &Scene) -> CwBvhAccel {
@@ -293,25 +133,9 @@ impl CwBvhAccel {
         let builder = quality.resolve(&boxes);
         let bvh = if boxes.is_empty() { CwBvh::default() } else { build_tree(builder, &boxes) };
         drop(boxes);
-        let (tris, prims): (Vec<[Vec3; 3]>, Vec<PrimRef>) = bvh
-            .primitive_indices
-            .par_iter()
-            .map(|&i| {
-                let r = refs[i as usize];
-                let m = &scene.meshes[r.mesh as usize];
-                (vertices(m, m.indices[r.tri as usize]), r)
-            })
-            .unzip();
-        let any_alpha = scene.meshes.iter().any(|m| m.alpha.is_some());
-        CwBvhAccel {
-            bvh,
-            tris,
-            prims,
-            meshes: scene.meshes.clone(),
-            float_textures: scene.float_textures.clone(),
-            any_alpha,
-            builder,
-        }
+        let tris = Triangles::new(scene, &refs, bvh.primitive_indices.par_iter().map(|&i| i as usize));
+        let bvh = Bvh8::from_cwbvh(&bvh, &tris);
+        CwBvhAccel { bvh, tris, builder }
     }
 
     /// Wide nodes in the tree.
@@ -319,33 +143,14 @@ impl CwBvhAccel {
         self.bvh.nodes.len()
     }
 
+    /// Levels of wide nodes.
+    pub fn depth(&self) -> usize {
+        self.bvh.depth
+    }
+
     /// The builder that made the tree (`Auto` resolved).
     pub fn builder(&self) -> BuildQuality {
         self.builder
-    }
-
-    #[inline]
-    fn uvs(&self, prim: u32) -> [Vec2; 3] {
-        let r = self.prims[prim as usize];
-        let m = &self.meshes[r.mesh as usize];
-        match &m.uv {
-            Some(uv) => m.indices[r.tri as usize].map(|i| uv[i as usize]),
-            None => DEFAULT_UV,
-        }
-    }
-
-    /// pbrt-v3 alpha test: a hit on a cut-out mesh where alpha evaluates to 0 is no hit.
-    #[inline]
-    fn alpha_rejects(&self, prim: u32, h: &TriHit) -> bool {
-        if !self.any_alpha {
-            return false;
-        }
-        let r = self.prims[prim as usize];
-        let Some(a) = self.meshes[r.mesh as usize].alpha else { return false };
-        let uv = self.uvs(prim);
-        let v = &self.tris[prim as usize];
-        let at = TexCoord { uv: blend(uv, h.b), p: blend(*v, h.b) };
-        eval_float(&self.float_textures, &TexRef::Id(a), &at) == 0.0
     }
 
     /// Closest hit: primitive and triangle hit.
@@ -354,160 +159,117 @@ impl CwBvhAccel {
         if !valid(ray) || self.tris.is_empty() {
             return None;
         }
-        let pr = PreparedRay::new(ray);
-        let mut tmax = ray.tmax;
-        let mut best: Option<(u32, TriHit)> = None;
-        let mut state = self.bvh.new_traversal(Vec3A::from(ray.d));
-        let mut node;
-        obvhs::traverse!(self.bvh, node, state, node_hits(node, &pr, state.oct_inv4, tmax), {
-            let prim = state.primitive_id;
-            if let Some(h) = intersect_tri(&pr, &self.tris[prim as usize], tmax) {
-                if !self.alpha_rejects(prim, &h) {
-                    tmax = h.t;
-                    best = Some((prim, h));
-                }
-            }
-        });
-        best
+        let r = PreparedRay::new(ray);
+        let mut v = Closest { r: &r, tris: &self.tris, tmax: ray.tmax, best: None };
+        traverse(&self.bvh, &r.slab, &mut v);
+        v.best
     }
 }
 
-#[inline(always)]
-fn valid(r: &Ray) -> bool {
-    r.o.is_finite() && r.d.is_finite() && r.d != Vec3::ZERO && r.tmax > 0.0
+/// The closest-hit visitor: shrinks `tmax` at every accepted hit.
+struct Closest<'a> {
+    r: &'a PreparedRay,
+    tris: &'a Triangles,
+    tmax: f32,
+    best: Option<(u32, TriHit)>,
 }
 
-/// pbrt-v3's CoordinateSystem: two vectors perpendicular to unit `v`.
-fn coordinate_system(v: Vec3) -> (Vec3, Vec3) {
-    let v2 = if v.x.abs() > v.y.abs() {
-        Vec3::new(-v.z, 0.0, v.x) / (v.x * v.x + v.z * v.z).sqrt()
-    } else {
-        Vec3::new(0.0, v.z, -v.y) / (v.y * v.y + v.z * v.z).sqrt()
-    };
-    (v2, v.cross(v2))
+impl Visit for Closest<'_> {
+    #[inline(always)]
+    fn tmax(&self) -> f32 {
+        self.tmax
+    }
+    #[inline(always)]
+    fn primitive(&mut self, prim: u32) -> bool {
+        if let Some(h) = intersect_tri(self.r, &self.tris.tris[prim as usize], self.tmax) {
+            if !self.tris.alpha_rejects(prim, h.b) {
+                self.tmax = h.t;
+                self.best = Some((prim, h));
+            }
+        }
+        false
+    }
+    #[inline(always)]
+    fn prefetch(&self, prim: u32) {
+        super::bvh8::prefetch(&self.tris.tris[prim as usize]);
+    }
 }
 
-/// Normalises a non-zero vector whose squared length may underflow (tiny triangles).
-fn unit(v: Vec3) -> Vec3 {
-    (v / v.abs().max_element()).normalize()
+/// The occlusion visitor: stops at the first accepted hit.
+struct AnyHit<'a> {
+    r: &'a PreparedRay,
+    tris: &'a Triangles,
+    tmax: f32,
 }
 
-fn faceforward(n: Vec3, v: Vec3) -> Vec3 {
-    if n.dot(v) < 0.0 { -n } else { n }
+impl Visit for AnyHit<'_> {
+    #[inline(always)]
+    fn tmax(&self) -> f32 {
+        self.tmax
+    }
+    #[inline(always)]
+    fn primitive(&mut self, prim: u32) -> bool {
+        match intersect_tri(self.r, &self.tris.tris[prim as usize], self.tmax) {
+            Some(h) => !self.tris.alpha_rejects(prim, h.b),
+            None => false,
+        }
+    }
+    #[inline(always)]
+    fn prefetch(&self, prim: u32) {
+        super::bvh8::prefetch(&self.tris.tris[prim as usize]);
+    }
 }
 
 impl Accel for CwBvhAccel {
-    /// pbrt-v3 triangle.cpp semantics: `ng` = normalize((p0 - p2) x (p1 - p2)), negated when
-    /// the mesh's `flip_normal`; with per-vertex normals, `ns` is their barycentric blend
-    /// (normalised; `ng` if it vanishes) and `ng` is turned to `ns`'s side.
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         let (prim, h) = self.closest(ray)?;
-        let r = self.prims[prim as usize];
-        let m = &self.meshes[r.mesh as usize];
-        let [p0, p1, p2] = self.tris[prim as usize];
-        let uv = self.uvs(prim);
-        let p = blend([p0, p1, p2], h.b);
-        let dp02 = p0 - p2;
-        let dp12 = p1 - p2;
-        let mut ng = unit(dp02.cross(dp12));
-        if m.flip_normal {
-            ng = -ng;
-        }
-        let duv02 = uv[0] - uv[2];
-        let duv12 = uv[1] - uv[2];
-        let det = duv02.x * duv12.y - duv02.y * duv12.x;
-        let mut dpdu = Vec3::ZERO;
-        let mut dpdv = Vec3::ZERO;
-        let degenerate_uv = det.abs() < 1e-8;
-        if !degenerate_uv {
-            let inv = 1.0 / det;
-            dpdu = (dp02 * duv12.y - dp12 * duv02.y) * inv;
-            dpdv = (dp12 * duv02.x - dp02 * duv12.x) * inv;
-        }
-        if degenerate_uv || dpdu.cross(dpdv).length_squared() == 0.0 {
-            let (a, b) = coordinate_system(unit(dp02.cross(dp12)));
-            dpdu = a;
-            dpdv = b;
-        }
-        let mut ns = ng;
-        if let Some(n) = &m.n {
-            let i = m.indices[r.tri as usize];
-            let s = blend(i.map(|k| n[k as usize]), h.b);
-            if s.length_squared() > 0.0 {
-                ns = s.normalize();
-                ng = faceforward(ng, ns);
-            }
-        }
-        Some(Hit {
-            t: h.t,
-            p,
-            ng,
-            ns,
-            uv: blend(uv, h.b),
-            dpdu,
-            dpdv,
-            material: m.material,
-            area_light: m.area_light,
-            prim,
-        })
+        Some(self.tris.hit(prim, h.t, h.b))
     }
 
     fn occluded(&self, ray: &Ray) -> bool {
         if !valid(ray) || self.tris.is_empty() {
             return false;
         }
-        let pr = PreparedRay::new(ray);
-        let tmax = ray.tmax;
-        let mut hit = false;
-        let mut state = self.bvh.new_traversal(Vec3A::from(ray.d));
-        let mut node;
-        // A labelled block: a plain `break` would only leave the macro's inner loop.
-        'search: {
-            obvhs::traverse!(self.bvh, node, state, node_hits(node, &pr, state.oct_inv4, tmax), {
-                let prim = state.primitive_id;
-                if let Some(h) = intersect_tri(&pr, &self.tris[prim as usize], tmax) {
-                    if !self.alpha_rejects(prim, &h) {
-                        hit = true;
-                        break 'search;
-                    }
-                }
-            });
+        let r = PreparedRay::new(ray);
+        traverse(&self.bvh, &r.slab, &mut AnyHit { r: &r, tris: &self.tris, tmax: ray.tmax })
+    }
+
+    /// The batch by octant of direction: rays of one octant one after another take the
+    /// children of every node in the same order, so they share the nodes and triangles
+    /// they touch first while those are in cache.
+    fn occluded_batch(&self, rays: &[Ray], out: &mut [bool]) {
+        assert_eq!(rays.len(), out.len(), "occluded_batch: one answer per ray");
+        const CHUNK: usize = 256;
+        let octant = |r: &Ray| (r.d.x < 0.0) as usize | ((r.d.y < 0.0) as usize) << 1 | ((r.d.z < 0.0) as usize) << 2;
+        for (rs, os) in rays.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+            let mut start = [0usize; 9];
+            for r in rs {
+                start[octant(r) + 1] += 1;
+            }
+            for k in 1..9 {
+                start[k] += start[k - 1];
+            }
+            let mut order = [0u16; CHUNK];
+            for (i, r) in rs.iter().enumerate() {
+                let o = octant(r);
+                order[start[o]] = i as u16;
+                start[o] += 1;
+            }
+            for &i in &order[..rs.len()] {
+                os[i as usize] = self.occluded(&rs[i as usize]);
+            }
         }
-        hit
+    }
+
+    fn structure(&self) -> Structure {
+        Structure { backend: "native", builder: self.builder.name().to_string(), nodes: Some(self.node_count()) }
     }
 
     fn triangle_count(&self) -> usize {
         self.tris.len()
     }
 
-    /// The triangle's data; `ng` is oriented as [`Accel::intersect`] orients it at the
-    /// triangle's centre (with vertex normals: turned to their sum's side).
     fn triangle(&self, prim: u32) -> TriangleData {
-        let r = self.prims[prim as usize];
-        let m = &self.meshes[r.mesh as usize];
-        let p = self.tris[prim as usize];
-        let c = (p[0] - p[2]).cross(p[1] - p[2]);
-        let mut ng = unit(c);
-        if m.flip_normal {
-            ng = -ng;
-        }
-        let i = m.indices[r.tri as usize];
-        let n = m.n.as_ref().map(|n| i.map(|k| n[k as usize]));
-        if let Some(nv) = n {
-            let s = nv[0] + nv[1] + nv[2];
-            if s.length_squared() > 0.0 {
-                ng = faceforward(ng, s);
-            }
-        }
-        TriangleData {
-            p,
-            n,
-            uv: self.uvs(prim),
-            ng,
-            area: 0.5 * (c / c.abs().max_element()).length() * c.abs().max_element(),
-            material: m.material,
-            area_light: m.area_light,
-            mesh: r.mesh,
-        }
+        self.tris.data(prim)
     }
 }

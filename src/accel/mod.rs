@@ -1,15 +1,28 @@
-//! Ray queries behind a small trait, so that another backend (Embree, a GPU) can be added.
+//! Ray queries behind a small trait with two backends: the own BVH ([`cwbvh`]) and, with
+//! the cargo feature `embree`, Intel's Embree 3 ([`embree`]); [`build`] makes the one a
+//! [`Backend`] names.
 //!
-//! The scene's triangles are flattened into one array in BVH order; a hit names the
-//! triangle by that index, and [`TriangleData`] gives what shading needs.
+//! The scene's triangles are flattened into one array in the backend's order (the native
+//! BVH's leaf order; Embree's: opaque triangles in mesh order, then cut-out ones); a hit
+//! names the triangle by that index, and [`TriangleData`] gives what shading needs. Both
+//! backends take the same rays (`geometry::shadow_ray`'s offsets, `(0, tmax)`), refuse the
+//! same invalid ones (non-finite, zero direction, `tmax` not positive: no hit), honour alpha
+//! cut-outs and report hits through one piece of code (`triangles.rs`).
 
+use crate::diag::{Error, Result};
 use crate::geometry::{Ray, Vec2, Vec3};
+use crate::scene::Scene;
+use policy::BuildQuality;
 use std::ops::{Add, Mul};
 
 mod binned;
+mod bvh8;
 mod collapse;
+#[cfg(feature = "embree")]
+pub mod embree;
 mod paired;
 pub mod policy;
+mod triangles;
 mod wide;
 pub mod cwbvh;
 
@@ -42,10 +55,96 @@ pub trait Accel: Send + Sync {
     fn intersect(&self, ray: &Ray) -> Option<Hit>;
     /// True if anything blocks `ray` in `(0, ray.tmax)`, honouring alpha cut-outs.
     fn occluded(&self, ray: &Ray) -> bool;
+    /// `out[i] = self.occluded(&rays[i])` for a batch (e.g. the shadow rays of one shading
+    /// node), which a backend may trace together (Embree's ray streams). Panics if the
+    /// lengths differ.
+    fn occluded_batch(&self, rays: &[Ray], out: &mut [bool]) {
+        assert_eq!(rays.len(), out.len(), "occluded_batch: one answer per ray");
+        for (r, o) in rays.iter().zip(out.iter_mut()) {
+            *o = self.occluded(r);
+        }
+    }
+    /// What `info` reports of the structure.
+    fn structure(&self) -> Structure;
     /// Number of triangles.
     fn triangle_count(&self) -> usize;
     /// Vertices, material and emission of triangle `prim` (BVH order), for sampling surfaces.
     fn triangle(&self, prim: u32) -> TriangleData;
+}
+
+/// What a backend built: its name, its builder, its node count where it knows it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Structure {
+    /// `native` or `embree`.
+    pub backend: &'static str,
+    /// The native BVH's builder (`Auto` resolved), or Embree's build quality.
+    pub builder: String,
+    /// Nodes of the native BVH (None for Embree, which does not say).
+    pub nodes: Option<usize>,
+}
+
+/// Which backend traces the rays (`--accel`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// The own BVH ([`cwbvh::CwBvhAccel`]).
+    Native,
+    /// Intel's Embree 3 (cargo feature `embree`).
+    Embree,
+    /// Embree where it is compiled in, else native.
+    #[default]
+    Auto,
+}
+
+/// How to get the Embree backend, for the error of a build without it.
+pub const EMBREE_HOWTO: &str =
+    "this bicluster was built without Embree: install Debian's libembree-dev (apt-get install -y libembree-dev) \
+     and build with `cargo build --release --features embree`";
+
+impl Backend {
+    pub const NAMES: [(&'static str, Backend); 3] = [("native", Backend::Native), ("embree", Backend::Embree), ("auto", Backend::Auto)];
+
+    /// Is the Embree backend compiled in?
+    pub const EMBREE_BUILT: bool = cfg!(feature = "embree");
+
+    /// The backend `name` names; an error for an unknown name, and for `embree` in a build
+    /// without it (saying how to get it).
+    pub fn from_name(name: &str) -> Result<Backend> {
+        match Self::NAMES.iter().find(|(n, _)| *n == name) {
+            Some((_, Backend::Embree)) if !Self::EMBREE_BUILT => Err(Error::new(format!("--accel embree: {}", EMBREE_HOWTO))),
+            Some(&(_, b)) => Ok(b),
+            None => Err(Error::new(format!("--accel {}: expected native, embree or auto", name))),
+        }
+    }
+
+    /// [`Backend::from_name`] for clap (`--accel`).
+    pub fn parse(name: &str) -> std::result::Result<Backend, String> {
+        Self::from_name(name).map_err(|e| e.to_string().trim_start_matches("--accel embree: ").to_string())
+    }
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES.iter().find(|(_, b)| *b == self).map_or("", |(n, _)| n)
+    }
+
+    /// `Auto` resolved: Embree where it is compiled in.
+    pub fn resolve(self) -> Backend {
+        match self {
+            Backend::Auto if Self::EMBREE_BUILT => Backend::Embree,
+            Backend::Auto => Backend::Native,
+            b => b,
+        }
+    }
+}
+
+/// Builds the backend `backend` over the scene's triangles; `quality` chooses the native
+/// BVH's builder (Embree builds its own). An error where Embree is asked for and not
+/// compiled in, or cannot start (an unsupported CPU).
+pub fn build(scene: &Scene, backend: Backend, quality: BuildQuality) -> Result<Box<dyn Accel>> {
+    match backend.resolve() {
+        Backend::Native => Ok(Box::new(cwbvh::CwBvhAccel::build_with(scene, quality))),
+        #[cfg(feature = "embree")]
+        Backend::Embree => Ok(Box::new(embree::EmbreeAccel::build(scene)?)),
+        _ => Err(Error::new(format!("--accel embree: {}", EMBREE_HOWTO))),
+    }
 }
 
 /// One triangle as stored by the accelerator.
