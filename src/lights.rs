@@ -11,7 +11,7 @@
 //! - `sample_li` returns `None` when the sample carries no radiance (back of a one-sided
 //!   emitter, outside a spot cone, zero pdf), so callers never see zero-pdf samples.
 
-use crate::accel::{Accel, Hit};
+use crate::accel::{Accel, Hit, TriangleData};
 use crate::geometry::{Frame, Mat4, Ray, Rgb, Vec2, Vec3};
 use crate::sampling::{Distribution1D, Distribution2D};
 use crate::sampling::warp::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere, uniform_triangle};
@@ -75,8 +75,9 @@ pub struct LeSample {
 pub use crate::scene::textures::luminance;
 
 enum Kind {
-    /// An emitting triangle: its accelerator index and the radiance of its area light.
-    Tri { prim: u32, l: Rgb, two_sided: bool },
+    /// An emitting triangle: the radiance of its area light, and its data (kept: sampling
+    /// reads it for every light sample).
+    Tri { l: Rgb, two_sided: bool, tri: TriangleData },
     Point { pos: Vec3, intensity: Rgb },
     Spot { pos: Vec3, frame: Frame, intensity: Rgb, cos_total: f32, cos_start: f32 },
     Distant { w: Vec3, l: Rgb },
@@ -92,6 +93,9 @@ struct Infinite {
 
 /// All lights of a scene, built once per render.
 pub struct SceneLights<'a> {
+    /// The accelerator whose primitive indices `tri_lights` holds: borrowed so that the
+    /// lights cannot outlive it (its triangles are copied into `kinds`, so never read).
+    #[allow(dead_code)]
     accel: &'a dyn Accel,
     kinds: Vec<Kind>,
     power: Vec<Rgb>,
@@ -119,7 +123,7 @@ impl<'a> SceneLights<'a> {
             if let Some(al) = t.area_light.and_then(|i| scene.area_lights.get(i as usize)) {
                 if al.l.max_element() > 0.0 && t.area > 0.0 {
                     tri_lights.push((prim, kinds.len() as u32));
-                    kinds.push(Kind::Tri { prim, l: al.l, two_sided: al.two_sided });
+                    kinds.push(Kind::Tri { l: al.l, two_sided: al.two_sided, tri: t });
                 }
             }
         }
@@ -220,7 +224,7 @@ impl<'a> SceneLights<'a> {
     /// other lights.
     pub fn emitting_area(&self, light: u32) -> f32 {
         match &self.kinds[light as usize] {
-            Kind::Tri { prim, two_sided, .. } => self.accel.triangle(*prim).area * if *two_sided { 2.0 } else { 1.0 },
+            Kind::Tri { tri, two_sided, .. } => tri.area * if *two_sided { 2.0 } else { 1.0 },
             _ => 0.0,
         }
     }
@@ -232,8 +236,8 @@ impl<'a> SceneLights<'a> {
     fn compute_power(&self, light: u32) -> Rgb {
         let r2 = self.radius * self.radius;
         match &self.kinds[light as usize] {
-            Kind::Tri { prim, l, two_sided } => {
-                *l * self.accel.triangle(*prim).area * PI * if *two_sided { 2.0 } else { 1.0 }
+            Kind::Tri { tri, l, two_sided, .. } => {
+                *l * tri.area * PI * if *two_sided { 2.0 } else { 1.0 }
             }
             Kind::Point { intensity, .. } => *intensity * 4.0 * PI,
             Kind::Spot { intensity, cos_total, cos_start, .. } => {
@@ -289,8 +293,8 @@ impl<'a> SceneLights<'a> {
         if i == u32::MAX {
             return 0.0;
         }
-        let Kind::Tri { prim, .. } = &self.kinds[i as usize] else { return 0.0 };
-        let area = self.accel.triangle(*prim).area;
+        let Kind::Tri { tri, .. } = &self.kinds[i as usize] else { return 0.0 };
+        let area = tri.area;
         let d = hit.p - p_ref;
         let d2 = d.length_squared();
         if d2 == 0.0 {
@@ -364,8 +368,7 @@ impl<'a> SceneLights<'a> {
     /// Samples incident radiance at `p` from `light`.
     pub fn sample_li(&self, light: u32, p: Vec3, u: Vec2) -> Option<LiSample> {
         let s = match self.kinds.get(light as usize)? {
-            Kind::Tri { prim, l, two_sided } => {
-                let t = self.accel.triangle(*prim);
+            Kind::Tri { tri: t, l, two_sided, .. } => {
                 let b = barycentrics(uniform_triangle(u));
                 let (pl, n) = (t.point(b), t.emitting_normal(b));
                 let d = pl - p;
@@ -459,8 +462,7 @@ impl<'a> SceneLights<'a> {
     /// emitting normal (reversed for the `back` side of a two-sided light); `None` for other
     /// lights.
     pub fn area_point(&self, light: u32, u: Vec2, back: bool) -> Option<(Vec3, Vec3)> {
-        let Some(Kind::Tri { prim, .. }) = self.kinds.get(light as usize) else { return None };
-        let t = self.accel.triangle(*prim);
+        let Some(Kind::Tri { tri: t, .. }) = self.kinds.get(light as usize) else { return None };
         let b = barycentrics(uniform_triangle(u));
         let n = t.emitting_normal(b);
         Some((t.point(b), if back { -n } else { n }))
@@ -472,8 +474,7 @@ impl<'a> SceneLights<'a> {
             return None;
         }
         let s = match self.kinds.get(light as usize)? {
-            Kind::Tri { prim, l, two_sided } => {
-                let t = self.accel.triangle(*prim);
+            Kind::Tri { tri: t, l, two_sided, .. } => {
                 let b = barycentrics(uniform_triangle(u1));
                 let (pl, n) = (t.point(b), t.emitting_normal(b));
                 let (mut u2, mut side, mut dir_factor) = (u2, 1.0, 1.0);
