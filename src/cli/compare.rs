@@ -32,6 +32,10 @@ pub struct CompareArgs {
     /// Only rewrite the reports from results.json (no rendering).
     #[arg(long, conflicts_with = "fresh")]
     pub report_only: bool,
+    /// Ray backend: native (the own BVH), embree (built with the `embree` feature) or auto
+    /// (embree where compiled in).
+    #[arg(long, default_value = "auto", value_parser = crate::accel::Backend::parse)]
+    pub accel: crate::accel::Backend,
 }
 
 pub fn run(args: CompareArgs) -> Result<i32> {
@@ -47,7 +51,10 @@ pub fn run(args: CompareArgs) -> Result<i32> {
     if let Some(o) = &args.out {
         command += &format!(" --out {}", o.display());
     }
-    let opts = Options { out: out.clone(), fresh: args.fresh, quiet: args.quiet, command };
+    if args.accel != crate::accel::Backend::Auto {
+        command += &format!(" --accel {}", args.accel.name());
+    }
+    let opts = Options { out: out.clone(), fresh: args.fresh, quiet: args.quiet, command, accel: args.accel };
     if args.report_only {
         let res = compare::run::read_results(&out)?.ok_or_else(|| crate::diag::Error::new(format!("{}: no results.json to report", out.display())))?;
         compare::report::write(&suite, &res, &out)?;

@@ -1,9 +1,8 @@
 //! `bicluster info`: loads a scene (parse, build, BVH) and prints its counts, the warnings
 //! and the time and peak memory of each stage.
 
-use crate::accel::cwbvh::CwBvhAccel;
 use crate::accel::policy::BuildQuality;
-use crate::accel::Accel;
+use crate::accel::Backend;
 use crate::diag::Result;
 use crate::scene::{load_scene, LoadOptions, SceneCounts};
 use crate::stats::{StageTimer, StageTiming};
@@ -24,6 +23,10 @@ pub struct InfoArgs {
     /// small triangles, from 100 k triangles), fast, medium or slow.
     #[arg(long, default_value = "auto")]
     pub bvh: String,
+    /// Ray backend for the bvh stage: native (the own BVH, built by --bvh), embree (built
+    /// with the `embree` feature) or auto (what `render` uses: embree where compiled in).
+    #[arg(long, default_value = "auto", value_parser = Backend::parse)]
+    pub accel: Backend,
 }
 
 #[derive(serde::Serialize)]
@@ -31,9 +34,14 @@ struct InfoJson<'a> {
     scene: String,
     #[serde(flatten)]
     counts: &'a SceneCounts,
-    /// The BVH builder used (`auto` resolved): "binned", "paired", "fast", "medium" or "slow".
+    /// The ray backend: "native" or "embree".
+    accel: &'static str,
+    /// The BVH builder used (`auto` resolved): "binned", "paired", "fast", "medium" or
+    /// "slow"; Embree's build for `accel` "embree".
     bvh_builder: String,
-    bvh_nodes: usize,
+    /// Wide nodes of the native BVH (absent for Embree, which does not say).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bvh_nodes: Option<usize>,
     /// Each kind of warning once, at its first location, `(and N more like it)` after it
     /// when it repeats (see `diag::group_repeats`).
     warnings: Vec<String>,
@@ -50,9 +58,10 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     };
     let mut scene = load_scene(&args.scene, &LoadOptions { strict: args.strict })?;
     let t = StageTimer::start("bvh");
-    let accel = CwBvhAccel::build_with(&scene, quality);
+    let accel = crate::accel::build(&scene, args.accel, quality)?;
     let bvh_tris = accel.triangle_count();
-    let (builder, nodes) = (accel.builder().name().to_string(), accel.node_count());
+    let structure = accel.structure();
+    let (builder, nodes) = (structure.builder.clone(), structure.nodes);
     scene.timings.push(t.finish());
     // Neither the BVH nor the scene is dropped: the process exits right after printing, and
     // the OS takes the memory back at once, while freeing it buffer by buffer costs wall time.
@@ -63,6 +72,7 @@ pub fn run(args: InfoArgs) -> Result<i32> {
         let j = InfoJson {
             scene: args.scene.display().to_string(),
             counts: &scene.counts,
+            accel: structure.backend,
             bvh_builder: builder,
             bvh_nodes: nodes,
             warnings,
@@ -80,8 +90,13 @@ pub fn run(args: InfoArgs) -> Result<i32> {
     println!("scene          {}", args.scene.display());
     println!("mesh triangles {} (pbrt-v3's \"Triangles per triangle mesh\")", c.mesh_triangles);
     println!("triangles      {} in the BVH ({} degenerate dropped)", bvh_tris, c.degenerate_triangles);
-    let auto = if args.bvh == "auto" { " (auto)" } else { "" };
-    println!("bvh            {}{}, {} wide nodes", builder, auto, nodes);
+    match nodes {
+        Some(nodes) => {
+            let auto = if args.bvh == "auto" { " (auto)" } else { "" };
+            println!("bvh            {}{}, {} wide nodes", builder, auto, nodes);
+        }
+        None => println!("bvh            {}", builder),
+    }
     println!("meshes         {}", c.meshes);
     println!("objects        {} ({} instances)", c.objects, c.instances);
     println!("lights         {} ({} area lights)", c.lights, scene.area_lights.len());

@@ -88,6 +88,10 @@ pub struct RenderArgs {
     /// large allocations (shading points, shading tree, accumulators).
     #[arg(long, value_name = "SIZE")]
     pub max_memory: Option<String>,
+    /// Ray backend: native (the own BVH), embree (built with the `embree` feature) or auto
+    /// (embree where compiled in).
+    #[arg(long, default_value = "auto", value_parser = crate::accel::Backend::parse)]
+    pub accel: crate::accel::Backend,
 }
 
 /// A finished render (before files are written).
@@ -500,11 +504,11 @@ pub fn run(args: RenderArgs) -> Result<i32> {
         eprintln!("{}", w);
     }
     let t = StageTimer::start("bvh");
-    let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
+    let accel = crate::accel::build(&scene, args.accel, crate::accel::policy::BuildQuality::Auto)?;
     scene.timings.push(t.finish());
 
     let out = args.outfile.clone();
-    let rendered = render_scene(&mut scene, &accel, &args, &mut diags)?;
+    let rendered = render_scene(&mut scene, &*accel, &args, &mut diags)?;
     for w in diags.grouped() {
         eprintln!("{}", w);
     }

@@ -41,6 +41,10 @@ pub struct VplsArgs {
     /// No summary.
     #[arg(long)]
     pub quiet: bool,
+    /// Ray backend: native, embree or auto (as `render --accel`). The VPL file's scene hash
+    /// covers the triangles in the backend's order, so render with the same backend.
+    #[arg(long, default_value = "auto", value_parser = crate::accel::Backend::parse)]
+    pub accel: crate::accel::Backend,
 }
 
 pub fn run(args: VplsArgs) -> Result<i32> {
@@ -50,7 +54,7 @@ pub fn run(args: VplsArgs) -> Result<i32> {
         eprintln!("{}", w);
     }
     let t = StageTimer::start("bvh");
-    let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
+    let accel = crate::accel::build(&scene, args.accel, crate::accel::policy::BuildQuality::Auto)?;
     scene.timings.push(t.finish());
 
     let integrator = match args.integrator.as_deref() {
@@ -80,11 +84,11 @@ pub fn run(args: VplsArgs) -> Result<i32> {
         .map_err(|e| Error::new(format!("cannot start {} threads: {}", threads, e)))?;
     let start = Instant::now();
     let (generated, scene_hash, settings) = pool.install(|| -> Result<_> {
-        let lights = SceneLights::new(&scene, &accel, settings.strategy);
+        let lights = SceneLights::new(&scene, &*accel, settings.strategy);
         // `direct=auto` and the emitter count decided as `render` decides them.
         let settings = settings.for_lights(&lights);
-        let g = pipeline::generate_vpls(&scene, &accel, &lights, &settings, args.seed)?;
-        Ok((g, crate::fingerprint::scene_hash(&scene, &accel), settings))
+        let g = pipeline::generate_vpls(&scene, &*accel, &lights, &settings, args.seed)?;
+        Ok((g, crate::fingerprint::scene_hash(&scene, &*accel), settings))
     })?;
     let seconds = start.elapsed().as_secs_f64();
     let provenance = crate::vpl::Provenance {

@@ -159,6 +159,8 @@ pub struct Options {
     pub fresh: bool,
     pub quiet: bool,
     pub command: String,
+    /// The ray backend (`--accel`).
+    pub accel: crate::accel::Backend,
 }
 
 /// The part of a VPL contender's settings that decides its VPLs and shading points (and the
@@ -359,7 +361,7 @@ pub fn csv_text(r: &Results) -> String {
 /// A loaded scene with its accelerator.
 struct Loaded {
     scene: Scene,
-    accel: crate::accel::cwbvh::CwBvhAccel,
+    accel: Box<dyn Accel>,
     /// The scene file's camera (a scene's camera overrides start from it).
     camera0: crate::scene::CameraDesc,
 }
@@ -527,7 +529,7 @@ fn frame<'a>(l: &'a mut Loaded, sc: &SceneSpec, res: (u32, u32), spp: u32, threa
     if film.pixel_bounds.is_empty() {
         return Err(Error::new(format!("{}: the crop window contains no pixels", sc.name)));
     }
-    Ok(Frame { camera, cameras, film, sampler, scene: &l.scene, accel: &l.accel, threads })
+    Ok(Frame { camera, cameras, film, sampler, scene: &l.scene, accel: &*l.accel, threads })
 }
 
 /// A render's image, reduced for the report by an integer box filter when larger than `max`.
@@ -854,7 +856,7 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                 if contenders.is_empty() {
                     continue;
                 }
-                let l = load(&mut loaded, sc, cx.bar)?;
+                let l = load(&mut loaded, sc, cx.bar, cx.opts.accel)?;
                 let items: Vec<Item> = contenders.iter().map(|c| Item::new(suite, sc, &l.scene, c, res, spp, None)).collect::<Result<_>>()?;
                 let n = items.len();
                 let todo: Vec<Item> = items.into_iter().filter(|i| !cx.done(i)).collect();
@@ -875,7 +877,7 @@ fn run_scenes(cx: &mut Ctx, threads: usize) -> Result<()> {
                     .map(|r| (r.spp, r.cpu_total()))
                     .collect();
                 for (tspp, tsec) in targets {
-                    let l = load(&mut loaded, sc, cx.bar)?;
+                    let l = load(&mut loaded, sc, cx.bar, cx.opts.accel)?;
                     let label = format!("{} {} spp", target, tspp);
                     if cx.done(&Item::new(suite, sc, &l.scene, c, res, 0, Some(label.clone()))?) {
                         cx.kept += 1;
@@ -929,7 +931,7 @@ pub fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((my - b * mx, b))
 }
 
-fn load<'a>(slot: &'a mut Option<Loaded>, sc: &SceneSpec, bar: &Bar) -> Result<&'a mut Loaded> {
+fn load<'a>(slot: &'a mut Option<Loaded>, sc: &SceneSpec, bar: &Bar, backend: crate::accel::Backend) -> Result<&'a mut Loaded> {
     if slot.is_none() {
         bar.message(&format!("{}: loading", sc.name));
         let t = Instant::now();
@@ -937,7 +939,7 @@ fn load<'a>(slot: &'a mut Option<Loaded>, sc: &SceneSpec, bar: &Bar) -> Result<&
         for w in crate::diag::group_repeats(&scene.warnings) {
             bar.println(&format!("{}", w));
         }
-        let accel = crate::accel::cwbvh::CwBvhAccel::build(&scene);
+        let accel = crate::accel::build(&scene, backend, crate::accel::policy::BuildQuality::Auto)?;
         bar.println(&format!("{}: loaded {} in {:.2} s", sc.name, sc.file.display(), t.elapsed().as_secs_f64()));
         let camera0 = scene.camera.clone();
         *slot = Some(Loaded { scene, accel, camera0 });
