@@ -64,8 +64,10 @@ pub trait Accel: Send + Sync {
             *o = self.occluded(r);
         }
     }
-    /// What `info` reports of the structure.
-    fn structure(&self) -> Structure;
+    /// What `info` reports of the structure (a test's stand-in backend keeps the default).
+    fn structure(&self) -> Structure {
+        Structure { backend: "other", builder: String::new(), nodes: None }
+    }
     /// Number of triangles.
     fn triangle_count(&self) -> usize;
     /// Vertices, material and emission of triangle `prim` (BVH order), for sampling surfaces.
@@ -75,7 +77,7 @@ pub trait Accel: Send + Sync {
 /// What a backend built: its name, its builder, its node count where it knows it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Structure {
-    /// `native` or `embree`.
+    /// `native` or `embree` (`other` for a stand-in).
     pub backend: &'static str,
     /// The native BVH's builder (`Auto` resolved), or Embree's build quality.
     pub builder: String,
