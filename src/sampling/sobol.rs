@@ -12,20 +12,42 @@ fn sobol_dim0(i: u32) -> u32 {
 }
 
 /// Sobol dimension 1 (primitive polynomial x + 1, all m_k = 1): direction numbers
-/// v_0 = 2^31, v_k = v_{k-1} ^ (v_{k-1} >> 1).
+/// v_0 = 2^31, v_k = v_{k-1} ^ (v_{k-1} >> 1); the point is the XOR of v_k over the set
+/// bits k of `i`, taken a byte at a time from [`DIM1_BYTES`]: the scrambled index has all
+/// 32 bits in play, and a loop over them was a hot spot of path tracing (MEASUREMENTS.md).
 #[inline]
-fn sobol_dim1(mut i: u32) -> u32 {
-    let mut v = 1u32 << 31;
-    let mut r = 0u32;
-    while i != 0 {
-        if i & 1 != 0 {
-            r ^= v;
-        }
-        i >>= 1;
-        v ^= v >> 1;
-    }
-    r
+fn sobol_dim1(i: u32) -> u32 {
+    let t = &DIM1_BYTES;
+    t[0][(i & 0xff) as usize] ^ t[1][((i >> 8) & 0xff) as usize] ^ t[2][((i >> 16) & 0xff) as usize] ^ t[3][(i >> 24) as usize]
 }
+
+/// `DIM1_BYTES[k][b]`: the XOR of the direction numbers v_{8k+j} over the set bits j of b.
+static DIM1_BYTES: [[u32; 256]; 4] = {
+    let mut v = [0u32; 32];
+    v[0] = 1 << 31;
+    let mut k = 1;
+    while k < 32 {
+        v[k] = v[k - 1] ^ (v[k - 1] >> 1);
+        k += 1;
+    }
+    let mut t = [[0u32; 256]; 4];
+    let mut byte = 0;
+    while byte < 4 {
+        let mut b = 0;
+        while b < 256 {
+            let mut j = 0;
+            while j < 8 {
+                if b & (1 << j) != 0 {
+                    t[byte][b] ^= v[8 * byte + j];
+                }
+                j += 1;
+            }
+            b += 1;
+        }
+        byte += 1;
+    }
+    t
+};
 
 /// Laine–Karras style hash permutation: bijective on 32 bits and each output bit depends
 /// only on input bits of lower or equal significance (the property Owen scrambling needs
@@ -105,6 +127,27 @@ mod tests {
             cells[(owen_1d(i, 99) * n as f32) as usize] += 1;
         }
         assert!(cells.iter().all(|&c| c == 1));
+    }
+
+    #[test]
+    fn sobol_dim1_tables_match_the_bit_loop() {
+        let bit_loop = |mut i: u32| {
+            let (mut v, mut r) = (1u32 << 31, 0u32);
+            while i != 0 {
+                if i & 1 != 0 {
+                    r ^= v;
+                }
+                i >>= 1;
+                v ^= v >> 1;
+            }
+            r
+        };
+        let mut x = 0x9e37_79b9u32;
+        for i in (0..4096).chain([u32::MAX, 1 << 31, 0x8000_0001]) {
+            assert_eq!(sobol_dim1(i), bit_loop(i), "{i}");
+            x = x.wrapping_mul(0x2c1b_3c6d).wrapping_add(0x297a_2d39);
+            assert_eq!(sobol_dim1(x), bit_loop(x), "{x}");
+        }
     }
 
     #[test]
