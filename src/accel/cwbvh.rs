@@ -234,33 +234,6 @@ impl Accel for CwBvhAccel {
         traverse(&self.bvh, &r.slab, &mut AnyHit { r: &r, tris: &self.tris, tmax: ray.tmax })
     }
 
-    /// The batch by octant of direction: rays of one octant one after another take the
-    /// children of every node in the same order, so they share the nodes and triangles
-    /// they touch first while those are in cache.
-    fn occluded_batch(&self, rays: &[Ray], out: &mut [bool]) {
-        assert_eq!(rays.len(), out.len(), "occluded_batch: one answer per ray");
-        const CHUNK: usize = 256;
-        let octant = |r: &Ray| (r.d.x < 0.0) as usize | ((r.d.y < 0.0) as usize) << 1 | ((r.d.z < 0.0) as usize) << 2;
-        for (rs, os) in rays.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
-            let mut start = [0usize; 9];
-            for r in rs {
-                start[octant(r) + 1] += 1;
-            }
-            for k in 1..9 {
-                start[k] += start[k - 1];
-            }
-            let mut order = [0u16; CHUNK];
-            for (i, r) in rs.iter().enumerate() {
-                let o = octant(r);
-                order[start[o]] = i as u16;
-                start[o] += 1;
-            }
-            for &i in &order[..rs.len()] {
-                os[i as usize] = self.occluded(&rs[i as usize]);
-            }
-        }
-    }
-
     fn structure(&self) -> Structure {
         Structure { backend: "native", builder: self.builder.name().to_string(), nodes: Some(self.node_count()) }
     }
