@@ -211,6 +211,30 @@ impl EmbreeAccel {
         }
     }
 
+    /// [`Accel::occluded_batch`] through Embree's ray stream, its rays flagged coherent
+    /// (traced as packets) or not.
+    pub fn occluded_stream(&self, rays: &[Ray], out: &mut [bool], coherent: bool) {
+        assert_eq!(rays.len(), out.len(), "occluded_batch: one answer per ray");
+        if self.shared.tris.is_empty() {
+            out.fill(false);
+            return;
+        }
+        let flags = if coherent { RTC_INTERSECT_CONTEXT_FLAG_COHERENT } else { RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT };
+        let mut buf = [INACTIVE; STREAM];
+        for (rs, os) in rays.chunks(STREAM).zip(out.chunks_mut(STREAM)) {
+            for (b, r) in buf.iter_mut().zip(rs) {
+                *b = if valid(r) { rtc_ray(r) } else { INACTIVE };
+            }
+            let mut ctx = RTCIntersectContext::new(flags);
+            // SAFETY: `buf` holds `rs.len()` initialised, 16-aligned RTCRay of stride 48;
+            // the scene is committed and alive for `&self`.
+            unsafe { rtcOccluded1M(self.scene, &mut ctx, buf.as_mut_ptr(), rs.len() as u32, std::mem::size_of::<RTCRay>()) };
+            for ((o, b), r) in os.iter_mut().zip(&buf).zip(rs) {
+                *o = valid(r) && b.tfar == f32::NEG_INFINITY;
+            }
+        }
+    }
+
     /// The committed Embree scene, for calling Embree directly (the benchmark's baseline).
     /// Valid while `self` lives.
     pub fn raw_scene(&self) -> RTCScene {
@@ -269,27 +293,11 @@ impl Accel for EmbreeAccel {
         r.tfar == f32::NEG_INFINITY
     }
 
-    /// Embree's ray stream (`rtcOccluded1M`), up to [`STREAM`] rays a call, as coherent
-    /// rays (Embree then traces them as packets: the rays of a batch share their region).
+    /// Embree's ray stream (`rtcOccluded1M`), up to [`STREAM`] rays a call, flagged
+    /// incoherent (Embree traces them one by one, without a call per ray): the coherent flag
+    /// (packets) was slower on the benchmark's batches (MEASUREMENTS.md).
     fn occluded_batch(&self, rays: &[Ray], out: &mut [bool]) {
-        assert_eq!(rays.len(), out.len(), "occluded_batch: one answer per ray");
-        if self.shared.tris.is_empty() {
-            out.fill(false);
-            return;
-        }
-        let mut buf = [INACTIVE; STREAM];
-        for (rs, os) in rays.chunks(STREAM).zip(out.chunks_mut(STREAM)) {
-            for (b, r) in buf.iter_mut().zip(rs) {
-                *b = if valid(r) { rtc_ray(r) } else { INACTIVE };
-            }
-            let mut ctx = RTCIntersectContext::new(RTC_INTERSECT_CONTEXT_FLAG_COHERENT);
-            // SAFETY: `buf` holds `rs.len()` initialised, 16-aligned RTCRay of stride 48;
-            // the scene is committed and alive for `&self`.
-            unsafe { rtcOccluded1M(self.scene, &mut ctx, buf.as_mut_ptr(), rs.len() as u32, std::mem::size_of::<RTCRay>()) };
-            for ((o, b), r) in os.iter_mut().zip(&buf).zip(rs) {
-                *o = valid(r) && b.tfar == f32::NEG_INFINITY;
-            }
-        }
+        self.occluded_stream(rays, out, false);
     }
 
     fn structure(&self) -> Structure {
