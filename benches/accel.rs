@@ -8,7 +8,10 @@
 //! (shared/references/README.md's kinds): occlusion, 2^20 segments between random
 //! area-uniform surface points (`geometry::shadow_ray`, as the integrators build them);
 //! incoherent closest hit, 2^20 cosine directions from random surface points. Batches:
-//! the same segments to `occluded_batch` in runs of 64 (a shading node's worth).
+//! the same segments to `occluded_batch` in runs of 64 (a shading node's worth), as they
+//! come and sorted by the cells of their ends (`-sorted`: nearby points to nearby points);
+//! Embree's streams also flagged coherent (packets). The native backend's batch is the
+//! trait's loop (a loop sorted by ray octant measured no better).
 //! Also the build of each backend. Traced on 2 rayon threads; the measurement is the
 //! process's CPU time (the machine is shared), so "elements/s" is rays per CPU second.
 //!
@@ -84,7 +87,20 @@ fn rays_bench<T: Sync>(g: &mut Group, pool: &rayon::ThreadPool, name: &str, rays
     g.bench_function(name, |b| b.iter(|| pool.install(|| rays.par_chunks(4096).map(|ch| ch.iter().filter(|r| f(r)).count()).sum::<usize>())));
 }
 
-fn batch_bench(g: &mut Group, pool: &rayon::ThreadPool, name: &str, rays: &[Ray], a: &dyn Accel) {
+/// The segments sorted by the cells (16^3 over the scene) of their two ends: consecutive
+/// batches then join nearby points to nearby points, as a shading node's pairs do.
+fn coherent(rays: &[Ray], scene: &Scene) -> Vec<Ray> {
+    let (lo, ext) = (scene.bounds.min, scene.bounds.diagonal().max(Vec3::splat(1e-30)));
+    let cell = |p: Vec3| {
+        let q = ((p - lo) / ext * 16.0).clamp(Vec3::ZERO, Vec3::splat(15.0));
+        q.x as u32 | (q.y as u32) << 4 | (q.z as u32) << 8
+    };
+    let mut v = rays.to_vec();
+    v.sort_by_key(|r| (cell(r.o), cell(r.o + r.d)));
+    v
+}
+
+fn batch_bench(g: &mut Group, pool: &rayon::ThreadPool, name: &str, rays: &[Ray], a: &(dyn Fn(&[Ray], &mut [bool]) + Sync)) {
     g.bench_function(name, |b| {
         b.iter(|| {
             pool.install(|| {
@@ -93,7 +109,7 @@ fn batch_bench(g: &mut Group, pool: &rayon::ThreadPool, name: &str, rays: &[Ray]
                         let mut out = [false; BATCH];
                         ch.chunks(BATCH)
                             .map(|c| {
-                                a.occluded_batch(c, &mut out[..c.len()]);
+                                a(c, &mut out[..c.len()]);
                                 out[..c.len()].iter().filter(|&&o| o).count()
                             })
                             .sum::<usize>()
@@ -171,13 +187,16 @@ fn bench(c: &mut Criterion<CpuTime>) {
         let native = pool.install(|| CwBvhAccel::build(&scene));
         let native: &dyn Accel = &native;
         let occ = occlusion_rays(native, 1);
+        let sorted = coherent(&occ, &scene);
         let inc = incoherent_rays(native, 2);
         let mut g = c.benchmark_group(format!("rays/{name}"));
         g.sample_size(10);
         g.throughput(Throughput::Elements(RAYS as u64));
         rays_bench(&mut g, &pool, "occlusion/native", &occ, |r| native.occluded(r));
         rays_bench(&mut g, &pool, "closest/native", &inc, |r| native.intersect(r).is_some());
-        batch_bench(&mut g, &pool, "occlusion-batch/native", &occ, native);
+        batch_bench(&mut g, &pool, "occlusion-batch/native", &occ, &|r, o| native.occluded_batch(r, o));
+        rays_bench(&mut g, &pool, "occlusion-sorted/native", &sorted, |r| native.occluded(r));
+        batch_bench(&mut g, &pool, "occlusion-sorted-batch/native", &sorted, &|r, o| native.occluded_batch(r, o));
         #[cfg(feature = "embree")]
         {
             use bicluster::accel::embree::EmbreeAccel;
@@ -186,7 +205,11 @@ fn bench(c: &mut Criterion<CpuTime>) {
             let e: &dyn Accel = &robust;
             rays_bench(&mut g, &pool, "occlusion/embree", &occ, |r| e.occluded(r));
             rays_bench(&mut g, &pool, "closest/embree", &inc, |r| e.intersect(r).is_some());
-            batch_bench(&mut g, &pool, "occlusion-batch/embree", &occ, e);
+            batch_bench(&mut g, &pool, "occlusion-batch/embree", &occ, &|r, o| e.occluded_batch(r, o));
+            batch_bench(&mut g, &pool, "occlusion-batch-coherent/embree", &occ, &|r, o| robust.occluded_stream(r, o, true));
+            rays_bench(&mut g, &pool, "occlusion-sorted/embree", &sorted, |r| e.occluded(r));
+            batch_bench(&mut g, &pool, "occlusion-sorted-batch/embree", &sorted, &|r, o| e.occluded_batch(r, o));
+            batch_bench(&mut g, &pool, "occlusion-sorted-batch-coherent/embree", &sorted, &|r, o| robust.occluded_stream(r, o, true));
             let (ro, ri): (Vec<_>, Vec<_>) = (occ.iter().map(raw::ray).collect(), inc.iter().map(raw::ray).collect());
             for (label, a) in [("raw-robust", &robust), ("raw-fast", &fast)] {
                 let s = raw::Scene(a.raw_scene());
