@@ -38,35 +38,13 @@ fn load(rel: &str) -> Scene {
     bicluster::scene::load_scene(&path, &bicluster::scene::LoadOptions::default()).expect("scene loads")
 }
 
-/// Area-uniform surface points: (point, geometric normal).
-fn surface_points(a: &dyn Accel, n: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
-    let mut cdf = Vec::with_capacity(a.triangle_count());
-    let mut sum = 0.0f64;
-    for i in 0..a.triangle_count() as u32 {
-        sum += a.triangle(i).area as f64;
-        cdf.push(sum);
-    }
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    (0..n)
-        .map(|_| {
-            let x = rng.random::<f64>() * sum;
-            let i = cdf.partition_point(|&c| c < x).min(cdf.len() - 1);
-            let t = a.triangle(i as u32);
-            let (u, v): (f32, f32) = (rng.random(), rng.random());
-            let su = u.sqrt();
-            let (b0, b1) = (1.0 - su, v * su);
-            (t.p[0] * b0 + t.p[1] * b1 + t.p[2] * (1.0 - b0 - b1), t.ng)
-        })
-        .collect()
-}
-
 fn occlusion_rays(a: &dyn Accel, seed: u64) -> Vec<Ray> {
-    let pts = surface_points(a, 2 * RAYS, seed);
+    let pts = bicluster::testdata::surface_points(a, 2 * RAYS, seed);
     pts.chunks_exact(2).map(|c| shadow_ray(c[0].0, c[0].1, c[1].0, c[1].1)).collect()
 }
 
 fn incoherent_rays(a: &dyn Accel, seed: u64) -> Vec<Ray> {
-    let pts = surface_points(a, RAYS, seed);
+    let pts = bicluster::testdata::surface_points(a, RAYS, seed);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x9e37);
     pts.iter()
         .map(|&(p, n)| {

@@ -125,3 +125,27 @@ fn skip_line(why: &str) {
     };
     let _ = std::io::stderr().lock().write_all(line.as_bytes());
 }
+
+/// `n` area-uniform random points (point, geometric normal) on the triangles of `a`, from
+/// `seed`: the ends of the segments and the origins of the rays that the backend tests and
+/// the accelerator benchmark trace.
+pub fn surface_points(a: &dyn crate::accel::Accel, n: usize, seed: u64) -> Vec<(crate::geometry::Vec3, crate::geometry::Vec3)> {
+    use rand::{Rng, SeedableRng};
+    let mut cdf = Vec::with_capacity(a.triangle_count());
+    let mut sum = 0.0f64;
+    for i in 0..a.triangle_count() as u32 {
+        sum += a.triangle(i).area as f64;
+        cdf.push(sum);
+    }
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let x = rng.random::<f64>() * sum;
+            let t = a.triangle(cdf.partition_point(|&c| c < x).min(cdf.len() - 1) as u32);
+            let (u, v): (f32, f32) = (rng.random(), rng.random());
+            let su = u.sqrt();
+            let (b0, b1) = (1.0 - su, v * su);
+            (t.point([b0, b1, 1.0 - b0 - b1]), t.ng)
+        })
+        .collect()
+}

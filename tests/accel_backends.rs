@@ -217,30 +217,10 @@ mod embree_against_native {
     use rand::{Rng, SeedableRng};
     use rayon::prelude::*;
 
-    /// Area-uniform surface points (point, geometric normal) of `a`'s triangles.
-    fn surface_points(a: &dyn Accel, n: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
-        let mut cdf = Vec::with_capacity(a.triangle_count());
-        let mut sum = 0.0f64;
-        for i in 0..a.triangle_count() as u32 {
-            sum += a.triangle(i).area as f64;
-            cdf.push(sum);
-        }
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        (0..n)
-            .map(|_| {
-                let x = rng.random::<f64>() * sum;
-                let t = a.triangle(cdf.partition_point(|&c| c < x).min(cdf.len() - 1) as u32);
-                let (u, v): (f32, f32) = (rng.random(), rng.random());
-                let su = u.sqrt();
-                (t.point([1.0 - su, v * su, su * (1.0 - v)]), t.ng)
-            })
-            .collect()
-    }
-
     /// Segments between surface points (shadow rays) and cosine rays from surface points
     /// (closest hits), as the integrators trace them.
     fn rays(a: &dyn Accel, n: usize, seed: u64) -> (Vec<Ray>, Vec<Ray>) {
-        let pts = surface_points(a, 3 * n, seed);
+        let pts = bicluster::testdata::surface_points(a, 3 * n, seed);
         let seg = pts[..2 * n]
             .chunks_exact(2)
             .map(|c| bicluster::geometry::shadow_ray(c[0].0, c[0].1, c[1].0, c[1].1))
