@@ -6,7 +6,7 @@ use bicluster::accel::Accel;
 use bicluster::geometry::{Ray, Vec2, Vec3};
 use bicluster::scene::shapes::scene_from_meshes;
 use bicluster::scene::{Mesh, TexRef, Texture, UvMapping};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 
 fn quad(z: f32, material: u32, uv: bool) -> Mesh {
     Mesh {
@@ -28,7 +28,7 @@ fn checkerboard_cut_out() {
     scene.float_textures =
         vec![Texture::Checkerboard { tex1: TexRef::Constant(0.0), tex2: TexRef::Constant(1.0), mapping: UvMapping::default() }];
     let a = CwBvhAccel::build(&scene);
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let mut rng = bicluster::sampling::rng::Rng::new(5, 0);
     let (mut holes, mut solid) = (0, 0);
     for _ in 0..2000 {
         let (x, y): (f32, f32) = (rng.random::<f32>() * 2.0, rng.random::<f32>() * 2.0);

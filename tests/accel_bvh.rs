@@ -7,7 +7,7 @@ use bicluster::accel::Accel;
 use bicluster::geometry::{Ray, Vec3};
 use bicluster::scene::shapes::{load_ply_mesh, scene_from_meshes};
 use bicluster::scene::{Mesh, Scene};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 
 /// The shared bunny scaled by `scale` on a floor, or `None` (a skip) without the scene pack.
 fn bunny_scene(scale: f32) -> Option<Scene> {
@@ -65,7 +65,7 @@ fn brute(scene: &Scene, r: &Ray) -> Option<(f64, f64)> {
 }
 
 fn random_rays(scene: &Scene, n: usize, seed: u64) -> Vec<Ray> {
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut rng = bicluster::sampling::rng::Rng::new(seed, 0);
     let b = scene.bounds;
     let ext = b.diagonal();
     let mut out = Vec::with_capacity(n);
@@ -128,7 +128,7 @@ fn extreme_scales_match_brute_force() {
 fn surface_rays_and_interval_edges() {
     let Some(scene) = bunny_scene(1.0) else { return };
     let accel = CwBvhAccel::build(&scene);
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    let mut rng = bicluster::sampling::rng::Rng::new(3, 0);
     let mut checked = 0;
     for _ in 0..4000 {
         let prim = rng.random_range(0..accel.triangle_count() as u32);

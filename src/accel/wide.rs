@@ -363,7 +363,7 @@ pub(super) mod testing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use rand::Rng;
 
     /// The greedy matching, written plainly: the cheapest free (child, slot) pair, the first
     /// in (child, slot) order among equals; NaN costs count as f32::MAX.
@@ -396,7 +396,7 @@ mod tests {
     /// included (coordinates on a coarse grid make equal costs common).
     #[test]
     fn order_slots_matches_plain_greedy() {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let mut rng = crate::sampling::rng::Rng::new(5, 0);
         for case in 0..3000 {
             let n = 1 + case % 8;
             let mut boxes: Vec<Aabb> = (0..n)

@@ -184,12 +184,11 @@ impl Accel for BruteAccel {
 }
 
 /// A deterministic stream of uniform numbers in [0, 1) for tests.
-pub struct TestRng(rand_pcg::Pcg64);
+pub struct TestRng(bicluster::sampling::rng::Rng);
 
 impl TestRng {
     pub fn new(seed: u64) -> Self {
-        use rand::SeedableRng;
-        TestRng(rand_pcg::Pcg64::seed_from_u64(seed))
+        TestRng(bicluster::sampling::rng::Rng::new(seed, 0))
     }
     pub fn f(&mut self) -> f32 {
         use rand::Rng;
