@@ -68,19 +68,11 @@ pub(super) fn build_cwbvh(boxes: &[Aabb], params: BvhBuildParams) -> CwBvh {
     collapse(&bvh2)
 }
 
-/// Interleaves the three cell coordinates, clamped to `0..=cells` (at most 21 bits; x
-/// highest).
+/// The Morton code ([`crate::morton`]) of the cell coordinates `q`, each clamped to
+/// `0..=cells` (at most 21 bits; x highest).
 fn morton(q: [f32; 3], cells: f32) -> u64 {
-    let spread = |v: f32| {
-        let mut x = (v.clamp(0.0, cells) as u64) & 0x1f_ffff;
-        x = (x | x << 32) & 0x1f_0000_0000_ffff;
-        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
-        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-        x = (x | x << 2) & 0x1249_2492_4924_9249;
-        x
-    };
-    spread(q[0]) << 2 | spread(q[1]) << 1 | spread(q[2])
+    let c = |v: f32| v.clamp(0.0, cells) as u32;
+    crate::morton::encode(c(q[0]), c(q[1]), c(q[2]))
 }
 
 /// The leaves of the binary radix tree over the sorted `keys` (codes above `index_bits`;
