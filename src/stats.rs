@@ -229,6 +229,20 @@ pub struct ErrorVsExact {
     pub max_rel: f64,
     /// Which term was compared: "indirect", or "indirect+direct" when emitter VPLs are in the set.
     pub term: &'static str,
+    /// The same figures of the outgoing radiance, what the camera sees at the point: its
+    /// emission, the gathered term and the sampled direct light (the last two as the exact
+    /// reference has them too), so that a dark gathered term under a bright direct one
+    /// weighs as little as the pixel shows.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outgoing: Option<RelErrors>,
+}
+
+/// Relative-error figures of one quantity (see [`ErrorVsExact`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RelErrors {
+    pub rel_rmse: f64,
+    pub mean_rel: f64,
+    pub max_rel: f64,
 }
 
 /// Everything a render reports with `--stats FILE.json` (and summarises in the EXR header).
@@ -327,7 +341,10 @@ impl RenderStats {
         let rate = if render > 0.0 { self.camera_samples as f64 / render / 1e6 } else { 0.0 };
         let stages: Vec<String> = self.stages.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
         let err = match &self.error_vs_exact {
-            Some(e) => format!("; error vs exact ({} points, {}): rel_rmse {:.4} mean_rel {:+.4} max_rel {:.4}", e.points, e.term, e.rel_rmse, e.mean_rel, e.max_rel),
+            Some(e) => {
+                let out = e.outgoing.map_or(String::new(), |o| format!("; outgoing rel_rmse {:.4} mean_rel {:+.4} max_rel {:.4}", o.rel_rmse, o.mean_rel, o.max_rel));
+                format!("; error vs exact ({} points, {}): rel_rmse {:.4} mean_rel {:+.4} max_rel {:.4}{}", e.points, e.term, e.rel_rmse, e.mean_rel, e.max_rel, out)
+            }
             None => String::new(),
         };
         format!(

@@ -163,6 +163,25 @@ fn errorpoints_at_eps_zero() {
     eprintln!("bidir errorpoints at ε = 0: {e:?}");
     assert_eq!((e.points, e.term), (64, "indirect"));
     assert!(e.rel_rmse <= tol && e.max_rel <= tol && e.mean_rel.abs() <= tol, "{e:?}");
+    let o = e.outgoing.expect("the outgoing radiance's error");
+    assert!(o.rel_rmse <= tol && o.max_rel <= tol && o.mean_rel.abs() <= tol, "{o:?}");
+}
+
+/// The outgoing radiance at a point is its emission, ρ/π × the gathered term and the sampled
+/// direct light, the last the same in the estimate and the exact reference: point by point its
+/// relative error is the gathered term's times gathered / (gathered + direct + emitted) ≤ 1, so
+/// its rel_rmse and max_rel can only be lower, and strictly so where direct light falls.
+#[test]
+fn outgoing_error_weighs_the_gathered_term_as_the_pixel_does() {
+    let f = room(1.0).resized(32, 32);
+    let mut s = settings(2000, Direct::Sampled);
+    s.error_points = 64;
+    let (_, st) = f.render(&BidirIntegrator { settings: s, bidir: with(cut(0.01, 0.1, Visibility::Stochastic), 1e-4, 0.1, 8) }, 2);
+    let e = st.error_vs_exact.expect("errorpoints measured");
+    let o = e.outgoing.expect("the outgoing radiance's error");
+    eprintln!("bidir defaults, gathered {e:?}, outgoing {o:?}");
+    assert!(e.rel_rmse > 0.0, "the cut approximates: {e:?}");
+    assert!(o.rel_rmse < e.rel_rmse && o.max_rel <= e.max_rel, "outgoing {o:?} against gathered {e:?}");
 }
 
 // ---- thread counts ---------------------------------------------------------------------------

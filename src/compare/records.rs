@@ -15,6 +15,10 @@ pub struct ExactError {
     pub mean_rel: f64,
     pub max_rel: f64,
     pub term: String,
+    /// The outgoing radiance's figures (`stats::ErrorVsExact::outgoing`); absent in records
+    /// made before they were measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outgoing: Option<crate::stats::RelErrors>,
 }
 
 /// Image metrics against a reference image (`metrics::difference`).
@@ -233,6 +237,7 @@ pub const CSV_COLUMNS: &[&str] = &[
     "scene", "width", "height", "spp", "contender", "integrator", "parameters", "shading_points", "vpls", "repetitions",
     "setup_seconds", "gather_median", "gather_min", "gather_max", "gather_cpu_median", "finish_seconds", "total_seconds", "total_cpu_seconds", "shadow_rays",
     "rel_rmse", "mean_rel", "max_rel", "error_points", "image_reference", "relmse", "flip", "rel_mean_diff",
+    "outgoing_rel_rmse", "outgoing_mean_rel", "outgoing_max_rel",
 ];
 
 /// results.csv: one row a record (errors empty where not measured).
@@ -270,6 +275,9 @@ pub fn csv_text(r: &Results) -> String {
             opt(i.map(|i| i.relmse)),
             opt(i.map(|i| i.flip)),
             opt(i.map(|i| i.rel_mean_diff)),
+            opt(e.and_then(|e| e.outgoing).map(|o| o.rel_rmse)),
+            opt(e.and_then(|e| e.outgoing).map(|o| o.mean_rel)),
+            opt(e.and_then(|e| e.outgoing).map(|o| o.max_rel)),
         ];
         s += &row.join(",");
         s += "\n";

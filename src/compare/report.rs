@@ -585,7 +585,7 @@ fn equal_time(b: &mut Vec<Block>, res: &Results, vpl: &str, path: &str) {
 fn all_records(b: &mut Vec<Block>, res: &Results) {
     b.push(Block::Heading(2, "All results".into()));
     let any_image = res.records.iter().any(|r| r.image_error.is_some());
-    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "gather CPU s", "total s", "total CPU s", "rel_rmse", "max_rel"];
+    let mut h = vec!["scene", "pixels × spp", "contender", "shading points", "VPLs", "setup s", "gather s", "gather CPU s", "total s", "total CPU s", "rel_rmse", "max_rel", "outgoing rel_rmse / mean_rel / max_rel"];
     if any_image {
         h.extend(["relMSE", "FLIP"]);
     }
@@ -608,6 +608,7 @@ fn all_records(b: &mut Vec<Block>, res: &Results) {
             secs(r.cpu_total()),
             opt(rel_rmse(r), err),
             opt(r.error_vs_exact.as_ref().map(|e| e.max_rel), err),
+            r.error_vs_exact.as_ref().and_then(|e| e.outgoing).map_or("–".into(), |o| format!("{} / {:+.4} / {}", err(o.rel_rmse), o.mean_rel, err(o.max_rel))),
         ];
         if any_image {
             row.push(opt(r.image_error.as_ref().map(|e| e.relmse), err));

@@ -27,12 +27,10 @@ use crate::diag::{Diagnostics, Error, Result};
 use crate::film::{Film, Filter, Image};
 use crate::integrators::pipeline::{self, Direct, Gather, VplInputs, VplSettings};
 use crate::integrators::{self, RenderContext};
-use crate::lights::luminance;
 use crate::metrics::{self, FlipSettings};
 use crate::sampling::{SamplerKind, SamplerSettings};
 use crate::scene::{ParamSet, Scene};
 use crate::stats::{Progress, RenderStats};
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -753,17 +751,6 @@ fn run_block(cx: &mut Ctx, sc: &SceneSpec, l: &mut Loaded, res: (u32, u32), spp:
     Ok(())
 }
 
-/// The exact sum at the error points of a group's inputs (once for the group): the point
-/// indices and the luminance there.
-fn exact_at_error_points(b: &Block, inputs: &VplInputs) -> (Vec<u32>, Vec<f64>) {
-    let idx = pipeline::error_point_indices(inputs.hits.points.len(), b.sc.errorpoints);
-    let ex: Vec<f64> = idx
-        .par_iter()
-        .map(|&i| luminance(crate::vpl::brute::shade_point(b.ctx.accel, &inputs.hits.points, i as usize, &inputs.vpls, &inputs.deltas, inputs.eval).0) as f64)
-        .collect();
-    (idx, ex)
-}
-
 /// The suite's `[reference]` render on a group's inputs, and its name.
 fn reference_render(cx: &Ctx, b: &Block, inputs: &VplInputs, first: &Item) -> Result<Option<(Image, String)>> {
     let Some((name, set)) = &cx.suite.reference else { return Ok(None) };
@@ -797,11 +784,10 @@ fn run_vpl_group(cx: &mut Ctx, b: &Block, gi: usize, runs: &[VplRun]) -> Result<
     let vpls = inputs.vpls.len() as u64;
     let exact = (b.sc.errorpoints > 0).then(|| {
         cx.bar.message(&format!("{}: exact sum at {} points", b.at, b.sc.errorpoints.min(n)));
-        let e = exact_at_error_points(b, &inputs);
+        let e = pipeline::exact_at_points(b.ctx.accel, &inputs, b.sc.errorpoints);
         cx.bar.inc(cost_exact(b.sc.errorpoints as u64, vpls) / 2);
         e
     });
-    let term = inputs.term();
     let vpl_ref = reference_render(cx, b, &inputs, runs[0].item)?;
 
     // Gathers, interleaved.
@@ -830,16 +816,11 @@ fn run_vpl_group(cx: &mut Ctx, b: &Block, gi: usize, runs: &[VplRun]) -> Result<
     let mut recs = Vec::new();
     for (k, r) in runs.iter().enumerate() {
         let (l, mut st) = outs[k].take().expect("every contender gathered");
-        let exact_error = exact.as_ref().map(|(idx, ex)| {
-            let ap: Vec<f64> = idx.iter().map(|&i| luminance(l[i as usize]) as f64).collect();
-            let e = pipeline::relative_errors(&ap, ex, term);
-            ExactError { points: e.points, rel_rmse: e.rel_rmse, mean_rel: e.mean_rel, max_rel: e.max_rel, term: term.to_string() }
-        });
-        let s = VplSettings { error_points: 0, ..r.settings.clone() };
         let mut films = b.f.fresh_films();
         let (t, c) = (Instant::now(), cpu_seconds());
-        pipeline::finish_views(&b.ctx, &s, &inputs, l, &mut films, &mut st);
+        pipeline::finish_measured(&b.ctx, &r.settings, &inputs, l, exact.as_ref(), &mut films, &mut st);
         let (finish, finish_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
+        let exact_error = st.error_vs_exact.map(|e| ExactError { points: e.points, rel_rmse: e.rel_rmse, mean_rel: e.mean_rel, max_rel: e.max_rel, term: e.term.to_string(), outgoing: e.outgoing });
         for (stat, v) in prep_stats.counters.iter() {
             if let (None, crate::stats::StatValue::Number(x)) = (st.counters.get(stat), v) {
                 st.counters.set(stat, *x);

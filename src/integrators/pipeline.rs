@@ -24,7 +24,7 @@ use crate::geometry::Rgb;
 use crate::lights::{luminance, LightStrategy, SceneLights};
 use crate::scene::ParamSet;
 use crate::shading_points::{CameraHits, ShadingPoints};
-use crate::stats::{ErrorVsExact, Progress, RenderStats, StageTimer};
+use crate::stats::{ErrorVsExact, Progress, RelErrors, RenderStats, StageTimer};
 use crate::sampling::rng::Rng;
 use crate::vpl::delta::DeltaLight;
 use crate::vpl::vsl::VplEval;
@@ -540,29 +540,37 @@ pub fn finish(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, l: Vec<R
 }
 
 /// [`finish`] for several views: each view's samples go to its own film (`films[view]`).
-pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, films: &mut [Film], stats: &mut RenderStats) {
-    if s.error_points > 0 {
-        let t = std::time::Instant::now();
-        let cpu = crate::stats::process_cpu_seconds();
-        let term = inputs.term();
-        let (e, rays) = error_vs_exact(ctx.accel, &inputs.hits.points, &inputs.vpls, &inputs.deltas, inputs.eval, &l, s.error_points, term);
-        stats.error_vs_exact = Some(e);
+pub fn finish_views(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, l: Vec<Rgb>, films: &mut [Film], stats: &mut RenderStats) {
+    let exact = (s.error_points > 0).then(|| {
+        let (t, cpu) = (std::time::Instant::now(), crate::stats::process_cpu_seconds());
+        let e = exact_at_points(ctx.accel, inputs, s.error_points);
         stats.counters.set(&ERROR_SECONDS, t.elapsed().as_secs_f64());
         stats.counters.set(&ERROR_CPU_SECONDS, (crate::stats::process_cpu_seconds() - cpu).max(0.0));
-        // Rays of the measurement are not the integrator's: they are not added to stats.rays.
-        let _ = rays;
-    }
+        e
+    });
+    finish_measured(ctx, s, inputs, l, exact.as_ref(), films, stats)
+}
+
+/// [`finish_views`] measured against an exact sum already made (`compare` makes it once for
+/// every contender on the same inputs): `stats.error_vs_exact` from `exact` if given.
+pub fn finish_measured(ctx: &RenderContext, s: &VplSettings, inputs: &VplInputs, mut l: Vec<Rgb>, exact: Option<&ExactAtPoints>, films: &mut [Film], stats: &mut RenderStats) {
     let t = StageTimer::start("direct");
-    if inputs.direct != Direct::None {
+    let direct = (inputs.direct != Direct::None).then(|| {
         // Lights that VPLs cannot stand for stay sampled under direct=vpl.
         let vpl_mode = inputs.direct == Direct::Vpl;
         let (d, rays) = direct_sampled(ctx, &inputs.lights, &inputs.hits.points, s.direct_samples, inputs.seed, vpl_mode);
         stats.rays.shadow += rays;
+        d
+    });
+    stats.stages.push(t.finish());
+    if let Some(e) = exact {
+        stats.error_vs_exact = Some(e.errors(&inputs.hits.points, &l, direct.as_deref(), inputs.term()));
+    }
+    if let Some(d) = direct {
         for (a, b) in l.iter_mut().zip(d) {
             *a += b;
         }
     }
-    stats.stages.push(t.finish());
     ctx.progress.inc(inputs.hits.camera_samples);
     inputs.hits.splat_views(films, &l);
 }
@@ -597,36 +605,47 @@ pub fn error_point_indices(n: usize, k: usize) -> Vec<u32> {
     (0..k).map(|j| (((j as f64 + r.f32() as f64) * n as f64 / k as f64) as usize).min(n - 1) as u32).collect()
 }
 
-/// Compares `approx` (the gathered radiance of every point) with the exact VPL sum at
-/// `k` points. Per-point relative error of the luminance; a point darker than 1% of the
-/// mean exact luminance is measured against that 1% (its error is invisible otherwise and
-/// would dominate the statistics). Returns the figures and the shadow rays traced.
-#[allow(clippy::too_many_arguments)]
-pub fn error_vs_exact(
-    accel: &dyn Accel,
-    pts: &ShadingPoints,
-    vpls: &VplSet,
-    deltas: &[DeltaLight],
-    eval: VplEval,
-    approx: &[Rgb],
-    k: usize,
-    term: &'static str,
-) -> (ErrorVsExact, u64) {
+/// The exact VPL sum at the error points of `inputs` ([`error_point_indices`]): what every
+/// gather on those inputs is measured against.
+pub struct ExactAtPoints {
+    pub idx: Vec<u32>,
+    /// Luminance of the exact gathered term at each.
+    pub exact: Vec<f64>,
+    /// Shadow rays it traced (not the integrator's: they go to no ray count).
+    pub rays: u64,
+}
+
+/// The exact sum at `k` of `inputs`' shading points.
+pub fn exact_at_points(accel: &dyn Accel, inputs: &VplInputs, k: usize) -> ExactAtPoints {
+    let pts = &inputs.hits.points;
     let idx = error_point_indices(pts.len(), k);
     let exact: Vec<(f64, u64)> = idx
         .par_iter()
         .map(|&i| {
-            let (l, rays) = crate::vpl::brute::shade_point(accel, pts, i as usize, vpls, deltas, eval);
+            let (l, rays) = crate::vpl::brute::shade_point(accel, pts, i as usize, &inputs.vpls, &inputs.deltas, inputs.eval);
             (luminance(l) as f64, rays)
         })
         .collect();
-    let rays = exact.iter().map(|e| e.1).sum();
-    let ex: Vec<f64> = exact.iter().map(|e| e.0).collect();
-    let ap: Vec<f64> = idx.iter().map(|&i| luminance(approx[i as usize]) as f64).collect();
-    (relative_errors(&ap, &ex, term), rays)
+    ExactAtPoints { idx, exact: exact.iter().map(|e| e.0).collect(), rays: exact.iter().map(|e| e.1).sum() }
 }
 
-/// The error figures of `approx` against `exact` (luminances), as [`error_vs_exact`] defines them.
+impl ExactAtPoints {
+    /// The errors of `gathered` (every point's gathered term) at these points: of the term
+    /// itself, and of the outgoing radiance (emission + the term + `direct`, the sampled
+    /// direct light both sides share). Per-point relative errors of the luminance; a point
+    /// darker than 1% of the mean exact luminance is measured against that 1% (its error is
+    /// invisible otherwise and would dominate the statistics).
+    pub fn errors(&self, pts: &ShadingPoints, gathered: &[Rgb], direct: Option<&[Rgb]>, term: &'static str) -> ErrorVsExact {
+        let y = |c: Rgb| luminance(c) as f64;
+        let ap: Vec<f64> = self.idx.iter().map(|&i| y(gathered[i as usize])).collect();
+        let shared: Vec<f64> = self.idx.iter().map(|&i| y(pts.emitted[i as usize]) + direct.map_or(0.0, |d| y(d[i as usize]))).collect();
+        let out = |v: &[f64]| -> Vec<f64> { v.iter().zip(&shared).map(|(a, b)| a + b).collect() };
+        let o = relative_errors(&out(&ap), &out(&self.exact), term);
+        ErrorVsExact { outgoing: Some(RelErrors { rel_rmse: o.rel_rmse, mean_rel: o.mean_rel, max_rel: o.max_rel }), ..relative_errors(&ap, &self.exact, term) }
+    }
+}
+
+/// The error figures of `approx` against `exact` (luminances), as [`ExactAtPoints::errors`] defines them.
 pub fn relative_errors(approx: &[f64], exact: &[f64], term: &'static str) -> ErrorVsExact {
     let n = exact.len();
     if n == 0 {
@@ -642,7 +661,7 @@ pub fn relative_errors(approx: &[f64], exact: &[f64], term: &'static str) -> Err
         max = max.max(r.abs());
     }
     let mean_rel = if se > 0.0 { (sa - se) / se } else if sa > 0.0 { f64::INFINITY } else { 0.0 };
-    ErrorVsExact { points: n as u64, rel_rmse: (sq / n as f64).sqrt(), mean_rel, max_rel: max, term }
+    ErrorVsExact { points: n as u64, rel_rmse: (sq / n as f64).sqrt(), mean_rel, max_rel: max, term, outgoing: None }
 }
 
 /// Most distant lights that `direct=vpl` evaluates exactly at every shading point (one
