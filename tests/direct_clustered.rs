@@ -343,11 +343,14 @@ fn many_point_lights_are_clustered_and_match_the_exact_sum() {
     for (k, name, clusters) in [(1, "pbgi", &bicluster::integrators::pbgi::CLUSTER_EVALS), (2, "bidir", &bicluster::integrators::bidir::PAIRS)] {
         let e = pipeline::relative_errors(&lum(&runs[k]), &exact, "direct");
         let (rays, exact_rays) = (runs[k].gather_stats.rays.shadow, runs[0].gather_stats.rays.shadow);
-        eprintln!("200 point lights, {name} defaults against the exact sum: {e:?}; shadow rays {rays} (exact sum {exact_rays}); clusters {}", runs[k].gather_stats.counter(clusters));
+        // bidir counts clusters met in pairs and in its points' own cuts apart (a direct node goes to
+        // the points where probes disagree): both are clusters.
+        let clustered = runs[k].gather_stats.counter(clusters) + if k == 2 { runs[k].gather_stats.counter(&bicluster::integrators::bidir::POINT_CUT_CLUSTERS) } else { 0.0 };
+        eprintln!("200 point lights, {name} defaults against the exact sum: {e:?}; shadow rays {rays} (exact sum {exact_rays}); clusters {clustered}");
         // The cut's usual error at the defaults (MEASUREMENTS.md: rel_rmse 0.02–0.03 for the
         // indirect term): rel_rmse ≤ 5%, the mean within 2%.
         assert!(e.rel_rmse <= 0.05 && e.mean_rel.abs() <= 0.02, "{name}: {e:?}");
-        assert!(runs[k].gather_stats.counter(clusters) > 0.0, "{name}: point lights clustered");
+        assert!(clustered > 0.0, "{name}: point lights clustered");
         assert!(rays * 2 < exact_rays, "{name}: clustering saves shadow rays ({rays} of {exact_rays})");
         equal_to_noise(&format!("200 point lights, {name} direct=vpl"), &runs[k].image, &sampled.image, 0.02);
     }

@@ -51,12 +51,18 @@ fn the_readme_table_says_what_the_registry_says() {
     let start = readme.find("| parameter | default | meaning |").expect("the README's parameter table");
     let registry: BTreeMap<&str, &str> = REGISTRY.iter().filter(|i| i.name == "pbgi" || i.name == "bidir").flat_map(|i| i.params()).map(|p| (p.name, p.default)).collect();
     let mut rows = 0;
+    let mut listed = std::collections::BTreeSet::new();
     for line in readme[start..].lines().skip(2).take_while(|l| l.starts_with('|')) {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
         let (name, default) = (cells[1].trim_matches('`'), cells[2].trim_matches('`'));
         let want = registry.get(name).unwrap_or_else(|| panic!("README lists \"{name}\", which pbgi and bidir do not have"));
         assert_eq!(default, *want, "README: default of \"{name}\"");
+        listed.insert(name.to_string());
         rows += 1;
     }
+    // The cut's own parameters (the VPL generator's are documented with it) must all be there.
+    let cut = bicluster::integrators::pbgi::PARAMS.iter().chain(bicluster::integrators::bidir::PARAMS);
+    let missing: Vec<&str> = cut.map(|p| p.name).filter(|k| !listed.contains(*k)).collect();
+    assert!(missing.is_empty(), "the README's table lacks {missing:?}");
     assert!(rows >= 10, "the table was read ({rows} rows)");
 }

@@ -41,6 +41,7 @@ use std::sync::{Mutex, OnceLock};
 /// Tolerance = MARGIN x the largest seed-to-seed value measured over 8 seeds.
 const MARGIN: f64 = 2.0;
 
+#[derive(Clone, Copy)]
 struct Case {
     name: &'static str,
     scene: &'static str,
@@ -64,7 +65,13 @@ const CASES: &[Case] = &[
     Case { name: "cornell-sphere-vpl", scene: "cornell-sphere.pbrt", integrator: "vpl", sets: &["nvpls=400"], spp: 4, energy_step: 0.05, noise: [9.521e-3, 7.598e-2, 1.753e-2] },
     Case { name: "furnace-path", scene: "furnace.pbrt", integrator: "path", sets: &[], spp: 4, energy_step: 0.02, noise: [3.437e-5, 1.181e-3, 9.032e-5] },
     Case { name: "furnace-vpl", scene: "furnace.pbrt", integrator: "vpl", sets: &["nvpls=200"], spp: 1, energy_step: 0.02, noise: [1.621e-4, 1.933e-2, 2.745e-3] },
+    // bidir at its defaults with the emitter VPLs of a small far light in the light tree: the
+    // post's shadow edge crosses shading clusters (issue 35). `shared_direct_pairs_fail` checks
+    // that the blocks of one shadow ray a pair would fail this gate.
+    Case { name: "shadow-edge-bidir", scene: "shadow-edge.pbrt", integrator: "bidir", sets: SHADOW_EDGE_SETS, spp: 16, energy_step: 0.02, noise: [5.398e-4, 1.347e-2, 4.016e-3] },
 ];
+
+const SHADOW_EDGE_SETS: &[&str] = &["nvpls=500", "directvpls=4096"];
 
 
 const RESOLUTION: &str = "64x64";
@@ -206,6 +213,19 @@ fn two_percent_brighter_fails() {
             assert!(!failed(case, &m).is_empty(), "{}: the render x {} passes the gate ({})", case.name, scale, summary(&m));
         }
     }
+}
+
+/// ... and fails the shadow edge drawn in blocks: `bidir` with one shadow ray a pair of an
+/// emitter cluster and a shading cluster (`directpairs=shared`, the paper's) against the stored
+/// default render.
+#[test]
+fn shared_direct_pairs_fail() {
+    let case = CASES.iter().find(|c| c.name == "shadow-edge-bidir").expect("the shadow-edge case");
+    let blocky = Case { name: "shadow-edge-bidir-shared", sets: &["nvpls=500", "directvpls=4096", "directpairs=shared"], ..*case };
+    let Ok(stored) = Image::read(&case.stored()) else { panic!("cannot read {}", case.stored().display()) };
+    let m = compare(&blocky.render(0), &stored).metrics;
+    eprintln!("shadow edge, directpairs=shared against the stored default: {}", summary(&m));
+    assert!(!failed(case, &m).is_empty(), "the blocky shadow passes the gate ({})", summary(&m));
 }
 
 /// Measures the seed-to-seed noise the tolerances come from (prints; never fails):

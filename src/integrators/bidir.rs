@@ -46,7 +46,7 @@ pub const EPSETILDE: ParamDoc = ParamDoc { name: "epsetilde", ty: "float", defau
 pub const ALPHA: ParamDoc = ParamDoc { name: "alpha", ty: "float", default: "0.1", doc: "largest normal-cone half-angle (radians) of a shading cluster" };
 /// Its default is `leafsize`'s value.
 pub const SHADINGLEAFSIZE: ParamDoc = ParamDoc { name: "shadingleafsize", ty: "integer", default: "leafsize", doc: "most points in a shading-tree leaf" };
-pub const DIRECTPAIRS: ParamDoc = ParamDoc { name: "directpairs", ty: "string", default: "points", doc: "a shading cluster and a light node holding direct light (emitter VPLs, point and spot lights): points (each point cuts it, as pbgi: no shared shadow ray across a shadow edge), probes (shared where 4 probe rays from the cluster agree), shared (one shadow ray a pair, the paper's)" };
+pub const DIRECTPAIRS: ParamDoc = ParamDoc { name: "directpairs", ty: "string", default: "probes", doc: "a shading cluster and a light node holding direct light (emitter VPLs, point and spot lights): probes (shared where 16 probe rays from the cluster's points agree, else its points cut it), points (each point cuts it, as pbgi: no shared shadow ray across a shadow edge), shared (one shadow ray a pair, the paper's)" };
 pub const SHADING: ParamDoc = ParamDoc { name: "shading", ty: "string", default: "hybrid", doc: "shading clusters' incoming light: hybrid (exact vector above every horizon, SH near it) or sh (SH only, as the paper)" };
 
 pub static PARAMS: &[ParamDoc] = &[EPSETILDE, ALPHA, SHADINGLEAFSIZE, SHADING, DIRECTPAIRS];
@@ -119,7 +119,11 @@ pub struct Bidirectional(pub BidirSettings);
 const ACCUMULATOR_BYTES_PER_POINT: u64 = 28;
 
 /// Probe rays of `directpairs=probes`.
-const PROBES: u32 = 8;
+const PROBES: u32 = 16;
+
+/// Marks a light node in a shading node's work list that only its points may evaluate (its
+/// probes disagreed above them): it is passed down as it is, never paired again.
+const FOR_POINTS: u32 = 1 << 31;
 
 /// Most levels counted per tree in the statistics.
 const LEVELS: usize = 32;
@@ -228,7 +232,7 @@ impl Traversal<'_> {
         let range = self.st.octree.node(e).range();
         let mut rng = cut::visibility_rng(r, l);
         let k = (k as usize).min(range.len()).max(1);
-        let mut from = [crate::geometry::SurfacePoint { p: Vec3::ZERO, n: Vec3::Z, ng: Vec3::Z }; 16];
+        let mut from = [crate::geometry::SurfacePoint { p: Vec3::ZERO, n: Vec3::Z, ng: Vec3::Z }; PROBES as usize];
         for (j, f) in from.iter_mut().take(k).enumerate() {
             let lo = range.start + j * range.len() / k;
             let hi = range.start + (j + 1) * range.len() / k;
@@ -251,13 +255,18 @@ impl Traversal<'_> {
             let mut stack = work;
             stack.reverse();
             while let Some(l) = stack.pop() {
+                if l & FOR_POINTS != 0 {
+                    down.push(l);
+                    continue;
+                }
                 match cut::classify(self.lt, l, &r, &self.cut) {
                     Fate::Terminate { dir, e: w } => {
                         let visible = match self.cut.shading.direct {
                             DirectPairs::Probes(k) if self.lt.has_direct(l) && w.max_element() > 0.0 => match self.probed(l, e, &r, k, &mut counts.rays) {
                                 Some(v) => v,
                                 None => {
-                                    down.push(l);
+                                    // A shadow edge or penumbra in e: its points decide.
+                                    down.push(l | FOR_POINTS);
                                     continue;
                                 }
                             },
@@ -319,11 +328,12 @@ impl Traversal<'_> {
     /// light nodes `down` and adds what its ancestors received.
     fn leaf(&self, range: std::ops::Range<usize>, down: &[u32], inc: &Incoming, out: &mut [Rgb], cut_sizes: &mut [u32], counts: &mut Counts) {
         let mut stack = Vec::new();
+        let starts: Vec<u32> = down.iter().map(|&l| l & !FOR_POINTS).collect();
         for (j, k) in range.enumerate() {
             let i = self.st.order[k] as usize;
             let at = self.st.surface(k);
             let key = cut::receiver_key(self.g.seed, self.g.points.key[i], 0);
-            let (e, c) = cut::cut_from(self.lt, &self.cut, self.eval, self.g.accel, &at, key, down, &mut stack);
+            let (e, c) = cut::cut_from(self.lt, &self.cut, self.eval, self.g.accel, &at, key, &starts, &mut stack);
             counts.point_clusters += c.clusters as u64;
             counts.point_leaves += c.leaves as u64;
             counts.rays += c.rays as u64;
