@@ -269,3 +269,22 @@ fn bad_suites_fail_at_their_location() {
     assert_eq!(o.code, 1, "{}", o.stderr);
     assert!(o.stderr.contains("bad.toml:2:7"), "{}", o.stderr);
 }
+
+/// Every suite committed under `compare/` reads and checks (its scenes and reference images
+/// found, its contenders' parameters known), and so does its `--quick` variant: a suite that
+/// no longer loads is found here, not when someone runs it for an hour.
+#[test]
+fn committed_suites_load() {
+    let (Some(_), Some(_)) = (bicluster::testdata::scenes(), bicluster::testdata::references()) else { return };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("compare");
+    let mut suites: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect();
+    suites.sort();
+    assert!(suites.len() >= 10, "the suites were found ({})", suites.len());
+    for s in &suites {
+        for quick in [false, true] {
+            if let Err(e) = bicluster::compare::suite::Suite::load(s, quick) {
+                panic!("{} (quick {quick}): {e}", s.display());
+            }
+        }
+    }
+}
