@@ -482,3 +482,47 @@ fn environment_map_only_renders_sampled_without_warnings() {
         assert!(m[2] > 0.01, "{integrator}: lit by the sky ({m:?})");
     }
 }
+
+/// Issue 35's first cause, against the exact sum: a small far light's shadow edge (the bundled
+/// `shadow-edge.pbrt`, a post on a floor) crosses shading clusters, with the light's emitter
+/// VPLs in the light tree. `bidir` at its defaults (`directpairs=probes`) must be within 1.25×
+/// `pbgi`'s per-point error (rel_rmse and the 99th percentile; the paper's one shadow ray a
+/// pair, `shared`, is measured beside it and must be the worse by 1.5×, so that this test
+/// would see the blocks come back).
+#[test]
+fn a_shadow_edge_under_a_far_emitter_is_not_drawn_in_blocks() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes/shadow-edge.pbrt");
+    let scene = bicluster::scene::load_scene(&path, &Default::default()).expect("shadow-edge.pbrt loads");
+    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
+    let mut desc = scene.film.clone();
+    (desc.xres, desc.yres) = (64, 64);
+    let camera = bicluster::camera::Camera::new(&scene.camera, &desc).unwrap();
+    let f = Frame { scene, accel, desc, camera };
+    // The direct light alone (no indirect VPLs): its error is the clustering's, not noise.
+    let mut s = settings(0, Direct::Vpl);
+    s.direct_vpls = Some(4096);
+    let with = |direct| {
+        let mut b = bidir_with(defaults(), 1e-4, 0.1, 8);
+        b.cut.shading.direct = direct;
+        Bidirectional(b)
+    };
+    use bicluster::cluster::cut::DirectPairs;
+    let (probes, shared) = (with(DirectPairs::Probes(16)), with(DirectPairs::Shared));
+    let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum as &dyn Gather, &LightCuts(defaults()), &probes, &shared]);
+    let lum = |r: &gather_common::Run| r.gathered.iter().map(|&l| bicluster::lights::luminance(l) as f64).collect::<Vec<f64>>();
+    let exact = lum(&runs[0]);
+    // The 99th percentile of the per-point relative error: the blocks are a few per cent of
+    // the points, wrong by about 100% each.
+    let p99 = |r: &gather_common::Run| {
+        let mut e: Vec<f64> = lum(r).iter().zip(&exact).filter(|(_, &x)| x > 0.0).map(|(a, x)| (a - x).abs() / x).collect();
+        e.sort_by(f64::total_cmp);
+        e[e.len() * 99 / 100]
+    };
+    let figures: Vec<(f64, f64)> = runs[1..].iter().map(|r| (pipeline::relative_errors(&lum(r), &exact, "direct").rel_rmse, p99(r))).collect();
+    for (name, (rmse, p)) in ["pbgi", "bidir probes", "bidir shared"].iter().zip(&figures) {
+        eprintln!("shadow edge, 64², {name} against the exact sum: rel_rmse {rmse:.4}, 99th percentile {p:.4}");
+    }
+    let [(pb, pb99), (pr, pr99), (sh, sh99)] = figures[..] else { unreachable!() };
+    assert!(pr <= 1.25 * pb && pr99 <= 1.25 * pb99.max(0.01), "bidir probes {pr} / {pr99} against pbgi {pb} / {pb99}");
+    assert!(sh >= 1.5 * pr, "the test must see the blocks of one ray a pair: shared {sh} / {sh99} against probes {pr}");
+}
