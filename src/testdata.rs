@@ -149,3 +149,25 @@ pub fn surface_points(a: &dyn crate::accel::Accel, n: usize, seed: u64) -> Vec<(
         })
         .collect()
 }
+
+/// The arguments of a small render of the bundled `pbrt-scenes/cornell-sphere.pbrt` (32×24,
+/// 2 spp, quiet) with `integrator`, `--set` strings `sets`, `seed` and `threads`: the
+/// determinism tests' common case (they add a crop window or views by struct update).
+pub fn small_render_args(integrator: &str, sets: &[&str], seed: u64, threads: usize) -> crate::cli::render::RenderArgs {
+    crate::cli::render::RenderArgs {
+        scene: "cornell-sphere.pbrt".into(),
+        integrator: Some(integrator.to_string()),
+        set: sets.iter().map(|s| s.to_string()).collect(),
+        spp: Some(2),
+        seed: Some(seed),
+        resolution: Some("32x24".into()),
+        quiet: true,
+        nthreads: threads,
+        ..Default::default()
+    }
+}
+
+/// An image's pixels as bits, for comparisons that allow no tolerance.
+pub fn pixel_bits(image: &crate::film::Image) -> Vec<u32> {
+    image.pixels.iter().flat_map(|p| p.to_array()).map(f32::to_bits).collect()
+}

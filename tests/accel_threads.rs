@@ -6,7 +6,7 @@
 
 use bicluster::accel::policy::BuildQuality;
 use bicluster::accel::{build, Backend};
-use bicluster::cli::render::{render_scene, RenderArgs};
+use bicluster::cli::render::render_scene;
 use bicluster::diag::Diagnostics;
 use bicluster::scene::{load_scene, LoadOptions};
 
@@ -31,19 +31,9 @@ fn every_integrator_is_deterministic_on_every_backend() {
             let mut images = Vec::new();
             for threads in [1, 2, 3] {
                 let mut s = scene.clone();
-                let args = RenderArgs {
-                    scene: "cornell-sphere.pbrt".into(),
-                    integrator: Some(integrator.to_string()),
-                    set: sets.iter().map(|s| s.to_string()).collect(),
-                    spp: Some(2),
-                    seed: Some(5),
-                    resolution: Some("32x24".into()),
-                    quiet: true,
-                    nthreads: threads,
-                    ..Default::default()
-                };
+                let args = bicluster::testdata::small_render_args(integrator, sets, 5, threads);
                 let r = render_scene(&mut s, &*accel, &args, &mut Diagnostics::new(false)).expect("render");
-                let bits: Vec<u32> = r.image.pixels.iter().flat_map(|p| p.to_array()).map(f32::to_bits).collect();
+                let bits = bicluster::testdata::pixel_bits(&r.image);
                 assert!(r.image.mean()[0] > 0.0, "{backend:?} {integrator}: black image");
                 images.push((bits, r.stats.rays, r.stats.error_vs_exact));
             }

@@ -35,22 +35,14 @@ fn vpl_images_are_identical_at_1_2_and_3_threads() {
         for threads in [1, 2, 3, 1] {
             let mut s = scene.clone();
             let args = RenderArgs {
-                scene: "cornell-sphere.pbrt".into(),
-                integrator: Some(integrator.to_string()),
-                set: sets.iter().map(|s| s.to_string()).collect(),
-                spp: Some(2),
-                seed: Some(3),
-                resolution: Some("32x24".into()),
                 cropwindow: Some(vec!["0.1".into(), "0.9".into(), "0".into(), "1".into()]),
-                quiet: true,
-                nthreads: threads,
                 views: views.map(String::from),
                 baseline: views.map(|_| 0.1),
-                ..Default::default()
+                ..bicluster::testdata::small_render_args(integrator, sets, 3, threads)
             };
             let r = render_scene(&mut s, &accel, &args, &mut Diagnostics::new(false)).expect("render");
             assert_eq!(r.stats.threads, threads);
-            let bits: Vec<u32> = r.image.pixels.iter().flat_map(|p| p.to_array()).map(f32::to_bits).collect();
+            let bits = bicluster::testdata::pixel_bits(&r.image);
             assert!(r.image.mean()[0] > 0.0);
             images.push((bits, r.stats.counter(&VPLS), r.stats.rays, r.stats.error_vs_exact));
         }
