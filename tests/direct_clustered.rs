@@ -491,13 +491,7 @@ fn environment_map_only_renders_sampled_without_warnings() {
 /// would see the blocks come back).
 #[test]
 fn a_shadow_edge_under_a_far_emitter_is_not_drawn_in_blocks() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes/shadow-edge.pbrt");
-    let scene = bicluster::scene::load_scene(&path, &Default::default()).expect("shadow-edge.pbrt loads");
-    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
-    let mut desc = scene.film.clone();
-    (desc.xres, desc.yres) = (64, 64);
-    let camera = bicluster::camera::Camera::new(&scene.camera, &desc).unwrap();
-    let f = Frame { scene, accel, desc, camera };
+    let f = shadow_edge_frame(false);
     // The direct light alone (no indirect VPLs): its error is the clustering's, not noise.
     let mut s = settings(0, Direct::Vpl);
     s.direct_vpls = Some(4096);
@@ -525,4 +519,44 @@ fn a_shadow_edge_under_a_far_emitter_is_not_drawn_in_blocks() {
     let [(pb, pb99), (pr, pr99), (sh, sh99)] = figures[..] else { unreachable!() };
     assert!(pr <= 1.25 * pb && pr99 <= 1.25 * pb99.max(0.01), "bidir probes {pr} / {pr99} against pbgi {pb} / {pb99}");
     assert!(sh >= 1.5 * pr, "the test must see the blocks of one ray a pair: shared {sh} / {sh99} against probes {pr}");
+}
+
+/// The bundled `shadow-edge.pbrt` at 64², its light made two-sided where `two_sided`.
+fn shadow_edge_frame(two_sided: bool) -> Frame {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes/shadow-edge.pbrt");
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    if two_sided {
+        text = text.replace("\"rgb L\" [ 2500 2500 2500 ]", "\"rgb L\" [ 2500 2500 2500 ] \"bool twosided\" [ \"true\" ]");
+        assert!(text.contains("twosided"));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("shadow-edge.pbrt");
+    std::fs::write(&file, text).unwrap();
+    let scene = bicluster::scene::load_scene(&file, &Default::default()).expect("shadow-edge.pbrt loads");
+    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
+    let mut desc = scene.film.clone();
+    (desc.xres, desc.yres) = (64, 64);
+    let camera = bicluster::camera::Camera::new(&scene.camera, &desc).unwrap();
+    Frame { scene, accel, desc, camera }
+}
+
+/// A flat two-sided emitter's VPLs face two opposite ways, so its clusters' normal cones are
+/// two-sided: no exact lobe, and the order-2 SH of |cos| overshoots toward the normal (by up
+/// to 12.5%). Each side is a lobe of its own (`LightTree`'s two-sided nodes): `pbgi` and
+/// `bidir` at the defaults are then within 1% of the exact sum in the mean (they were +5.6%).
+#[test]
+fn a_two_sided_emitter_is_not_biased_at_the_defaults() {
+    let f = shadow_edge_frame(true);
+    let mut s = settings(0, Direct::Vpl);
+    s.direct_vpls = Some(4096);
+    let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum as &dyn Gather, &LightCuts(defaults()), &bidir_cut(defaults(), 1e-4)]);
+    let lum = |r: &gather_common::Run| r.gathered.iter().map(|&l| bicluster::lights::luminance(l) as f64).collect::<Vec<f64>>();
+    let exact = lum(&runs[0]);
+    for (k, name) in [(1, "pbgi"), (2, "bidir")] {
+        let e = pipeline::relative_errors(&lum(&runs[k]), &exact, "direct");
+        let sum = |v: &[f64]| v.iter().sum::<f64>();
+        let mean = sum(&lum(&runs[k])) / sum(&exact) - 1.0;
+        eprintln!("two-sided emitter, {name} defaults against the exact sum: {e:?}; image mean {mean:+.4}");
+        assert!(mean.abs() <= 0.01 && e.mean_rel.abs() <= 0.01, "{name}: mean {mean:+.4}, {e:?}");
+    }
 }

@@ -89,7 +89,26 @@ pub struct LightTree<'v> {
     /// Tree-order rows that are point or spot lights (ascending), and those lights.
     delta_rows: Vec<u32>,
     deltas: Vec<DeltaLight>,
+    /// The nodes flagged [`TWO_SIDED`], ascending, and their sides.
+    two_sided: Vec<(u32, Sides)>,
 }
+
+/// The two sides of a node whose VPLs face two opposite ways (a two-sided emitter, a thin wall
+/// lit from both sides): its cone is two-sided, but each side's normals lie within a cone of
+/// their own, so toward ω wholly above or below each side's horizon the sum of clamped cosines
+/// is each side's lobe vector or 0, exactly, where the node's SH of |cos| would overshoot.
+#[derive(Clone, Copy, Debug)]
+struct Sides {
+    cones: [Cone; 2],
+    /// Per side: Σ a_s n_s, Σ Φ_s/π n_s per colour, and the luminance of the latter.
+    area: [Vec3; 2],
+    lobes: [[Vec3; 3]; 2],
+    y: [Vec3; 2],
+}
+
+/// A row belongs to a side of a two-sided node when its normal is within 60° of the side's
+/// direction (|n · axis| ≥ 0.5): the test that ends the search early in the nodes that are not.
+const SIDE_COS: f32 = 0.5;
 
 /// What a cut traversal reads of a node, packed in two cache lines (a node's children are
 /// contiguous, so a refined node's children are one run of memory): the first line decides
@@ -130,6 +149,8 @@ const DELTA: u8 = 2;
 const SPOT: u8 = 4;
 /// The node holds direct light (an emitter VPL, a point or spot light).
 const DIRECT: u8 = 8;
+/// The node's VPLs face two opposite ways ([`Sides`]).
+const TWO_SIDED: u8 = 16;
 
 /// A node's sums that an accepted cluster and the power draws read.
 #[derive(Clone, Copy, Debug, Default)]
@@ -159,6 +180,9 @@ enum Lobe {
     Exact,
     /// Every normal faces away from ω: exactly 0.
     Zero,
+    /// A two-sided node: each side's lobe where ω is above all of that side's normals
+    /// (`true`), nothing where below (`false`).
+    Sides([bool; 2]),
     /// The cone crosses ω's horizon (or `exact_lobes` is off): the SH.
     Sh,
 }
@@ -313,12 +337,18 @@ impl<'v> LightTree<'v> {
     /// the reordering lies in `emitters`).
     fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>, delta_rows: Vec<u32>, deltas: Vec<DeltaLight>, emitters: Range<usize>) -> LightTree<'v> {
         assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
-        let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas };
+        let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas, two_sided: Vec::new() };
         let order = t.octree.order();
         let emitter = |s: usize| emitters.contains(&(order[s] as usize));
         let bounds = t.octree.fold_up_values(|id| LightBounds::of_rows(&t.vpls, t.octree.node(id).range(), |s| t.delta_at(s), emitter), |_, ch| LightBounds::union(ch));
         t.sh = t.sh_sums();
-        let nodes: Vec<LightNode> = (0..t.octree.num_nodes()).into_par_iter().with_min_len(256).map(|i| t.node_record(i, &bounds[i])).collect();
+        let mut nodes: Vec<LightNode> = (0..t.octree.num_nodes()).into_par_iter().with_min_len(256).map(|i| t.node_record(i, &bounds[i])).collect();
+        if params.exact_lobes {
+            t.two_sided = (0..nodes.len()).into_par_iter().with_min_len(256).filter_map(|i| t.sides(i as u32, &bounds[i]).map(|d| (i as u32, d))).collect();
+            for &(i, _) in &t.two_sided {
+                nodes[i as usize].flags |= TWO_SIDED;
+            }
+        }
         t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes }).collect();
         t.nodes = nodes;
         t
@@ -387,6 +417,50 @@ impl<'v> LightTree<'v> {
             area_lobe: b.area_lobe,
             plane_depth: self.plane_depth(node.range(), centroid, b.cone),
         }
+    }
+
+    /// The two sides of node `i` (bounds `b`) when its VPLs face two opposite ways, each side
+    /// within a cone narrower than 90°; `None` otherwise (found early in most nodes: the first
+    /// normal that is neither side's).
+    fn sides(&self, i: u32, b: &LightBounds) -> Option<Sides> {
+        if b.cone.theta < 0.5 * PI || b.vpls < 2 || b.spots > 0 {
+            return None;
+        }
+        let v = &self.vpls;
+        let rows = || self.rows(i).filter(|&s| self.delta_at(s).is_none() && v.normal[s] != Vec3::ZERO);
+        let axis = v.normal[rows().next()?];
+        let mut d = Sides { cones: [Cone::ALL; 2], area: [Vec3::ZERO; 2], lobes: [[Vec3::ZERO; 3]; 2], y: [Vec3::ZERO; 2] };
+        let mut count = [0u32; 2];
+        for s in rows() {
+            let c = v.normal[s].dot(axis);
+            if c.abs() < SIDE_COS {
+                return None;
+            }
+            let k = (c < 0.0) as usize;
+            count[k] += 1;
+            d.area[k] += v.normal[s] * v.area[s];
+            for c in 0..3 {
+                d.lobes[k][c] += v.normal[s] * (v.power[s][c] * FRAC_1_PI);
+            }
+        }
+        if count.contains(&0) {
+            return None;
+        }
+        for k in 0..2 {
+            d.cones[k] = Cone::of(rows().filter(|&s| (v.normal[s].dot(axis) < 0.0) == (k == 1)).map(|s| v.normal[s]));
+            let l = &d.lobes[k];
+            d.y[k] = Vec3::new(luminance(Rgb::new(l[0].x, l[1].x, l[2].x)), luminance(Rgb::new(l[0].y, l[1].y, l[2].y)), luminance(Rgb::new(l[0].z, l[1].z, l[2].z)));
+        }
+        if d.cones.iter().any(|c| c.theta >= 0.5 * PI) {
+            return None;
+        }
+        Some(d)
+    }
+
+    /// The sides of a node flagged [`TWO_SIDED`].
+    fn sides_of(&self, n: u32) -> &Sides {
+        let k = self.two_sided.binary_search_by_key(&n, |e| e.0).expect("a TWO_SIDED node has sides");
+        &self.two_sided[k].1
     }
 
     /// max over the VPL rows `r` of axis · (centroid − y): how far below the centroid's plane
@@ -521,16 +595,31 @@ impl<'v> LightTree<'v> {
     /// How node `n`'s lobes toward the unit direction `w` are evaluated: the one lookup
     /// order of A(ω), I(ω) and the descent's weights.
     #[inline]
-    fn lobe(&self, cone: &Cone, w: Vec3) -> Lobe {
+    fn lobe(&self, n: u32, w: Vec3) -> Lobe {
+        let c = &self.nodes[n as usize];
         if self.params.exact_lobes {
-            if cone.all_above(w) {
+            if c.cone.all_above(w) {
                 return Lobe::Exact;
             }
-            if cone.all_below(w) {
+            if c.cone.all_below(w) {
                 return Lobe::Zero;
+            }
+            if c.flags & TWO_SIDED != 0 {
+                let d = self.sides_of(n);
+                let side = |k: usize| if d.cones[k].all_above(w) { Some(true) } else if d.cones[k].all_below(w) { Some(false) } else { None };
+                if let (Some(a), Some(b)) = (side(0), side(1)) {
+                    return Lobe::Sides([a, b]);
+                }
             }
         }
         Lobe::Sh
+    }
+
+    /// Σ over the sides `on` of `f(side)`: a two-sided node's exact value.
+    #[inline]
+    fn on_sides<T: std::ops::Add<Output = T>>(&self, n: u32, on: [bool; 2], zero: T, f: impl Fn(&Sides, usize) -> T) -> T {
+        let d = self.sides_of(n);
+        (0..2).filter(|&k| on[k]).fold(zero, |a, k| a + f(d, k))
     }
 
     /// SH set `set` of node `n` toward the unit direction `w`.
@@ -575,9 +664,10 @@ impl<'v> LightTree<'v> {
     #[inline]
     pub fn area(&self, n: u32, w: Vec3) -> f32 {
         let c = &self.nodes[n as usize];
-        match self.lobe(&c.cone, w) {
+        match self.lobe(n, w) {
             Lobe::Exact => c.area_lobe.dot(w).max(0.0),
             Lobe::Zero => 0.0,
+            Lobe::Sides(on) => self.on_sides(n, on, 0.0, |d, k| d.area[k].dot(w).max(0.0)),
             Lobe::Sh => self.sh_at(n, ShSet::Area, w).max(0.0),
         }
     }
@@ -591,12 +681,13 @@ impl<'v> LightTree<'v> {
     /// I(ω) of node `n`'s VPLs alone.
     #[inline]
     fn vpl_intensity(&self, n: u32, w: Vec3) -> Rgb {
-        match self.lobe(&self.nodes[n as usize].cone, w) {
+        match self.lobe(n, w) {
             Lobe::Exact => {
                 let l = &self.sums[n as usize].lobes;
                 Rgb::new(l[0].dot(w), l[1].dot(w), l[2].dot(w)).max(Rgb::ZERO)
             }
             Lobe::Zero => Rgb::ZERO,
+            Lobe::Sides(on) => self.on_sides(n, on, Rgb::ZERO, |d, k| Rgb::new(d.lobes[k][0].dot(w), d.lobes[k][1].dot(w), d.lobes[k][2].dot(w)).max(Rgb::ZERO)),
             Lobe::Sh => self.sh_rgb(n, w).max(Rgb::ZERO),
         }
     }
@@ -613,9 +704,10 @@ impl<'v> LightTree<'v> {
             return luminance(self.power(n));
         }
         let w = d / d2.sqrt();
-        let y = match self.lobe(&c.cone, w) {
+        let y = match self.lobe(n, w) {
             Lobe::Exact => c.y_lobe.dot(w),
             Lobe::Zero => 0.0,
+            Lobe::Sides(on) => self.on_sides(n, on, 0.0, |d, k| d.y[k].dot(w).max(0.0)),
             Lobe::Sh if self.params.sh_order == 2 => sh::dot9(&sh::eval_basis_order2(w), &c.y_sh),
             Lobe::Sh => luminance(self.vpl_intensity(n, w)),
         };
@@ -723,7 +815,13 @@ impl<'v> LightTree<'v> {
             Cow::Borrowed(_) => 0,
         };
         let deltas = (self.delta_rows.len() * 4 + self.deltas.len() * std::mem::size_of::<DeltaLight>()) as u64;
-        self.octree.stats().bytes as u64 + n * per_node + copy + deltas
+        let sides = (self.two_sided.len() * std::mem::size_of::<(u32, Sides)>()) as u64;
+        self.octree.stats().bytes as u64 + n * per_node + copy + deltas + sides
+    }
+
+    /// How many nodes are two-sided ([`Sides`]).
+    pub fn two_sided_nodes(&self) -> usize {
+        self.two_sided.len()
     }
 }
 

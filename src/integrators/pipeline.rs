@@ -502,6 +502,7 @@ crate::stat!(pub TREE_NODES = "light tree/nodes", Count, "light-tree nodes");
 crate::stat!(pub TREE_DEPTH = "light tree/depth", Count, "light-tree depth");
 crate::stat!(pub TREE_BYTES = "light tree/bytes", Bytes, "light tree (with its VPL copy if it keeps one, not if built in the VPL set)");
 crate::stat!(pub TREE_SECONDS = "light tree/seconds", Seconds, "light-tree build (part of the shade stage)");
+crate::stat!(pub TREE_TWO_SIDED = "light tree/two-sided nodes", Count, "light-tree nodes whose VPLs face two opposite ways, each side a lobe of its own");
 
 /// A light-tree build, timed, with its statistics.
 fn timed_tree_build<'v>(stats: &mut RenderStats, build: impl FnOnce() -> LightTree<'v>) -> LightTree<'v> {
@@ -512,6 +513,7 @@ fn timed_tree_build<'v>(stats: &mut RenderStats, build: impl FnOnce() -> LightTr
     stats.counters.set(&TREE_NODES, s.nodes as f64);
     stats.counters.set(&TREE_DEPTH, s.depth as f64);
     stats.counters.set(&TREE_BYTES, tree.bytes() as f64);
+    stats.counters.set(&TREE_TWO_SIDED, tree.two_sided_nodes() as f64);
     stats.memory.push(("light tree".into(), tree.bytes()));
     tree
 }
