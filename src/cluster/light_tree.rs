@@ -89,8 +89,10 @@ pub struct LightTree<'v> {
     /// Tree-order rows that are point or spot lights (ascending), and those lights.
     delta_rows: Vec<u32>,
     deltas: Vec<DeltaLight>,
-    /// The nodes flagged [`TWO_SIDED`], ascending, and their sides.
-    two_sided: Vec<(u32, Sides)>,
+    /// The sides of the nodes flagged [`TWO_SIDED`], and per node its index there (a lookup of
+    /// the descent's hot loop: one load, no search).
+    two_sided: Vec<Sides>,
+    side_index: Vec<u32>,
 }
 
 /// The two sides of a node whose VPLs face two opposite ways (a two-sided emitter, a thin wall
@@ -100,10 +102,9 @@ pub struct LightTree<'v> {
 #[derive(Clone, Copy, Debug)]
 struct Sides {
     cones: [Cone; 2],
-    /// Per side: Σ a_s n_s, Σ Φ_s/π n_s per colour, and the luminance of the latter.
+    /// Per side: Σ a_s n_s and Σ Φ_s/π n_s per colour.
     area: [Vec3; 2],
     lobes: [[Vec3; 3]; 2],
-    y: [Vec3; 2],
 }
 
 /// A row belongs to a side of a two-sided node when its normal is within 60° of the side's
@@ -337,16 +338,21 @@ impl<'v> LightTree<'v> {
     /// the reordering lies in `emitters`).
     fn from_ordered(params: LightTreeParams, octree: Octree, vpls: Cow<'v, VplSet>, delta_rows: Vec<u32>, deltas: Vec<DeltaLight>, emitters: Range<usize>) -> LightTree<'v> {
         assert!(params.sh_order <= sh::MAX_ORDER && params.leafsize >= 1);
-        let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas, two_sided: Vec::new() };
+        let mut t = LightTree { params, octree, vpls, nodes: Vec::new(), sums: Vec::new(), sh: Vec::new(), delta_rows, deltas, two_sided: Vec::new(), side_index: Vec::new() };
         let order = t.octree.order();
         let emitter = |s: usize| emitters.contains(&(order[s] as usize));
         let bounds = t.octree.fold_up_values(|id| LightBounds::of_rows(&t.vpls, t.octree.node(id).range(), |s| t.delta_at(s), emitter), |_, ch| LightBounds::union(ch));
         t.sh = t.sh_sums();
         let mut nodes: Vec<LightNode> = (0..t.octree.num_nodes()).into_par_iter().with_min_len(256).map(|i| t.node_record(i, &bounds[i])).collect();
         if params.exact_lobes {
-            t.two_sided = (0..nodes.len()).into_par_iter().with_min_len(256).filter_map(|i| t.sides(i as u32, &bounds[i]).map(|d| (i as u32, d))).collect();
-            for &(i, _) in &t.two_sided {
-                nodes[i as usize].flags |= TWO_SIDED;
+            let sides: Vec<(u32, Sides)> = (0..nodes.len()).into_par_iter().with_min_len(256).filter_map(|i| t.sides(i as u32, &bounds[i]).map(|d| (i as u32, d))).collect();
+            if !sides.is_empty() {
+                t.side_index = vec![u32::MAX; nodes.len()];
+                for (k, &(i, _)) in sides.iter().enumerate() {
+                    nodes[i as usize].flags |= TWO_SIDED;
+                    t.side_index[i as usize] = k as u32;
+                }
+                t.two_sided = sides.into_iter().map(|e| e.1).collect();
             }
         }
         t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes }).collect();
@@ -429,7 +435,7 @@ impl<'v> LightTree<'v> {
         let v = &self.vpls;
         let rows = || self.rows(i).filter(|&s| self.delta_at(s).is_none() && v.normal[s] != Vec3::ZERO);
         let axis = v.normal[rows().next()?];
-        let mut d = Sides { cones: [Cone::ALL; 2], area: [Vec3::ZERO; 2], lobes: [[Vec3::ZERO; 3]; 2], y: [Vec3::ZERO; 2] };
+        let mut d = Sides { cones: [Cone::ALL; 2], area: [Vec3::ZERO; 2], lobes: [[Vec3::ZERO; 3]; 2] };
         let mut count = [0u32; 2];
         for s in rows() {
             let c = v.normal[s].dot(axis);
@@ -448,8 +454,6 @@ impl<'v> LightTree<'v> {
         }
         for k in 0..2 {
             d.cones[k] = Cone::of(rows().filter(|&s| (v.normal[s].dot(axis) < 0.0) == (k == 1)).map(|s| v.normal[s]));
-            let l = &d.lobes[k];
-            d.y[k] = Vec3::new(luminance(Rgb::new(l[0].x, l[1].x, l[2].x)), luminance(Rgb::new(l[0].y, l[1].y, l[2].y)), luminance(Rgb::new(l[0].z, l[1].z, l[2].z)));
         }
         if d.cones.iter().any(|c| c.theta >= 0.5 * PI) {
             return None;
@@ -459,8 +463,7 @@ impl<'v> LightTree<'v> {
 
     /// The sides of a node flagged [`TWO_SIDED`].
     fn sides_of(&self, n: u32) -> &Sides {
-        let k = self.two_sided.binary_search_by_key(&n, |e| e.0).expect("a TWO_SIDED node has sides");
-        &self.two_sided[k].1
+        &self.two_sided[self.side_index[n as usize] as usize]
     }
 
     /// max over the VPL rows `r` of axis · (centroid − y): how far below the centroid's plane
@@ -596,6 +599,14 @@ impl<'v> LightTree<'v> {
     /// order of A(ω), I(ω) and the descent's weights.
     #[inline]
     fn lobe(&self, n: u32, w: Vec3) -> Lobe {
+        self.lobe_with(n, w, true)
+    }
+
+    /// [`LightTree::lobe`], with a two-sided node's sides (`sides`) or without (its SH where the
+    /// cone crosses ω's horizon: the descent's weights, which choose a shadow ray's VPL and not
+    /// the value, and read nothing outside the node's record).
+    #[inline]
+    fn lobe_with(&self, n: u32, w: Vec3, sides: bool) -> Lobe {
         let c = &self.nodes[n as usize];
         if self.params.exact_lobes {
             if c.cone.all_above(w) {
@@ -604,7 +615,7 @@ impl<'v> LightTree<'v> {
             if c.cone.all_below(w) {
                 return Lobe::Zero;
             }
-            if c.flags & TWO_SIDED != 0 {
+            if sides && c.flags & TWO_SIDED != 0 {
                 let d = self.sides_of(n);
                 let side = |k: usize| if d.cones[k].all_above(w) { Some(true) } else if d.cones[k].all_below(w) { Some(false) } else { None };
                 if let (Some(a), Some(b)) = (side(0), side(1)) {
@@ -704,10 +715,10 @@ impl<'v> LightTree<'v> {
             return luminance(self.power(n));
         }
         let w = d / d2.sqrt();
-        let y = match self.lobe(n, w) {
+        let y = match self.lobe_with(n, w, false) {
             Lobe::Exact => c.y_lobe.dot(w),
             Lobe::Zero => 0.0,
-            Lobe::Sides(on) => self.on_sides(n, on, 0.0, |d, k| d.y[k].dot(w).max(0.0)),
+            Lobe::Sides(_) => unreachable!("lobe_with without sides"),
             Lobe::Sh if self.params.sh_order == 2 => sh::dot9(&sh::eval_basis_order2(w), &c.y_sh),
             Lobe::Sh => luminance(self.vpl_intensity(n, w)),
         };
@@ -815,7 +826,7 @@ impl<'v> LightTree<'v> {
             Cow::Borrowed(_) => 0,
         };
         let deltas = (self.delta_rows.len() * 4 + self.deltas.len() * std::mem::size_of::<DeltaLight>()) as u64;
-        let sides = (self.two_sided.len() * std::mem::size_of::<(u32, Sides)>()) as u64;
+        let sides = (self.two_sided.len() * std::mem::size_of::<Sides>() + self.side_index.len() * 4) as u64;
         self.octree.stats().bytes as u64 + n * per_node + copy + deltas + sides
     }
 
