@@ -80,7 +80,7 @@ fn tree_params() -> LightTreeParams {
 }
 
 fn cut_settings() -> CutSettings {
-    CutSettings { epsl: 0.01, epsltilde: 0.1, tree: tree_params(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY }
+    CutSettings { epsl: 0.01, epsltilde: 0.1, tree: tree_params(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY, error: None }
 }
 
 /// Figure 7's shading thresholds over `cut_settings`.

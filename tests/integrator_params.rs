@@ -90,9 +90,13 @@ fn out_of_range_values_are_errors_at_their_line() {
         ("\"integer leafsize\" [ 0 ]", "leafsize"),
         ("\"integer shorder\" [ 9 ]", "shorder"),
         ("\"integer vslk\" [ 1000 ]", "vslk"),
+        ("\"float error\" [ -0.02 ]", "error"),
+        ("\"float error\" [ 1e39 ]", "error"),
+        ("\"integer maxcut\" [ -1 ]", "maxcut"),
     ] {
         fails_at_line("pbgi", bad, param, range);
     }
+    fails_at_line("bidir", "\"float error\" [ -1 ]", "error", range);
     fails_at_line("path", "\"integer maxdepth\" [ -1 ]", "maxdepth", range);
     fails_at_line("path", "\"float rrthreshold\" [ 1e39 ]", "rrthreshold", range);
     fails_at_line("directlighting", "\"integer maxdepth\" [ -2 ]", "maxdepth", range);
@@ -147,6 +151,9 @@ fn command_line_errors_are_at_the_command_line() {
         ("vpl", "float nvpls=5", "nvpls"),
         ("vpl", "nosuch=1", "nosuch"),
         ("pbgi", "shorder=9", "shorder"),
+        ("pbgi", "error=NaN", "error"),
+        ("bidir", "error=-0.5", "error"),
+        ("bidir", "error=abc", "error"),
         ("path", "rrthreshold=1e39", "rrthreshold"),
     ] {
         let (r, _, _, _dir) = run(integrator, "", "", &[set], false);

@@ -7,7 +7,7 @@ use bicluster::integrators::{ParamDoc, REGISTRY};
 use std::collections::BTreeMap;
 
 /// Defaults that are no value of their type: the code that reads the parameter decides them.
-const DECIDED_BY_CODE: &[(&str, &str)] = &[("shadingleafsize", "leafsize"), ("directvpls", "auto"), ("direct", "pbgi, bidir: auto; vpl: sampled")];
+const DECIDED_BY_CODE: &[(&str, &str)] = &[("error", "none"), ("shadingleafsize", "leafsize"), ("directvpls", "auto"), ("direct", "pbgi, bidir: auto; vpl: sampled")];
 
 fn all_params() -> Vec<(&'static str, &'static ParamDoc)> {
     REGISTRY.iter().flat_map(|i| i.params().map(move |p| (i.name, p))).collect()

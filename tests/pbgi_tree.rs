@@ -17,7 +17,7 @@ use bicluster::shading_points::{ShadingPoint, ShadingPoints};
 use bicluster::vpl::vsl::{self, VplEval};
 use bicluster::vpl::{Vpl, VplSet};
 use std::f64::consts::PI;
-use vpl_common::{empty_scene, BruteAccel, TestRng};
+use vpl_common::{empty_scene, unit, within, BruteAccel, TestRng};
 
 /// f32 unit round-off.
 const U: f64 = 1.0 / (1u64 << 24) as f64;
@@ -26,23 +26,6 @@ const U: f64 = 1.0 / (1u64 << 24) as f64;
 /// itself: 3/32, attained at the horizon (src/sh.rs, `delta_irradiance_approximates_cosine`
 /// and `disc_projected_area`).
 const SH2_RINGING: f64 = 3.0 / 32.0;
-
-fn unit(r: &mut TestRng) -> Vec3 {
-    loop {
-        let v = Vec3::new(r.f() * 2.0 - 1.0, r.f() * 2.0 - 1.0, r.f() * 2.0 - 1.0);
-        let l = v.length_squared();
-        if l > 1e-4 && l <= 1.0 {
-            return v / l.sqrt();
-        }
-    }
-}
-
-/// A unit vector within `theta` radians of `axis` (not uniform; enough for test sets).
-fn within(axis: Vec3, theta: f32, r: &mut TestRng) -> Vec3 {
-    let f = bicluster::geometry::Frame::from_normal(axis);
-    let (t, p) = (theta * r.f().sqrt(), 2.0 * std::f32::consts::PI * r.f());
-    (axis * t.cos() + (f.s * p.cos() + f.t * p.sin()) * t.sin()).normalize()
-}
 
 /// A hand-made point's random-stream key: from its position (camera points use
 /// `shading_points::sample_key`), so distinct points draw distinct streams.
@@ -55,7 +38,7 @@ fn point(p: Vec3, n: Vec3, albedo: Rgb) -> ShadingPoint {
 }
 
 fn huge() -> CutSettings {
-    CutSettings { epsl: 1e30, epsltilde: 1e30, tree: LightTreeParams::default(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY }
+    CutSettings { epsl: 1e30, epsltilde: 1e30, tree: LightTreeParams::default(), visibility: Visibility::Stochastic, shading: ShadingCriteria::POINTS_ONLY, error: None }
 }
 
 // ---- the octree through the light tree -------------------------------------------------------

@@ -89,6 +89,25 @@ impl Cone {
         let (sin_b, cos_b) = (self.sin * cs + self.cos * ss, self.cos * cs - self.sin * ss);
         cos_b > 0.0 && self.axis.dot(w) < -(sin_b + MARGIN)
     }
+
+    /// An upper bound of ⟨m, v⟩⁺ over every m in the cone and every unit v within the
+    /// half-angle asin(`sin_spread`) of the unit `w`: the cosine of the smallest angle
+    /// between the two cones (1 where they overlap, or where the spread reaches 90°), loose
+    /// by [`MARGIN`] radians for rounding.
+    #[inline]
+    pub fn max_cos(&self, w: Vec3, sin_spread: f32) -> f32 {
+        if !(sin_spread < 1.0) {
+            return 1.0;
+        }
+        let gap = angle(self.axis, w) - self.theta - sin_spread.max(0.0).asin() - MARGIN;
+        if gap <= 0.0 {
+            1.0
+        } else if gap >= std::f32::consts::FRAC_PI_2 {
+            0.0
+        } else {
+            gap.cos()
+        }
+    }
 }
 
 /// The angle between two unit vectors, robust near 0 and π.
@@ -137,6 +156,12 @@ mod tests {
         // Brute force: random cones and directions, the tests never claim what is false.
         let mut r = crate::sampling::rng::Rng::new(9, 0);
         let mut dir = || Vec3::new(r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5).normalize_or(Vec3::Z);
+        let mut r2 = crate::sampling::rng::Rng::new(10, 0);
+        // A direction of the local frame about +z, turned to the frame about `a`.
+        let frame = |a: Vec3, d: Vec3| {
+            let (t, b) = a.any_orthonormal_pair();
+            t * d.x + b * d.y + a * d.z
+        };
         for _ in 0..2000 {
             let (axis, w, theta) = (dir(), dir(), 1.2 * (dir().x + 0.5));
             let c = Cone::new(axis, theta);
@@ -149,6 +174,15 @@ mod tests {
             }
             if c.all_face_away(w, 0.1) {
                 assert!(a > 0.5 * PI + c.theta + 0.1f32.asin());
+            }
+            // max_cos bounds the cosine of every pair of directions of the two cones.
+            let spread = 0.15 * (dir().y + 1.0);
+            let bound = c.max_cos(w, spread);
+            for _ in 0..8 {
+                let m = crate::sampling::warp::uniform_cone(r2.v2(), c.theta.min(PI).cos());
+                let v = crate::sampling::warp::uniform_cone(r2.v2(), (1.0 - spread * spread).sqrt());
+                let (m, v) = (frame(axis, m), frame(w, v));
+                assert!(m.dot(v).max(0.0) <= bound + 1e-5, "{m} {v} {bound}");
             }
         }
     }

@@ -32,6 +32,15 @@
 //!
 //! A terminated cluster's visibility V is one shadow ray ([`visible`]) drawn from the stream
 //! [`visibility_rng`] keyed by (receiver, light node): the one key scheme of both integrators.
+//!
+//! `error=E` (beyond the paper, [`ErrorBound`]) replaces the solid-angle tests by Lightcuts'
+//! criterion: [`bound`] is an upper bound of the irradiance a light node's VPLs give any point
+//! of the receiver (power × cosine bounds from the two cones × 1/d_min², the VSL's cap), and a
+//! point's cut ([`cut_from`]) refines the node of the largest bound until that bound is below
+//! E × the running total of its estimates. An accepted estimate is clamped to its bound, so
+//! its error is at most the bound; the sum of a point's errors is not bounded by E (they add,
+//! and mostly cancel). `bidir`'s pairs use the same bound over the whole shading cluster
+//! (`integrators::bidir`).
 
 use super::cone::Cone;
 use super::light_tree::{LightTree, LightTreeParams};
@@ -42,7 +51,9 @@ use crate::sampling::rng::hash_words;
 use crate::vpl::brute;
 use crate::sampling::rng::Rng;
 use crate::vpl::vsl::VplEval;
-use std::f32::consts::PI;
+use std::cell::RefCell;
+use std::collections::BinaryHeap;
+use std::f32::consts::{FRAC_1_PI, PI};
 
 /// How an accepted cluster's visibility V is estimated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -103,6 +114,21 @@ pub struct CutSettings {
     pub visibility: Visibility,
     /// What a shading cluster must meet as a receiver (points ignore it).
     pub shading: ShadingCriteria,
+    /// `error=E`: the error-bounded cut in place of εL and ε̃L (ε̃E and α still apply).
+    pub error: Option<ErrorBound>,
+}
+
+/// The error-bounded cut's settings (Lightcuts' criterion, Walter et al. 2005): a cluster is
+/// accepted where an upper bound of its contribution ([`bound`]) is below `error` times the
+/// receiver's running estimate of its total irradiance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorBound {
+    /// E: the largest bound of one cluster's error, relative to the receiver's total.
+    pub error: f32,
+    /// Most clusters and leaves in one point's cut before the rest is accepted as it stands
+    /// (Lightcuts' cap: a point in full shadow has a total of 0, which no bound is below);
+    /// 0 for none. Not applied at E = 0, which asks for the exact sum.
+    pub maxcut: u32,
 }
 
 /// A receiver of light: a shading point or a shading cluster.
@@ -320,8 +346,13 @@ pub fn leaf_exact(tree: &LightTree, vis: Visibility, eval: VplEval, accel: &dyn 
 }
 
 /// The light cut at the shading point `at` (random-stream key `key`) below the light nodes
-/// `starts`: its irradiance Σ E·V over clusters and leaf VPLs, and what it cost.
-pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
+/// `starts`: its irradiance Σ E·V over clusters and leaf VPLs, and what it cost. `base` is
+/// what the point received already (from `bidir`'s shading clusters): the error-bounded cut
+/// counts it in the total its bounds are measured against.
+pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], base: Rgb, stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
+    if let Some(eb) = cut.error {
+        return bounded_cut_from(tree, cut, eb, eval, accel, at, key, starts, base);
+    }
     let r = Receiver::point(at, key);
     let mut c = CutCounts::default();
     let mut sum = Rgb::ZERO;
@@ -354,7 +385,181 @@ pub fn cut_from(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn 
 #[inline]
 pub fn cut_at(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, stack: &mut Vec<u32>) -> (Rgb, CutCounts) {
     match tree.root() {
-        Some(root) => cut_from(tree, cut, eval, accel, at, key, &[root], stack),
+        Some(root) => cut_from(tree, cut, eval, accel, at, key, &[root], Rgb::ZERO, stack),
         None => (Rgb::ZERO, CutCounts::default()),
     }
+}
+
+/// An upper bound, per colour, of the irradiance node `n`'s lights give any point of receiver
+/// `r` whose normal lies in its cone, visibility bounded by 1 (`error=E`; ∞ where nothing
+/// finite bounds it). Per VPL s (flux Φ_s, normal m in the node's cone, at distance d ≥ d_min
+/// = |c_L − c_E| − r_L − r_E): E_s = Φ_s/π · G with G ≤ cos⁺θy · cos⁺θx · k/d², where the
+/// cosines are bounded by the cones against the directions between the two spheres
+/// ([`Cone::max_cos`]), and k = 1 for a point VPL; a VSL of radius ρ spreads over a cap of
+/// half-angle α (sin α = ρ/d) whose cosine integral is at most max cos · 2π(1 − cos α), so
+/// k = 2/(1 + cos α) ≤ 2, and G ≤ cos⁺θy/ρ² besides (the hemisphere's π). Point lights add
+/// I · cos⁺θx/d_min²; a spot light is never bounded (never a cluster).
+pub fn bound(tree: &LightTree, n: u32, r: &Receiver, eval: VplEval) -> Rgb {
+    let (b, cos_x) = bound_at_normal_incidence(tree, n, r, eval);
+    let b = b * cos_x;
+    Rgb::new(nan_inf(b.x), nan_inf(b.y), nan_inf(b.z))
+}
+
+/// [`bound`] as its two factors: the bound with the receiving cosine taken as 1 (what bounds
+/// a cluster's irradiance at normal incidence, before each point's own cosine), and the
+/// bound of that cosine.
+pub fn bound_at_normal_incidence(tree: &LightTree, n: u32, r: &Receiver, eval: VplEval) -> (Rgb, f32) {
+    let s = tree.sphere(n);
+    let u = s.center - r.center;
+    let dist = u.length();
+    if tree.has_spot(n) || !dist.is_finite() {
+        return (Rgb::splat(f32::INFINITY), 1.0);
+    }
+    let d_min = dist - s.radius - r.radius;
+    let rv = tree.vsl_radius(n);
+    let w = if dist > 0.0 { u / dist } else { Vec3::Z };
+    let spread = |extra: f32| if dist > 0.0 { (s.radius + r.radius + extra) / dist } else { 1.0 };
+    // The receiving cosine toward any point of a VSL sphere; the emitting one at the centres.
+    let cos_x = r.cone.max_cos(w, spread(rv));
+    let cos_y = tree.cone(n).max_cos(-w, spread(0.0));
+    let inv_d2 = if d_min > 0.0 { (d_min * d_min).recip() } else { f32::INFINITY };
+    // G over the receiving cosine (its bound is the second factor; the VSL's own cap, which
+    // holds whatever the cosine, is divided by it and so stays a bound of the product).
+    let g = match eval {
+        VplEval::Point => cos_y * inv_d2,
+        VplEval::Clamped { glimit } if glimit > 0.0 && cos_x > 0.0 => (cos_y * inv_d2).min(glimit / cos_x),
+        VplEval::Clamped { .. } => cos_y * inv_d2,
+        VplEval::Vsl => {
+            let s2 = if d_min > 0.0 { (rv * rv * inv_d2).min(1.0) } else { 1.0 };
+            let k = 2.0 / (1.0 + (1.0 - s2).sqrt());
+            let rmin = tree.vsl_radius_min(n);
+            let cap = if rmin > 0.0 && cos_x > 0.0 { (rmin * rmin * cos_x).recip() } else { f32::INFINITY };
+            cos_y * (k * inv_d2).min(cap)
+        }
+    };
+    let iso = tree.iso(n);
+    let delta = if iso.max_element() > 0.0 { iso * inv_d2 } else { Rgb::ZERO };
+    // 0 · ∞ (a light facing away, a receiver inside): the bound is ∞, not NaN.
+    let b = tree.power(n) * (FRAC_1_PI * g) + delta;
+    (Rgb::new(nan_inf(b.x), nan_inf(b.y), nan_inf(b.z)), cos_x)
+}
+
+#[inline]
+fn nan_inf(x: f32) -> f32 {
+    if x.is_nan() { f32::INFINITY } else { x }
+}
+
+/// Luminance, the scalar the error-bounded cut compares (a cluster's bound against E × the
+/// receiver's total).
+#[inline]
+pub fn lum(c: Rgb) -> f32 {
+    crate::lights::luminance(c)
+}
+
+/// The value of light node `n` at receiver `r` as one cluster: I(ω)/d² from its centroid and
+/// the direction toward it (None where the receiver is at the centroid or the node holds a
+/// spot light).
+#[inline]
+pub fn cluster_value(tree: &LightTree, n: u32, r: &Receiver) -> Option<(Vec3, Rgb)> {
+    if tree.has_spot(n) {
+        return None;
+    }
+    let to = r.center - tree.centroid(n);
+    let dc2 = to.length_squared();
+    if !(dc2 > 0.0) || !dc2.is_finite() {
+        return None;
+    }
+    let w = to / dc2.sqrt();
+    Some((-w, tree.intensity(n, w) * dc2.recip()))
+}
+
+/// One entry of an error-bounded cut: a light node, its bound and that bound's luminance (the
+/// queue's order), and its estimate at the receiver (visibility included; 0 where unused).
+#[derive(Clone, Copy, Debug)]
+pub struct Entry {
+    pub key: f32,
+    pub node: u32,
+    pub est: Rgb,
+    pub bound: Rgb,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    /// By bound, then node (the same order on every thread: determinism).
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.key.total_cmp(&o.key).then(o.node.cmp(&self.node))
+    }
+}
+
+thread_local! {
+    /// Each thread's queue of the error-bounded cut (reused: no allocation per point).
+    static QUEUE: RefCell<BinaryHeap<Entry>> = RefCell::new(BinaryHeap::new());
+}
+
+/// The error-bounded light cut (Lightcuts) at the point `at` below `starts`: every node enters
+/// a queue with its bound and its estimate (I(ω)/d² · cos⁺ · V, V one shadow ray, clamped to
+/// its bound so that its error is bounded by it); the node of the largest bound is refined
+/// (a leaf evaluated exactly) until that bound is below E × the total, the running sum of
+/// the estimates plus `base`, or the cut holds `maxcut` entries. What a node costs: its
+/// bound, its value and one shadow ray, also for the nodes later refined.
+fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], base: Rgb) -> (Rgb, CutCounts) {
+    let r = Receiver::point(at, key);
+    let mut c = CutCounts::default();
+    let mut exact = Rgb::ZERO;
+    let mut total = base;
+    QUEUE.with(|q| {
+        let mut q = q.borrow_mut();
+        q.clear();
+        let push = |q: &mut BinaryHeap<Entry>, n: u32, total: &mut Rgb, c: &mut CutCounts| {
+            if culled(tree, n, &r) {
+                c.culled += 1;
+                return;
+            }
+            let b = bound(tree, n, &r, eval);
+            let mut est = Rgb::ZERO;
+            if let Some((dir, e)) = cluster_value(tree, n, &r) {
+                let e = (e * at.n.dot(dir).max(0.0)).min(b);
+                if e.max_element() > 0.0 && visible(tree, cut.visibility, accel, n, at, &mut visibility_rng(&r, n), &mut c.rays) {
+                    est = e;
+                }
+            }
+            *total += est;
+            q.push(Entry { key: lum(b), node: n, est, bound: b });
+        };
+        for &n in starts {
+            push(&mut q, n, &mut total, &mut c);
+        }
+        // The cap bounds what this cut adds to its starts (bidir hands a point many).
+        let cap = if eb.error > 0.0 && eb.maxcut > 0 { q.len().max(1) + eb.maxcut as usize - 1 } else { usize::MAX };
+        while let Some(&top) = q.peek() {
+            if top.key < eb.error * lum(total) || q.len() + c.leaves as usize >= cap {
+                break;
+            }
+            q.pop();
+            total -= top.est;
+            let children = tree.children(top.node);
+            if children.is_empty() {
+                let e = leaf_exact(tree, cut.visibility, eval, accel, top.node, at, &mut c);
+                exact += e;
+                total += e;
+            } else {
+                for ch in children {
+                    push(&mut q, ch, &mut total, &mut c);
+                }
+            }
+        }
+        c.clusters = q.len() as u32;
+        let accepted = q.drain().fold(Rgb::ZERO, |a, e| a + e.est);
+        (exact + accepted, c)
+    })
 }

@@ -161,6 +161,8 @@ struct NodeSums {
     iso: Rgb,
     /// Σ Φ_s/π n_s per colour: the exact I(ω) where the cone is on one side of ω's horizon.
     lobes: [Vec3; 3],
+    /// The smallest VSL radius of the node's VPLs (∞ without VPLs): bounds G (`error=E`).
+    vsl_radius_min: f32,
 }
 
 /// The four SH sets of a node's row: A(ω), then I(ω) per colour.
@@ -205,6 +207,7 @@ struct LightBounds {
     /// VPL members (not point or spot lights): the cone's weight in a union.
     vpls: u32,
     vsl_radius: f32,
+    vsl_radius_min: f32,
     area_lobe: Vec3,
     lobes: [Vec3; 3],
     iso: Rgb,
@@ -218,7 +221,7 @@ impl LightBounds {
     /// The bounds of the tree-order rows `r` (point and spot lights among them by `delta_at`,
     /// emitter VPLs by `emitter`).
     fn of_rows<'a>(v: &VplSet, r: Range<usize>, delta_at: impl Fn(usize) -> Option<&'a DeltaLight>, emitter: impl Fn(usize) -> bool) -> LightBounds {
-        let mut b = LightBounds::default();
+        let mut b = LightBounds { vsl_radius_min: f32::INFINITY, ..LightBounds::default() };
         for s in r.clone() {
             b.direct += emitter(s) as u32;
             let y = luminance(v.power[s]).max(0.0) as f64;
@@ -237,6 +240,7 @@ impl LightBounds {
                 continue;
             }
             b.vpls += 1;
+            b.vsl_radius_min = b.vsl_radius_min.min(v.radius[s]);
             b.area_lobe += v.normal[s] * v.area[s];
             for c in 0..3 {
                 b.lobes[c] += v.normal[s] * (v.power[s][c] * FRAC_1_PI);
@@ -248,7 +252,7 @@ impl LightBounds {
 
     /// The bounds of the union of `parts` (a node's children).
     fn union(parts: &[LightBounds]) -> LightBounds {
-        let mut b = LightBounds::default();
+        let mut b = LightBounds { vsl_radius_min: f32::INFINITY, ..LightBounds::default() };
         let mut cones = [(Cone::ALL, 0.0f32); 8];
         let mut n_cones = 0;
         for p in parts {
@@ -256,6 +260,7 @@ impl LightBounds {
             b.weight += p.weight;
             b.weighted += p.weighted;
             b.vsl_radius = b.vsl_radius.max(p.vsl_radius);
+            b.vsl_radius_min = b.vsl_radius_min.min(p.vsl_radius_min);
             b.area_lobe += p.area_lobe;
             for c in 0..3 {
                 b.lobes[c] += p.lobes[c];
@@ -355,7 +360,7 @@ impl<'v> LightTree<'v> {
                 t.two_sided = sides.into_iter().map(|e| e.1).collect();
             }
         }
-        t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes }).collect();
+        t.sums = bounds.iter().map(|b| NodeSums { power: b.power, iso: b.iso, lobes: b.lobes, vsl_radius_min: b.vsl_radius_min }).collect();
         t.nodes = nodes;
         t
     }
@@ -566,6 +571,11 @@ impl<'v> LightTree<'v> {
     #[inline]
     pub fn vsl_radius(&self, n: u32) -> f32 {
         self.nodes[n as usize].vsl_radius
+    }
+    /// The smallest VSL radius of node `n`'s VPLs (∞ for a node of point and spot lights).
+    #[inline]
+    pub fn vsl_radius_min(&self, n: u32) -> f32 {
+        self.sums[n as usize].vsl_radius_min
     }
     /// The children of node `n` (empty for a leaf).
     #[inline]

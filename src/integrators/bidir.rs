@@ -23,6 +23,15 @@
 //! thread. The accumulated incoming light travels down the recursion by value (no per-node
 //! storage).
 //!
+//! Under `error=E` a shading cluster judges its pairs by [`crate::cluster::cut::bound`] over
+//! the whole cluster, against E × the least coarse total of its points (a first pass: each
+//! point's error-bounded cut at E = 0.25, at most 32 clusters); the larger sphere of a pair
+//! is refined, and a pair terminates only where every VPL faces every point and lies above
+//! its horizon. ε̃E and α still bound the shading clusters: the bound covers a pair's
+//! unoccluded light, not its one shared shadow ray, whose error is the same at every pair of
+//! a cluster that straddles an occluder (measured: without them the conference room's
+//! `rel_rmse` was 1.44 at E = 0.02, 0.026 with them; MEASUREMENTS.md). ε̃E = 0 is `pbgi`.
+//!
 //! Parameters: [`PARAMS`], `pbgi`'s light-cut parameters ([`super::pbgi::PARAMS`]) and the
 //! VPL pipeline's; `bicluster integrators` lists them.
 
@@ -30,7 +39,7 @@ use super::pbgi;
 use super::pipeline::{self, Gather, GatherContext, VplSettings};
 use super::{IntegratorInfo, ParamDoc, Params, RenderContext};
 use crate::cluster::cone::Cone;
-use crate::cluster::cut::{self, CutSettings, DirectPairs, Fate, Receiver, ShadingCriteria, Visibility};
+use crate::cluster::cut::{self, CutSettings, DirectPairs, ErrorBound, Fate, Receiver, ShadingCriteria, Visibility};
 use crate::cluster::light_tree::LightTree;
 use crate::cluster::shading_tree::ShadingTree;
 use crate::diag::{Diagnostics, Result};
@@ -201,6 +210,36 @@ struct Traversal<'a> {
     g: &'a GatherContext<'a>,
     eval: VplEval,
     order: usize,
+    /// `error=E`: per point in tree order, the luminance of a coarse estimate of its total
+    /// irradiance ([`coarse_totals`]); a shading cluster's pairs are measured against its
+    /// points' least.
+    floor: Vec<f32>,
+}
+
+/// The coarse pass of `error=E`: each point's error-bounded cut at a loose error and a small
+/// cap, whose total stands for the point's own when a shading cluster judges a pair (the
+/// cluster's dimmest point decides, so that a shadowed point in a lit cluster is not measured
+/// against its neighbours' light).
+const COARSE: ErrorBound = ErrorBound { error: 0.25, maxcut: 32 };
+
+/// The level of the coarse pass's random streams (a point's own cut has level 0, its
+/// clusters their depth + 1).
+const COARSE_LEVEL: u32 = 1 << 30;
+
+/// The coarse totals of [`COARSE`], per point of `st` in tree order.
+fn coarse_totals(lt: &LightTree, st: &ShadingTree, cut: &CutSettings, g: &GatherContext) -> Vec<f32> {
+    use rayon::prelude::*;
+    let coarse = CutSettings { error: Some(COARSE), ..*cut };
+    (0..st.order.len())
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(Vec::new, |stack, k| {
+            let i = st.order[k] as usize;
+            let key = cut::receiver_key(g.seed, g.points.key[i], COARSE_LEVEL);
+            let root = lt.root().expect("a light tree with a root");
+            cut::lum(cut::cut_from(lt, &coarse, g.eval, g.accel, &st.surface(k), key, &[root], Rgb::ZERO, stack).0)
+        })
+        .collect()
 }
 
 impl Traversal<'_> {
@@ -244,13 +283,148 @@ impl Traversal<'_> {
         v
     }
 
+    /// The visibility of the terminated pair (`l`, `e`) of irradiance `w`: one shared ray, or
+    /// under `directpairs=probes` for direct light the probes' agreement; `None` where they
+    /// disagree (a shadow edge or penumbra in `e`: its points decide).
+    fn pair_visibility(&self, l: u32, e: u32, r: &Receiver, w: Rgb, rays: &mut u64) -> Option<bool> {
+        match self.cut.shading.direct {
+            DirectPairs::Probes(k) if self.lt.has_direct(l) && w.max_element() > 0.0 => self.probed(l, e, r, k, rays),
+            _ => Some(w.max_element() > 0.0 && self.visible(l, e, r, rays)),
+        }
+    }
+
+    /// Records the terminated pair (`l`, shading node at `depth`) and adds its irradiance `w`
+    /// from `dir` to `inc` where it is visible.
+    #[allow(clippy::too_many_arguments)]
+    fn terminate(&self, l: u32, depth: usize, dir: Vec3, w: Rgb, visible: bool, r: &Receiver, inc: &mut Incoming, counts: &mut Counts) {
+        counts.pairs += 1;
+        inc.pairs += 1;
+        counts.by_light_level[(self.lt.depth(l) as usize).min(LEVELS - 1)] += 1;
+        counts.by_shading_level[depth.min(LEVELS - 1)] += 1;
+        if visible {
+            inc.add(dir, w, r.cone, self.order, self.cut.shading.hybrid);
+        }
+    }
+
+    /// True if every VPL of light node `l` lies above the tangent plane of every point of `r`
+    /// and faces it (the two spheres and cones; the VSL spheres included).
+    fn faces(&self, l: u32, r: &Receiver) -> bool {
+        let s = self.lt.sphere(l);
+        let u = s.center - r.center;
+        let d = u.length();
+        let reach = s.radius + r.radius + self.lt.vsl_radius(l);
+        if !(d > reach) {
+            return false;
+        }
+        let (w, ss) = (u / d, reach / d);
+        r.cone.all_face_away(-w, ss) && self.lt.cone(l).all_face_away(w, ss)
+    }
+
+    /// `error=E` at shading node `e` (depth `depth`): Lightcuts' criterion over pairs. Every
+    /// light node of `work` enters a queue with its bound over the whole cluster
+    /// ([`cut::bound`]) and its estimate at the cone's axis (one shadow ray, from a random
+    /// point of `e`); the pair of the largest bound is refined until that bound is below
+    /// E × the total, which is what `e`'s ancestors received (at the axis) plus the queue's
+    /// estimates. The larger of the two spheres is refined: the light node's children join
+    /// the queue, or the pair goes to `e`'s children (`down`), where it is judged again (a
+    /// light leaf always goes down). What remains is terminated under the rules of a
+    /// terminated pair: the horizon rule, `directpairs`, and ε̃E and α where given.
+    fn bounded_pairs(&self, e: u32, depth: usize, work: Vec<u32>, inc: &mut Incoming, down: &mut Vec<u32>, counts: &mut Counts) {
+        let eb = self.cut.error.expect("error-bounded cut");
+        let r = self.receiver(e);
+        let sc = self.cut.shading;
+        if !(sc.epsetilde > 0.0) || r.cone.theta > sc.alpha {
+            // No pair can terminate here: its points (or children) judge them all.
+            *down = work;
+            return;
+        }
+        let range = self.st.octree.node(e).range();
+        let floor = self.floor[range].iter().fold(f32::INFINITY, |a, &b| a.min(b));
+        let mut q = std::collections::BinaryHeap::with_capacity(work.len() * 2);
+        // Bounds only: a pair's value and shadow ray are for the pairs that terminate.
+        let push = |q: &mut std::collections::BinaryHeap<cut::Entry>, l: u32, counts: &mut Counts| {
+            if cut::culled(self.lt, l, &r) {
+                counts.culled += 1;
+                return;
+            }
+            let b = cut::bound(self.lt, l, &r, self.eval);
+            q.push(cut::Entry { key: cut::lum(b), node: l, est: Rgb::ZERO, bound: b });
+        };
+        for l in work {
+            if l & FOR_POINTS != 0 {
+                down.push(l);
+            } else {
+                push(&mut q, l, counts);
+            }
+        }
+        // The cap ends the light side's refinement; what is still above E × floor then goes
+        // to the children (at a point it would be accepted).
+        let cap = if eb.error > 0.0 && eb.maxcut > 0 { q.len().max(1) + eb.maxcut as usize - 1 } else { usize::MAX };
+        while let Some(&top) = q.peek() {
+            if top.key < eb.error * floor {
+                break;
+            }
+            q.pop();
+            let children = self.lt.children(top.node);
+            if q.len() < cap && !children.is_empty() && self.lt.sphere(top.node).radius >= r.radius {
+                for c in children {
+                    push(&mut q, c, counts);
+                }
+            } else {
+                down.push(top.node);
+            }
+        }
+        // Accepted: in node order, so that the sums do not depend on the queue's layout.
+        let mut accepted = q.into_vec();
+        accepted.sort_unstable_by_key(|a| a.node);
+        for a in accepted {
+            let l = a.node;
+            let Some((dir, w)) = cut::cluster_value(self.lt, l, &r) else {
+                down.push(l);
+                continue;
+            };
+            let d2 = (r.center - self.lt.sphere(l).center).length_squared();
+            if !(PI * r.radius * r.radius < sc.epsetilde * d2) {
+                down.push(l);
+                continue;
+            }
+            // The bound admits any pair whose bound is small, but the cluster's value (one
+            // direction, one shadow ray) holds best where every VPL faces every point and lies
+            // above its horizon: the others go to the points, whose cuts see each horizon.
+            if !self.faces(l, &r) {
+                down.push(l);
+                continue;
+            }
+            if sc.hybrid && !r.cone.all_above(dir) {
+                if r.cone.all_below(dir) {
+                    counts.culled += 1;
+                } else {
+                    down.push(l);
+                }
+                continue;
+            }
+            // Clamped to the bound at normal incidence: each point's cosine follows.
+            let w = w.min(cut::bound_at_normal_incidence(self.lt, l, &r, self.eval).0);
+            if sc.direct == DirectPairs::Points && self.lt.has_direct(l) {
+                down.push(l);
+                continue;
+            }
+            match self.pair_visibility(l, e, &r, w, &mut counts.rays) {
+                Some(visible) => self.terminate(l, depth, dir, w, visible, &r, inc, counts),
+                None => down.push(l | FOR_POINTS),
+            }
+        }
+    }
+
     /// Processes shading node `e` with the light nodes `work` paired with it, then its
     /// subtree; writes the reflected radiance of its points (tree order) into `out`.
     fn node(&self, e: u32, work: Vec<u32>, mut inc: Incoming, out: &mut [Rgb], cut_sizes: &mut [u32]) -> Counts {
         let mut counts = Counts::default();
         let node = *self.st.octree.node(e);
         let mut down = Vec::new();
-        if node.len() > 1 {
+        if node.len() > 1 && self.cut.error.is_some() {
+            self.bounded_pairs(e, node.depth as usize, work, &mut inc, &mut down, &mut counts);
+        } else if node.len() > 1 {
             let r = self.receiver(e);
             let mut stack = work;
             stack.reverse();
@@ -260,26 +434,10 @@ impl Traversal<'_> {
                     continue;
                 }
                 match cut::classify(self.lt, l, &r, &self.cut) {
-                    Fate::Terminate { dir, e: w } => {
-                        let visible = match self.cut.shading.direct {
-                            DirectPairs::Probes(k) if self.lt.has_direct(l) && w.max_element() > 0.0 => match self.probed(l, e, &r, k, &mut counts.rays) {
-                                Some(v) => v,
-                                None => {
-                                    // A shadow edge or penumbra in e: its points decide.
-                                    down.push(l | FOR_POINTS);
-                                    continue;
-                                }
-                            },
-                            _ => w.max_element() > 0.0 && self.visible(l, e, &r, &mut counts.rays),
-                        };
-                        counts.pairs += 1;
-                        inc.pairs += 1;
-                        counts.by_light_level[(self.lt.depth(l) as usize).min(LEVELS - 1)] += 1;
-                        counts.by_shading_level[(node.depth as usize).min(LEVELS - 1)] += 1;
-                        if visible {
-                            inc.add(dir, w, r.cone, self.order, self.cut.shading.hybrid);
-                        }
-                    }
+                    Fate::Terminate { dir, e: w } => match self.pair_visibility(l, e, &r, w, &mut counts.rays) {
+                        Some(visible) => self.terminate(l, node.depth as usize, dir, w, visible, &r, &mut inc, &mut counts),
+                        None => down.push(l | FOR_POINTS),
+                    },
                     Fate::RefineLight => stack.extend(self.lt.children(l).rev()),
                     Fate::RefineReceiver => down.push(l),
                     Fate::Culled => counts.culled += 1,
@@ -333,11 +491,11 @@ impl Traversal<'_> {
             let i = self.st.order[k] as usize;
             let at = self.st.surface(k);
             let key = cut::receiver_key(self.g.seed, self.g.points.key[i], 0);
-            let (e, c) = cut::cut_from(self.lt, &self.cut, self.eval, self.g.accel, &at, key, &starts, &mut stack);
+            let e_in = if inc.pairs > 0 { inc.irradiance(at.n, self.order) } else { Rgb::ZERO };
+            let (e, c) = cut::cut_from(self.lt, &self.cut, self.eval, self.g.accel, &at, key, &starts, e_in, &mut stack);
             counts.point_clusters += c.clusters as u64;
             counts.point_leaves += c.leaves as u64;
             counts.rays += c.rays as u64;
-            let e_in = if inc.pairs > 0 { inc.irradiance(at.n, self.order) } else { Rgb::ZERO };
             out[j] = vsl::reflected(self.g.points.albedo[i], e + e_in);
             cut_sizes[j] = inc.pairs + c.clusters + c.leaves;
         }
@@ -367,7 +525,8 @@ impl Gather for Bidirectional {
         stats.memory.push(("bidir accumulators".into(), acc_bytes));
         let mut result = vec![Rgb::ZERO; n];
         let (Some(re), Some(rl)) = (st.root(), lt.root()) else { return Ok(result) };
-        let tr = Traversal { lt, st: &st, cut: self.0.cut, g, eval: g.eval, order: self.0.cut.tree.sh_order };
+        let floor = if self.0.cut.error.is_some() { coarse_totals(lt, &st, &self.0.cut, g) } else { Vec::new() };
+        let tr = Traversal { lt, st: &st, cut: self.0.cut, g, eval: g.eval, order: self.0.cut.tree.sh_order, floor };
         let mut out = vec![Rgb::ZERO; n];
         let mut cut = vec![0u32; n];
         let counts = tr.node(re, vec![rl], Incoming::ZERO, &mut out, &mut cut);

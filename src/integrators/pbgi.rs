@@ -11,12 +11,15 @@
 //! ([`crate::vpl::delta`]): a point light is clustered like a VPL (its isotropic intensity is
 //! exact in a cluster's I(ω)), a node holding a spot light is always refined.
 //!
+//! Under `error=E` the cut is Lightcuts': a priority queue by bound, refined until the largest
+//! bound is below E × the running total ([`crate::cluster::cut`]'s module notes).
+//!
 //! Parameters: [`PARAMS`] (the light cut's, which `bidir` shares) and the VPL pipeline's
 //! ([`super::pipeline::PARAMS`]); `bicluster integrators` lists them.
 
 use super::pipeline::{self, Gather, GatherContext, VplSettings};
 use super::{IntegratorInfo, ParamDoc, Params, RenderContext};
-use crate::cluster::cut::{self, CutCounts, CutSettings, ShadingCriteria, Visibility};
+use crate::cluster::cut::{self, CutCounts, CutSettings, ErrorBound, ShadingCriteria, Visibility};
 use crate::accel::Accel;
 use crate::cluster::light_tree::{LightTree, LightTreeParams};
 use crate::diag::{Diagnostics, Result};
@@ -37,8 +40,11 @@ pub const SHWINDOW: ParamDoc = ParamDoc { name: "shwindow", ty: "string", defaul
 pub const LOBES: ParamDoc = ParamDoc { name: "lobes", ty: "string", default: "hybrid", doc: "cluster lobes: hybrid (exact where the normal cone is on one side of the horizon, SH elsewhere) or sh (SH everywhere, as the paper)" };
 pub const VISIBILITY: ParamDoc = ParamDoc { name: "visibility", ty: "string", default: "stochastic", doc: "cluster visibility: stochastic (a VPL drawn by its contribution), centre (the centroid), none" };
 
+pub const ERROR: ParamDoc = ParamDoc { name: "error", ty: "float", default: "none", doc: "the error-bounded cut (Lightcuts' criterion, beyond the paper): accept a cluster where an upper bound of its irradiance is below error x the receiver's running total, in place of epsl and epsltilde (bidir's epsetilde and alpha still apply); e.g. 0.02" };
+pub const MAXCUT: ParamDoc = ParamDoc { name: "maxcut", ty: "integer", default: "1000", doc: "under error: most clusters in one point's cut (a point in full shadow has no total to be relative to); 0 for none, not applied at error=0" };
+
 /// The light cut's parameters (`bidir` lists them too).
-pub static PARAMS: &[ParamDoc] = &[EPSL, EPSLTILDE, LEAFSIZE, SHORDER, SHWINDOW, LOBES, VISIBILITY];
+pub static PARAMS: &[ParamDoc] = &[EPSL, EPSLTILDE, LEAFSIZE, SHORDER, SHWINDOW, LOBES, VISIBILITY, ERROR, MAXCUT];
 
 pub static INFO: IntegratorInfo = IntegratorInfo {
     name: "pbgi",
@@ -70,7 +76,12 @@ pub fn cut_settings(p: &Params, shading: ShadingCriteria) -> Result<CutSettings>
     };
     let exact_lobes = p.option(&LOBES, &[("hybrid", true), ("sh", false)])?;
     let visibility = p.option(&VISIBILITY, &[("stochastic", Visibility::Stochastic), ("centre", Visibility::Centre), ("center", Visibility::Centre), ("none", Visibility::None)])?;
-    Ok(CutSettings { epsl, epsltilde, tree: LightTreeParams { leafsize, sh_order, window, exact_lobes }, visibility, shading })
+    let maxcut = p.int(&MAXCUT, 0, u32::MAX as i64)? as u32;
+    let error = match p.loc(ERROR.name) {
+        None => None,
+        Some(_) => Some(ErrorBound { error: p.float_in(ERROR.name, 0.0, 0.0, f32::MAX)?, maxcut }),
+    };
+    Ok(CutSettings { epsl, epsltilde, tree: LightTreeParams { leafsize, sh_order, window, exact_lobes }, visibility, shading, error })
 }
 
 /// The `pbgi` integrator (public so tests and `compare` can build one directly).

@@ -91,7 +91,7 @@ pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
 }
 
 pub fn cut(epsl: f32, epsltilde: f32, visibility: Visibility) -> CutSettings {
-    CutSettings { epsl, epsltilde, tree: LightTreeParams::default(), visibility, shading: ShadingCriteria::POINTS_ONLY }
+    CutSettings { epsl, epsltilde, tree: LightTreeParams::default(), visibility, shading: ShadingCriteria::POINTS_ONLY, error: None }
 }
 
 /// `bidir` over the light cut `cut` with the shading criteria ε̃E, α (the horizon rule on).

@@ -198,3 +198,21 @@ impl TestRng {
         Vec2::new(self.f(), self.f())
     }
 }
+
+/// A uniform-ish random unit vector (rejection in the unit ball).
+pub fn unit(r: &mut TestRng) -> Vec3 {
+    loop {
+        let v = Vec3::new(r.f() * 2.0 - 1.0, r.f() * 2.0 - 1.0, r.f() * 2.0 - 1.0);
+        let l = v.length_squared();
+        if l > 1e-4 && l <= 1.0 {
+            return v / l.sqrt();
+        }
+    }
+}
+
+/// A unit vector within `theta` radians of `axis` (not uniform; enough for test sets).
+pub fn within(axis: Vec3, theta: f32, r: &mut TestRng) -> Vec3 {
+    let f = bicluster::geometry::Frame::from_normal(axis);
+    let (t, p) = (theta * r.f().sqrt(), 2.0 * std::f32::consts::PI * r.f());
+    (axis * t.cos() + (f.s * p.cos() + f.t * p.sin()) * t.sin()).normalize()
+}
