@@ -67,7 +67,7 @@ fn the_bound_holds_for_every_node_and_receiver() {
             let b = Bounds3::from_points(pts.iter().map(|(p, _)| p));
             Receiver::cluster(Sphere { center, radius }, Cone::new(axis, theta), b, 1)
         } else {
-            Receiver { center, radius: 0.0, cone: Cone::single(axis), box_center: center, box_half: Vec3::ZERO, key: 1, point: true }
+            Receiver::point(&bicluster::geometry::SurfacePoint { p: center, n: axis, ng: axis }, 1)
         };
         for eval in evals {
             for n in 0..nodes {
@@ -96,11 +96,7 @@ fn the_bound_holds_for_every_node_and_receiver() {
 /// exactly, by both integrators: the exact sum within the f32 reordering of the terms.
 #[test]
 fn error_zero_is_the_exact_sum() {
-    let mut frames = vec![("room", room(1.0).resized(40, 40))];
-    if let Some(c) = cornell(0, 0) {
-        frames.push(("cornell", c.resized(40, 40)));
-    }
-    for (label, f) in &frames {
+    for (label, f) in &room_and_cornell(40) {
         let s = settings(3000, Direct::Sampled);
         let (pb, bd) = (LightCuts(bounded(0.0)), Bidirectional(bidir_with(bounded(0.0), f32::INFINITY, std::f32::consts::PI, 8)));
         let (p, runs) = f.run(&s, &|_| {}, &[&ExactSum, &pb, &bd]);
@@ -179,11 +175,7 @@ fn thread_count_does_not_change_the_image_under_error() {
 /// bidir (at the default ε̃E and α) terminates pairs at shading clusters.
 #[test]
 fn error_two_percent_is_near_the_exact_sum() {
-    let mut frames = vec![("room", room(1.0).resized(48, 48))];
-    if let Some(c) = cornell(0, 0) {
-        frames.push(("cornell", c.resized(48, 48)));
-    }
-    for (label, f) in &frames {
+    for (label, f) in &room_and_cornell(48) {
         let s = settings(20000, Direct::Sampled);
         let (pb, bd) = (LightCuts(bounded(0.02)), Bidirectional(bidir_with(bounded(0.02), 1e-4, 0.1, 8)));
         let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum, &pb, &bd]);

@@ -46,6 +46,7 @@ use super::cone::Cone;
 use super::light_tree::{LightTree, LightTreeParams};
 use super::octree::Sphere;
 use crate::accel::Accel;
+use crate::lights::luminance;
 use crate::geometry::{shadow_ray, Bounds3, Rgb, SurfacePoint, Vec3};
 use crate::sampling::rng::hash_words;
 use crate::vpl::brute;
@@ -125,9 +126,10 @@ pub struct CutSettings {
 pub struct ErrorBound {
     /// E: the largest bound of one cluster's error, relative to the receiver's total.
     pub error: f32,
-    /// Most clusters and leaves in one point's cut before the rest is accepted as it stands
-    /// (Lightcuts' cap: a point in full shadow has a total of 0, which no bound is below);
-    /// 0 for none. Not applied at E = 0, which asks for the exact sum.
+    /// Most clusters and leaves a point's cut adds to its starts before the rest is accepted
+    /// as it stands (Lightcuts' cap: a point in full shadow has a total of 0, which no bound
+    /// is below; a shading cluster hands the rest to its children); 0 for none. Not applied
+    /// at E = 0, which asks for the exact sum.
     pub maxcut: u32,
 }
 
@@ -401,6 +403,13 @@ pub fn cut_at(tree: &LightTree, cut: &CutSettings, eval: VplEval, accel: &dyn Ac
 /// I · cos⁺θx/d_min²; a spot light is never bounded (never a cluster).
 pub fn bound(tree: &LightTree, n: u32, r: &Receiver, eval: VplEval) -> Rgb {
     let (b, cos_x) = bound_at_normal_incidence(tree, n, r, eval);
+    with_receiving_cosine(b, cos_x)
+}
+
+/// A bound at normal incidence times the bound of the receiving cosine ([`bound`]); ∞ · 0
+/// (a receiver inside the node and facing away) is ∞, not NaN.
+#[inline]
+pub fn with_receiving_cosine(b: Rgb, cos_x: f32) -> Rgb {
     let b = b * cos_x;
     Rgb::new(nan_inf(b.x), nan_inf(b.y), nan_inf(b.z))
 }
@@ -449,13 +458,6 @@ fn nan_inf(x: f32) -> f32 {
     if x.is_nan() { f32::INFINITY } else { x }
 }
 
-/// Luminance, the scalar the error-bounded cut compares (a cluster's bound against E × the
-/// receiver's total).
-#[inline]
-pub fn lum(c: Rgb) -> f32 {
-    crate::lights::luminance(c)
-}
-
 /// The value of light node `n` at receiver `r` as one cluster: I(ω)/d² from its centroid and
 /// the direction toward it (None where the receiver is at the centroid or the node holds a
 /// spot light).
@@ -473,14 +475,14 @@ pub fn cluster_value(tree: &LightTree, n: u32, r: &Receiver) -> Option<(Vec3, Rg
     Some((-w, tree.intensity(n, w) * dc2.recip()))
 }
 
-/// One entry of an error-bounded cut: a light node, its bound and that bound's luminance (the
-/// queue's order), and its estimate at the receiver (visibility included; 0 where unused).
+/// One entry of an error-bounded cut: a light node, the luminance of its bound (the queue's
+/// order) and what the cut keeps of it: a point's cut its estimate (visibility included),
+/// `bidir`'s pairs its bound at normal incidence (the clamp of a terminated pair).
 #[derive(Clone, Copy, Debug)]
 pub struct Entry {
     pub key: f32,
     pub node: u32,
-    pub est: Rgb,
-    pub bound: Rgb,
+    pub value: Rgb,
 }
 
 impl PartialEq for Entry {
@@ -534,7 +536,7 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
                 }
             }
             *total += est;
-            q.push(Entry { key: lum(b), node: n, est, bound: b });
+            q.push(Entry { key: luminance(b), node: n, value: est });
         };
         for &n in starts {
             push(&mut q, n, &mut total, &mut c);
@@ -542,11 +544,11 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
         // The cap bounds what this cut adds to its starts (bidir hands a point many).
         let cap = if eb.error > 0.0 && eb.maxcut > 0 { q.len().max(1) + eb.maxcut as usize - 1 } else { usize::MAX };
         while let Some(&top) = q.peek() {
-            if top.key < eb.error * lum(total) || q.len() + c.leaves as usize >= cap {
+            if top.key < eb.error * luminance(total) || q.len() + c.leaves as usize >= cap {
                 break;
             }
             q.pop();
-            total -= top.est;
+            total -= top.value;
             let children = tree.children(top.node);
             if children.is_empty() {
                 let e = leaf_exact(tree, cut.visibility, eval, accel, top.node, at, &mut c);
@@ -559,7 +561,7 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
             }
         }
         c.clusters = q.len() as u32;
-        let accepted = q.drain().fold(Rgb::ZERO, |a, e| a + e.est);
+        let accepted = q.drain().fold(Rgb::ZERO, |a, e| a + e.value);
         (exact + accepted, c)
     })
 }

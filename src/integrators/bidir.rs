@@ -237,7 +237,7 @@ fn coarse_totals(lt: &LightTree, st: &ShadingTree, cut: &CutSettings, g: &Gather
             let i = st.order[k] as usize;
             let key = cut::receiver_key(g.seed, g.points.key[i], COARSE_LEVEL);
             let root = lt.root().expect("a light tree with a root");
-            cut::lum(cut::cut_from(lt, &coarse, g.eval, g.accel, &st.surface(k), key, &[root], Rgb::ZERO, stack).0)
+            crate::lights::luminance(cut::cut_from(lt, &coarse, g.eval, g.accel, &st.surface(k), key, &[root], Rgb::ZERO, stack).0)
         })
         .collect()
 }
@@ -322,13 +322,13 @@ impl Traversal<'_> {
 
     /// `error=E` at shading node `e` (depth `depth`): Lightcuts' criterion over pairs. Every
     /// light node of `work` enters a queue with its bound over the whole cluster
-    /// ([`cut::bound`]) and its estimate at the cone's axis (one shadow ray, from a random
-    /// point of `e`); the pair of the largest bound is refined until that bound is below
-    /// E × the total, which is what `e`'s ancestors received (at the axis) plus the queue's
-    /// estimates. The larger of the two spheres is refined: the light node's children join
-    /// the queue, or the pair goes to `e`'s children (`down`), where it is judged again (a
-    /// light leaf always goes down). What remains is terminated under the rules of a
-    /// terminated pair: the horizon rule, `directpairs`, and ε̃E and α where given.
+    /// ([`cut::bound`]); the pair of the largest bound is refined until that bound is below
+    /// E × the floor, the least coarse total of `e`'s points ([`coarse_totals`]). The larger
+    /// of the two spheres is refined: the light node's children join the queue, or the pair
+    /// goes to `e`'s children (`down`), where it is judged again (a light leaf always goes
+    /// down; past `maxcut` every pair does). What remains terminates where every VPL faces
+    /// every point ([`Traversal::faces`]) and under the rules of a terminated pair: ε̃E,
+    /// the horizon rule and `directpairs`, with one shadow ray (or the probes) each.
     fn bounded_pairs(&self, e: u32, depth: usize, work: Vec<u32>, inc: &mut Incoming, down: &mut Vec<u32>, counts: &mut Counts) {
         let eb = self.cut.error.expect("error-bounded cut");
         let r = self.receiver(e);
@@ -347,8 +347,8 @@ impl Traversal<'_> {
                 counts.culled += 1;
                 return;
             }
-            let b = cut::bound(self.lt, l, &r, self.eval);
-            q.push(cut::Entry { key: cut::lum(b), node: l, est: Rgb::ZERO, bound: b });
+            let (b, cos_x) = cut::bound_at_normal_incidence(self.lt, l, &r, self.eval);
+            q.push(cut::Entry { key: crate::lights::luminance(cut::with_receiving_cosine(b, cos_x)), node: l, value: b });
         };
         for l in work {
             if l & FOR_POINTS != 0 {
@@ -395,16 +395,14 @@ impl Traversal<'_> {
                 down.push(l);
                 continue;
             }
+            // `faces` holds every VPL above every horizon; the cone's own test guards the
+            // vector sum's assumption at its margin.
             if sc.hybrid && !r.cone.all_above(dir) {
-                if r.cone.all_below(dir) {
-                    counts.culled += 1;
-                } else {
-                    down.push(l);
-                }
+                down.push(l);
                 continue;
             }
             // Clamped to the bound at normal incidence: each point's cosine follows.
-            let w = w.min(cut::bound_at_normal_incidence(self.lt, l, &r, self.eval).0);
+            let w = w.min(a.value);
             if sc.direct == DirectPairs::Points && self.lt.has_direct(l) {
                 down.push(l);
                 continue;

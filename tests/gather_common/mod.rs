@@ -64,6 +64,16 @@ pub fn cornell(x0: usize, y0: usize) -> Option<Frame> {
     pack_frame("cornell-box/cornell-box.pbrt", 128, 128, crop)
 }
 
+/// The hand-built room and, with the scene pack, the Cornell box's corner crop, both resized
+/// to `w` × `w`: the pair most gather tests run on.
+pub fn room_and_cornell(w: u32) -> Vec<(&'static str, Frame)> {
+    let mut frames = vec![("room", room(1.0).resized(w, w))];
+    if let Some(c) = cornell(0, 0) {
+        frames.push(("cornell", c.resized(w, w)));
+    }
+    frames
+}
+
 /// Scene `rel` of the pack over an `xres` × `yres` film with crop window `crop` (NDC x0 x1 y0
 /// y1); `None` (skip) without the pack.
 pub fn pack_frame(rel: &str, xres: u32, yres: u32, crop: [f32; 4]) -> Option<Frame> {
