@@ -197,3 +197,31 @@ fn error_two_percent_is_near_the_exact_sum() {
         assert!(runs[2].gather_stats.counter(&bidir::PAIRS) > 0.0, "{label}: bidir shares pairs");
     }
 }
+
+/// Emitter clusters whose narrow normal cones cross a receiver's horizon (a sphere light's
+/// rim) are not accepted with their order-2 SH, which overshoots there with one sign: two
+/// sphere lights over a floor (`pbrt-scenes/sphere-lights.pbrt`, Sibenik's lights), their
+/// emitter VPLs in the light tree, `error=0.02`: the mean relative error over the points lit
+/// above 3% of the mean is within 0.5% for both integrators (measured −0.1%; +2.4% when such
+/// clusters were accepted; the VPLs' own noise is not in it: the exact sum is over the same VPLs).
+#[test]
+fn sphere_lights_are_not_biased_under_error() {
+    let f = repo_frame("sphere-lights.pbrt", 32, 20);
+    let s = settings(4000, Direct::Vpl);
+    let (pb, bd) = (LightCuts(bounded(0.02)), Bidirectional(bidir_with(bounded(0.02), 1e-4, 0.1, 8)));
+    let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum, &pb, &bd]);
+    let exact = &runs[0].gathered;
+    let mean = exact.iter().map(|c| c.element_sum() as f64 / 3.0).sum::<f64>() / exact.len() as f64;
+    for (name, r) in [("pbgi", &runs[1]), ("bidir", &runs[2])] {
+        let (mut s1, mut n) = (0.0f64, 0.0f64);
+        for (a, b) in r.gathered.iter().zip(exact) {
+            let (a, b) = (a.element_sum() as f64, b.element_sum() as f64);
+            if b > 0.03 * mean {
+                (s1, n) = (s1 + (a - b) / b, n + 1.0);
+            }
+        }
+        let m = s1 / n;
+        eprintln!("sphere lights {name} error=0.02: mean_rel {m:+.4} over {n} points");
+        assert!(n > 100.0 && m.abs() < 0.005, "{name}: mean_rel {m} over {n} points");
+    }
+}

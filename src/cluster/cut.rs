@@ -508,11 +508,26 @@ thread_local! {
     static QUEUE: RefCell<BinaryHeap<Entry>> = RefCell::new(BinaryHeap::new());
 }
 
+/// Half-angle below which a light node's cone counts as narrow for [`horizon_sh`].
+pub const NARROW_CONE: f32 = std::f32::consts::FRAC_PI_6;
+
+/// Whether node `n`'s value toward `w` (unit, from the node to the receiver) would be the
+/// order-2 SH of a narrow cone crossing ω's horizon: there the SH of clamped cosines gives
+/// up to 3/32 of their peak where the exact value is near 0, an error of one sign that the
+/// error-bounded cut does not accept: such a node is refined, a leaf evaluated exactly.
+/// Sibenik's sphere lights were +1.8% brighter without it (MEASUREMENTS.md, "Error-bounded
+/// cut"); wider cones' SH errs both ways.
+#[inline]
+pub fn horizon_sh(tree: &LightTree, n: u32, w: Vec3) -> bool {
+    tree.cone(n).theta < NARROW_CONE && tree.sh_toward(n, w)
+}
+
 /// The error-bounded light cut (Lightcuts) at the point `at` below `starts`: every node enters
 /// a queue with its bound and its estimate (I(ω)/d² · cos⁺ · V, V one shadow ray, clamped to
 /// its bound so that its error is bounded by it); the node of the largest bound is refined
 /// (a leaf evaluated exactly) until that bound is below E × the total, the running sum of
-/// the estimates plus `base`, or the cut holds `maxcut` entries. What a node costs: its
+/// the estimates plus `base`, or the cut holds `maxcut` entries. A node whose value would
+/// be an SH across its narrow cone's horizon ([`horizon_sh`]) is always refined. What a node costs: its
 /// bound, its value and one shadow ray, also for the nodes later refined.
 fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], base: Rgb) -> (Rgb, CutCounts) {
     let r = Receiver::point(at, key);
@@ -529,14 +544,18 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
             }
             let b = bound(tree, n, &r, eval);
             let mut est = Rgb::ZERO;
+            let mut key = luminance(b);
             if let Some((dir, e)) = cluster_value(tree, n, &r) {
+                if horizon_sh(tree, n, -dir) {
+                    key = f32::INFINITY;
+                }
                 let e = (e * at.n.dot(dir).max(0.0)).min(b);
                 if e.max_element() > 0.0 && visible(tree, cut.visibility, accel, n, at, &mut visibility_rng(&r, n), &mut c.rays) {
                     est = e;
                 }
             }
             *total += est;
-            q.push(Entry { key: luminance(b), node: n, value: est });
+            q.push(Entry { key, node: n, value: est });
         };
         for &n in starts {
             push(&mut q, n, &mut total, &mut c);

@@ -612,6 +612,13 @@ impl<'v> LightTree<'v> {
         self.lobe_with(n, w, true)
     }
 
+    /// Whether node `n`'s intensity toward `w` is its SH (its cone crosses ω's horizon and no
+    /// exact lobe applies): an approximation whose error has one sign near the horizon.
+    #[inline]
+    pub fn sh_toward(&self, n: u32, w: Vec3) -> bool {
+        matches!(self.lobe(n, w), Lobe::Sh)
+    }
+
     /// [`LightTree::lobe`], with a two-sided node's sides (`sides`) or without (its SH where the
     /// cone crosses ω's horizon: the descent's weights, which choose a shadow ray's VPL and not
     /// the value, and read nothing outside the node's record).

@@ -87,6 +87,17 @@ pub fn pack_frame(rel: &str, xres: u32, yres: u32, crop: [f32; 4]) -> Option<Fra
     Some(Frame { scene, accel, desc, camera })
 }
 
+/// One of the repository's own scenes (`pbrt-scenes/NAME`) over an `xres` × `yres` film.
+pub fn repo_frame(name: &str, xres: u32, yres: u32) -> Frame {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes").join(name);
+    let scene = bicluster::scene::load_scene(&path, &Default::default()).unwrap_or_else(|e| panic!("{name} loads: {e:?}"));
+    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
+    let mut desc = scene.film.clone();
+    (desc.xres, desc.yres) = (xres, yres);
+    let camera = Camera::new(&scene.camera, &desc).unwrap();
+    Frame { scene, accel, desc, camera }
+}
+
 pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
     VplSettings {
         vpl: VplParams { mode: VplMode::Surface, count: nvpls, max_depth: 1, light_samples: 1, seed: 1, vsl_k: 8, vsl_scale: 1.0 },
