@@ -41,7 +41,7 @@ pub const LOBES: ParamDoc = ParamDoc { name: "lobes", ty: "string", default: "hy
 pub const VISIBILITY: ParamDoc = ParamDoc { name: "visibility", ty: "string", default: "stochastic", doc: "cluster visibility: stochastic (a VPL drawn by its contribution), centre (the centroid), none" };
 
 pub const ERROR: ParamDoc = ParamDoc { name: "error", ty: "float", default: "none", doc: "the error-bounded cut (Lightcuts' criterion, beyond the paper): accept a cluster where an upper bound of its irradiance is below error x the receiver's running total, in place of epsl and epsltilde (bidir's epsetilde and alpha still apply); e.g. 0.02" };
-pub const MAXCUT: ParamDoc = ParamDoc { name: "maxcut", ty: "integer", default: "1000", doc: "under error: most clusters in one point's cut (a point in full shadow has no total to be relative to); 0 for none, not applied at error=0" };
+pub const MAXCUT: ParamDoc = ParamDoc { name: "maxcut", ty: "integer", default: "0", doc: "under error: most clusters one point's cut adds, a cost cap as Lightcuts' 1000 (a point in shadow has a small total and may refine to every VPL; past the cap its error exceeds error); 0 for none, the default; not applied at error=0" };
 
 /// The light cut's parameters (`bidir` lists them too).
 pub static PARAMS: &[ParamDoc] = &[EPSL, EPSLTILDE, LEAFSIZE, SHORDER, SHWINDOW, LOBES, VISIBILITY, ERROR, MAXCUT];
