@@ -413,19 +413,38 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
         let mut p = Plot::new(format!("{}: rel_rmse against CPU time", scene), "CPU seconds (setup + gather + finish)", "rel_rmse vs exact VPL sum");
         p.x_log = true;
         p.y_log = true;
-        let mut curves: Vec<(Vec<(f64, f64)>, Vec<String>)> = Vec::new();
-        for (ii, ig) in integrators.iter().enumerate() {
-            let mine: Vec<&Record> = rs.iter().copied().filter(|r| &r.integrator == ig).collect();
-            let pts: Vec<(f64, f64)> = mine.iter().map(|r| (r.cpu_total(), rel_rmse(r).unwrap_or(f64::NAN))).collect();
+        let point = |r: &Record| (r.cpu_total(), rel_rmse(r).unwrap_or(f64::NAN));
+        // One front per integrator and criterion (the thresholds, `error=E`) in the plot;
+        // the tables below read each integrator's front over both, its better criterion.
+        let mut families: Vec<(String, String)> = Vec::new();
+        for r in &rs {
+            let f = (r.integrator.clone(), criterion(&r.parameters).to_string());
+            if !families.contains(&f) {
+                families.push(f);
+            }
+        }
+        let labelled = families.iter().any(|f| f.1 != criterion_default());
+        for (ig, cr) in &families {
+            // An integrator's colour; its error-bounded front dashed.
+            let fi = integrators.iter().position(|x| x == ig).unwrap_or(0);
+            let pts: Vec<(f64, f64)> = rs.iter().filter(|r| &r.integrator == ig && criterion(&r.parameters) == cr).map(|r| point(r)).collect();
             let front = pareto_front(&pts);
-            let mut s = Series::new(format!("{} front", ig), ii);
+            let name = if labelled { format!("{} ({})", ig, cr) } else { ig.clone() };
+            let mut s = Series::new(format!("{} front", name), fi);
+            s.dashed = cr != criterion_default();
             s.points = front.iter().map(|&i| pts[i]).collect();
             p.series.push(s);
-            let mut d = Series::new(format!("{} dominated", ig), ii);
+            let mut d = Series::new(format!("{} dominated", name), fi);
             d.line = false;
             d.hollow = true;
             d.points = (0..pts.len()).filter(|i| !front.contains(i)).map(|i| pts[i]).collect();
             p.series.push(d);
+        }
+        let mut curves: Vec<(Vec<(f64, f64)>, Vec<String>)> = Vec::new();
+        for ig in integrators.iter() {
+            let mine: Vec<&Record> = rs.iter().copied().filter(|r| &r.integrator == ig).collect();
+            let pts: Vec<(f64, f64)> = mine.iter().map(|r| point(r)).collect();
+            let front = pareto_front(&pts);
             for &i in &front {
                 fronts.rows.push(vec![scene.clone(), ig.clone(), mine[i].contender.clone(), secs(mine[i].cpu_total()), err(pts[i].1)]);
             }
@@ -469,6 +488,17 @@ fn pareto(b: &mut Vec<Block>, res: &Results, targets: &[f64]) {
         ));
         b.push(Block::Table(tab));
     }
+}
+
+/// Which refinement criterion a record's cut used: `error=E` (issue 37) where its
+/// parameters set one (0 included: the exact cut), else the paper's solid-angle thresholds.
+fn criterion(parameters: &[String]) -> &'static str {
+    let error = parameters.iter().rev().find_map(|p| p.strip_prefix("error=")).and_then(|v| v.trim().parse::<f64>().ok());
+    if error.is_some_and(|e| e >= 0.0) { "error" } else { criterion_default() }
+}
+
+fn criterion_default() -> &'static str {
+    "thresholds"
 }
 
 /// The commit a run was built from, "unknown" outside a git checkout.
@@ -888,6 +918,12 @@ mod tests {
         let pts = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (0.5, 0.9), (4.0, 0.1)];
         assert_eq!(pareto_front(&pts), vec![3, 0, 2]);
         assert!(pareto_front(&[]).is_empty());
+        // The criterion of a record's cut: the last `error=` wins; 0 is the exact error cut.
+        let p = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(criterion(&p(&["nvpls=1000", "epsl=0.02"])), "thresholds");
+        assert_eq!(criterion(&p(&["error=0.02"])), "error");
+        assert_eq!(criterion(&p(&["error=0"])), "error");
+        assert_eq!(criterion(&p(&["error=0.02", "error=none"])), "thresholds");
         assert_eq!(mode([5u64, 7, 7, 5, 7].into_iter()), Some(7));
         assert_eq!(mode([5u64, 7].into_iter()), Some(5));
         assert_eq!(mode(std::iter::empty()), None);
