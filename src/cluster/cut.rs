@@ -483,6 +483,26 @@ pub struct Entry {
     pub key: f32,
     pub node: u32,
     pub value: Rgb,
+    /// A point's cut: the node's slot (its estimate and whether its ray is traced).
+    pub slot: u32,
+}
+
+/// A point's cut: what is known of one queued node (see `bounded_cut_from`).
+#[derive(Clone, Copy, Debug)]
+struct Slot {
+    value: Rgb,
+    node: u32,
+    state: SlotState,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SlotState {
+    /// The unoccluded estimate: its shadow ray not yet traced.
+    Pending,
+    /// The estimate with its visibility.
+    Traced,
+    /// Popped and refined: out of the cut.
+    Refined,
 }
 
 impl PartialEq for Entry {
@@ -505,7 +525,7 @@ impl Ord for Entry {
 
 thread_local! {
     /// Each thread's queue of the error-bounded cut (reused: no allocation per point).
-    static QUEUE: RefCell<BinaryHeap<Entry>> = RefCell::new(BinaryHeap::new());
+    static QUEUE: RefCell<(BinaryHeap<Entry>, Vec<Slot>, Vec<u32>)> = RefCell::new((BinaryHeap::new(), Vec::new(), Vec::new()));
 }
 
 /// Half-angle below which a light node's cone counts as narrow for [`horizon_sh`].
@@ -533,11 +553,29 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
     let r = Receiver::point(at, key);
     let mut c = CutCounts::default();
     let mut exact = Rgb::ZERO;
-    let mut total = base;
+    // The total is `known` (base, leaves, nodes whose shadow ray is traced) plus `pending`,
+    // the unoccluded estimates of the nodes not yet traced: an upper bound of the total. The
+    // order of refinement is by bound alone, so a node's ray is traced only when the cut
+    // would stop (then every pending node is traced and the test made again on the known
+    // total) or at the end: the nodes refined in between never cost a ray, and the cut is
+    // the one an eager trace of every node gives.
+    let mut known = base;
+    let mut pending = Rgb::ZERO;
     QUEUE.with(|q| {
-        let mut q = q.borrow_mut();
+        let (q, slots, waiting) = &mut *q.borrow_mut();
         q.clear();
-        let push = |q: &mut BinaryHeap<Entry>, n: u32, total: &mut Rgb, c: &mut CutCounts| {
+        slots.clear();
+        waiting.clear();
+        // A slot's value: its estimate, with its visibility once traced.
+        let trace = |slot: &mut Slot, n: u32, c: &mut CutCounts| {
+            if slot.state == SlotState::Pending {
+                slot.state = SlotState::Traced;
+                if !visible(tree, cut.visibility, accel, n, at, &mut visibility_rng(&r, n), &mut c.rays) {
+                    slot.value = Rgb::ZERO;
+                }
+            }
+        };
+        let push = |q: &mut BinaryHeap<Entry>, slots: &mut Vec<Slot>, waiting: &mut Vec<u32>, n: u32, pending: &mut Rgb, c: &mut CutCounts| {
             if culled(tree, n, &r) {
                 c.culled += 1;
                 return;
@@ -549,38 +587,70 @@ fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: V
                 if horizon_sh(tree, n, -dir) {
                     key = f32::INFINITY;
                 }
-                let e = (e * at.n.dot(dir).max(0.0)).min(b);
-                if e.max_element() > 0.0 && visible(tree, cut.visibility, accel, n, at, &mut visibility_rng(&r, n), &mut c.rays) {
-                    est = e;
-                }
+                est = (e * at.n.dot(dir).max(0.0)).min(b);
             }
-            *total += est;
-            q.push(Entry { key, node: n, value: est });
+            let slot = slots.len() as u32;
+            if est.max_element() > 0.0 {
+                *pending += est;
+                waiting.push(slot);
+                slots.push(Slot { value: est, node: n, state: SlotState::Pending });
+            } else {
+                slots.push(Slot { value: Rgb::ZERO, node: n, state: SlotState::Traced });
+            }
+            q.push(Entry { key, node: n, value: Rgb::ZERO, slot });
         };
         for &n in starts {
-            push(&mut q, n, &mut total, &mut c);
+            push(q, slots, waiting, n, &mut pending, &mut c);
         }
         // The cap bounds what this cut adds to its starts (bidir hands a point many).
         let cap = if eb.error > 0.0 && eb.maxcut > 0 { q.len().max(1) + eb.maxcut as usize - 1 } else { usize::MAX };
         while let Some(&top) = q.peek() {
-            if top.key < eb.error * luminance(total) || q.len() + c.leaves as usize >= cap {
+            if q.len() + c.leaves as usize >= cap {
                 break;
             }
+            if top.key < eb.error * luminance(known + pending) {
+                if waiting.is_empty() {
+                    break;
+                }
+                for s in waiting.drain(..) {
+                    let slot = &mut slots[s as usize];
+                    let n = slot.node;
+                    if slot.state == SlotState::Pending {
+                        trace(slot, n, &mut c);
+                        known += slot.value;
+                    }
+                }
+                pending = Rgb::ZERO;
+                if top.key < eb.error * luminance(known) {
+                    break;
+                }
+            }
             q.pop();
-            total -= top.value;
+            let slot = &mut slots[top.slot as usize];
+            match slot.state {
+                SlotState::Traced => known -= slot.value,
+                SlotState::Pending => pending = (pending - slot.value).max(Rgb::ZERO),
+                SlotState::Refined => unreachable!("a node is popped once"),
+            }
+            slot.state = SlotState::Refined;
             let children = tree.children(top.node);
             if children.is_empty() {
                 let e = leaf_exact(tree, cut.visibility, eval, accel, top.node, at, &mut c);
                 exact += e;
-                total += e;
+                known += e;
             } else {
                 for ch in children {
-                    push(&mut q, ch, &mut total, &mut c);
+                    push(q, slots, waiting, ch, &mut pending, &mut c);
                 }
             }
         }
         c.clusters = q.len() as u32;
-        let accepted = q.drain().fold(Rgb::ZERO, |a, e| a + e.value);
+        let mut accepted = Rgb::ZERO;
+        for e in q.drain() {
+            let slot = &mut slots[e.slot as usize];
+            trace(slot, e.node, &mut c);
+            accepted += slot.value;
+        }
         (exact + accepted, c)
     })
 }

@@ -348,7 +348,7 @@ impl Traversal<'_> {
                 return;
             }
             let (b, cos_x) = cut::bound_at_normal_incidence(self.lt, l, &r, self.eval);
-            q.push(cut::Entry { key: crate::lights::luminance(cut::with_receiving_cosine(b, cos_x)), node: l, value: b });
+            q.push(cut::Entry { key: crate::lights::luminance(cut::with_receiving_cosine(b, cos_x)), node: l, value: b, slot: 0 });
         };
         for l in work {
             if l & FOR_POINTS != 0 {
