@@ -476,8 +476,8 @@ pub fn cluster_value(tree: &LightTree, n: u32, r: &Receiver) -> Option<(Vec3, Rg
 }
 
 /// One entry of an error-bounded cut: a light node, the luminance of its bound (the queue's
-/// order) and what the cut keeps of it: a point's cut its estimate (visibility included),
-/// `bidir`'s pairs its bound at normal incidence (the clamp of a terminated pair).
+/// order) and what the cut keeps of it: `bidir`'s pairs its bound at normal incidence in
+/// `value` (the clamp of a terminated pair), a point's cut the `slot` of its estimate.
 #[derive(Clone, Copy, Debug)]
 pub struct Entry {
     pub key: f32,
@@ -547,8 +547,9 @@ pub fn horizon_sh(tree: &LightTree, n: u32, w: Vec3) -> bool {
 /// its bound so that its error is bounded by it); the node of the largest bound is refined
 /// (a leaf evaluated exactly) until that bound is below E × the total, the running sum of
 /// the estimates plus `base`, or the cut holds `maxcut` entries. A node whose value would
-/// be an SH across its narrow cone's horizon ([`horizon_sh`]) is always refined. What a node costs: its
-/// bound, its value and one shadow ray, also for the nodes later refined.
+/// be an SH across its narrow cone's horizon ([`horizon_sh`]) is always refined. What a node
+/// costs: its bound and its value; its shadow ray only if it is still queued when the cut
+/// would stop (below).
 fn bounded_cut_from(tree: &LightTree, cut: &CutSettings, eb: ErrorBound, eval: VplEval, accel: &dyn Accel, at: &SurfacePoint, key: u64, starts: &[u32], base: Rgb) -> (Rgb, CutCounts) {
     let r = Receiver::point(at, key);
     let mut c = CutCounts::default();
