@@ -77,25 +77,23 @@ pub fn room_and_cornell(w: u32) -> Vec<(&'static str, Frame)> {
 /// Scene `rel` of the pack over an `xres` × `yres` film with crop window `crop` (NDC x0 x1 y0
 /// y1); `None` (skip) without the pack.
 pub fn pack_frame(rel: &str, xres: u32, yres: u32, crop: [f32; 4]) -> Option<Frame> {
-    let path = bicluster::testdata::scene(rel)?;
-    let scene = bicluster::scene::load_scene(&path, &Default::default()).unwrap_or_else(|e| panic!("{rel} loads: {e:?}"));
+    Some(frame_of(&bicluster::testdata::scene(rel)?, xres, yres, crop))
+}
+
+/// The scene file `path` over an `xres` × `yres` film with crop window `crop`.
+fn frame_of(path: &std::path::Path, xres: u32, yres: u32, crop: [f32; 4]) -> Frame {
+    let scene = bicluster::scene::load_scene(path, &Default::default()).unwrap_or_else(|e| panic!("{} loads: {e:?}", path.display()));
     let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
     let mut desc = scene.film.clone();
     (desc.xres, desc.yres) = (xres, yres);
     desc.crop_window = crop;
     let camera = Camera::new(&scene.camera, &desc).unwrap();
-    Some(Frame { scene, accel, desc, camera })
+    Frame { scene, accel, desc, camera }
 }
 
 /// One of the repository's own scenes (`pbrt-scenes/NAME`) over an `xres` × `yres` film.
 pub fn repo_frame(name: &str, xres: u32, yres: u32) -> Frame {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes").join(name);
-    let scene = bicluster::scene::load_scene(&path, &Default::default()).unwrap_or_else(|e| panic!("{name} loads: {e:?}"));
-    let accel = Box::new(bicluster::accel::cwbvh::CwBvhAccel::build(&scene));
-    let mut desc = scene.film.clone();
-    (desc.xres, desc.yres) = (xres, yres);
-    let camera = Camera::new(&scene.camera, &desc).unwrap();
-    Frame { scene, accel, desc, camera }
+    frame_of(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pbrt-scenes").join(name), xres, yres, [0.0, 1.0, 0.0, 1.0])
 }
 
 pub fn settings(nvpls: usize, direct: Direct) -> VplSettings {
