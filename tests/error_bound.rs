@@ -176,26 +176,35 @@ fn thread_count_does_not_change_the_image_under_error() {
 #[test]
 fn error_two_percent_is_near_the_exact_sum() {
     for (label, f) in &room_and_cornell(48) {
-        let s = settings(20000, Direct::Sampled);
-        let (pb, bd) = (LightCuts(bounded(0.02)), Bidirectional(bidir_with(bounded(0.02), 1e-4, 0.1, 8)));
-        let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum, &pb, &bd]);
-        let exact = &runs[0].gathered;
-        let mean = exact.iter().map(|c| c.element_sum() as f64 / 3.0).sum::<f64>() / exact.len() as f64;
+        let runs = exact_pbgi_bidir(f, &settings(20000, Direct::Sampled));
         for (name, r) in [("pbgi", &runs[1]), ("bidir", &runs[2])] {
-            let (mut s2, mut s1, mut n) = (0.0f64, 0.0f64, 0.0f64);
-            for (a, b) in r.gathered.iter().zip(exact) {
-                let (a, b) = (a.element_sum() as f64, b.element_sum() as f64);
-                if b > 0.03 * mean {
-                    let e = (a - b) / b;
-                    (s2, s1, n) = (s2 + e * e, s1 + e, n + 1.0);
-                }
-            }
-            let (rms, m) = ((s2 / n).sqrt(), s1 / n);
+            let (rms, m, n) = lit_errors(&r.gathered, &runs[0].gathered);
             eprintln!("{label} {name} error=0.02: rel_rmse {rms:.4} mean_rel {m:+.4} over {n} points; pairs {}", r.gather_stats.counter(&bidir::PAIRS));
             assert!(rms < 0.05 && m.abs() < 0.01, "{label} {name}: rel_rmse {rms}, mean_rel {m}");
         }
         assert!(runs[2].gather_stats.counter(&bidir::PAIRS) > 0.0, "{label}: bidir shares pairs");
     }
+}
+
+/// The exact sum, `pbgi` and `bidir` (default ε̃E and α) at `error=0.02` on frame `f`.
+fn exact_pbgi_bidir(f: &Frame, s: &bicluster::integrators::pipeline::VplSettings) -> Vec<Run> {
+    let (pb, bd) = (LightCuts(bounded(0.02)), Bidirectional(bidir_with(bounded(0.02), 1e-4, 0.1, 8)));
+    f.run(s, &|_| {}, &[&ExactSum, &pb, &bd]).1
+}
+
+/// RMS and mean relative error of `a` against `exact` over the points whose exact value is
+/// above 3% of the mean (the relative error of near-black points says nothing), and how many.
+fn lit_errors(a: &[Rgb], exact: &[Rgb]) -> (f64, f64, f64) {
+    let mean = exact.iter().map(|c| c.element_sum() as f64 / 3.0).sum::<f64>() / exact.len() as f64;
+    let (mut s2, mut s1, mut n) = (0.0f64, 0.0f64, 0.0f64);
+    for (a, b) in a.iter().zip(exact) {
+        let (a, b) = (a.element_sum() as f64, b.element_sum() as f64);
+        if b > 0.03 * mean {
+            let e = (a - b) / b;
+            (s2, s1, n) = (s2 + e * e, s1 + e, n + 1.0);
+        }
+    }
+    ((s2 / n).sqrt(), s1 / n, n)
 }
 
 /// Emitter clusters whose narrow normal cones cross a receiver's horizon (a sphere light's
@@ -207,20 +216,9 @@ fn error_two_percent_is_near_the_exact_sum() {
 #[test]
 fn sphere_lights_are_not_biased_under_error() {
     let f = repo_frame("sphere-lights.pbrt", 32, 20);
-    let s = settings(4000, Direct::Vpl);
-    let (pb, bd) = (LightCuts(bounded(0.02)), Bidirectional(bidir_with(bounded(0.02), 1e-4, 0.1, 8)));
-    let (_, runs) = f.run(&s, &|_| {}, &[&ExactSum, &pb, &bd]);
-    let exact = &runs[0].gathered;
-    let mean = exact.iter().map(|c| c.element_sum() as f64 / 3.0).sum::<f64>() / exact.len() as f64;
+    let runs = exact_pbgi_bidir(&f, &settings(4000, Direct::Vpl));
     for (name, r) in [("pbgi", &runs[1]), ("bidir", &runs[2])] {
-        let (mut s1, mut n) = (0.0f64, 0.0f64);
-        for (a, b) in r.gathered.iter().zip(exact) {
-            let (a, b) = (a.element_sum() as f64, b.element_sum() as f64);
-            if b > 0.03 * mean {
-                (s1, n) = (s1 + (a - b) / b, n + 1.0);
-            }
-        }
-        let m = s1 / n;
+        let (_, m, n) = lit_errors(&r.gathered, &runs[0].gathered);
         eprintln!("sphere lights {name} error=0.02: mean_rel {m:+.4} over {n} points");
         assert!(n > 100.0 && m.abs() < 0.005, "{name}: mean_rel {m} over {n} points");
     }
